@@ -1,0 +1,30 @@
+"""nasrem: the servo level of the NASREM architecture around the Servo Level World Model (NIST TN 1258).
+
+The package is laid out by the note's columns and the machinery under them:
+
+- :mod:`nasrem.description`: robot descriptions (YAML, URDF) and the MJCF/URDF they export,
+- :mod:`nasrem.wm`: World Modeling math (kinematics, dynamics, inverses, avoidance): plain functions,
+- :mod:`nasrem.gds`: the global data system in shared memory,
+- :mod:`nasrem.runtime`: the cyclic node, its clocks and the supervisor,
+- :mod:`nasrem.hw`, :mod:`nasrem.sp`, :mod:`nasrem.td`: the simulated arm, Sensory Processing, Task
+  Decomposition processes, :mod:`nasrem.viewer`: the Rerun view.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from nasrem.errors import ConfigError, NasremError
+
+if TYPE_CHECKING:
+    from nasrem.wm.robot import Robot
+
+__version__ = "0.1.0"
+__all__ = ["ConfigError", "NasremError", "Robot", "__version__", "load_robot"]
+
+
+def load_robot(name_or_path: str) -> Robot:
+    """Load a shipped robot by name (a folder under ``robots/``) or a robot YAML / URDF by path."""
+    from nasrem.wm.robot import Robot
+
+    return Robot.load(name_or_path)

@@ -1,0 +1,380 @@
+"""The robot description: one YAML file per robot gives both the world model and the simulated arm.
+
+The format is part of the public API (documented in the README and ``robots/README.md``)::
+
+    name: puma560
+    convention: standard          # or: modified (Craig)
+    gravity: [0, 0, -9.81]        # optional, [m/s^2] in the world frame
+    base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # optional; T_w: pose of the robot base in the world frame
+    tool: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # optional; T_ee: tool frame in the last link frame
+    links:
+      - joint: revolute           # or: prismatic
+        a: 0.0                    # [m]
+        alpha: 1.5707963          # [rad]
+        d: 0.6718                 # [m]; offset of the joint variable for a prismatic joint
+        theta: 0.0                # [rad]; offset of the joint variable for a revolute joint
+        limits: [-2.79, 2.79]     # optional, [rad] or [m]
+        mass: 0.0                 # [kg], optional
+        com: [0, 0, 0]            # [m] in link frame i, optional
+        inertia: [0, 0.35, 0, 0, 0, 0]   # Ixx Iyy Izz Ixy Iyz Ixz about the COM, frame-i axes
+        motor: {inertia: 200e-6, gear_ratio: -62.61, viscous: 1.48e-3, coulomb: [0.395, -0.435],
+                torque_limit: 100.0}
+
+rpy is roll-pitch-yaw about fixed axes, R = Rz(yaw) Ry(pitch) Rx(roll).
+
+Frames. This module turns the DH table into the frames every consumer shares: for joint i (0-based
+here, 1-based in the note) ``joint_placement(i)`` is the pose of joint i's frame (its z axis is the
+joint axis, at zero joint value) in joint i-1's frame (for i = 0: in the world frame, so it includes
+T_w); ``link_in_joint(i)`` is DH link frame i in joint i's frame (where the link's centre of mass and
+inertia are given); ``tool_in_last_joint()`` is the tool frame in the last joint's frame.
+
+- standard DH (Paul 1981), A_i = Rz(θ_i) Tz(d_i) Tx(a_i) Rx(α_i): joint i moves about z_{i-1}, so its
+  frame is DH frame i-1 and link frame i sits at the distal end: link_in_joint(i) = Rz(θ0) Tz(d) Tx(a) Rx(α).
+- modified DH (Craig 1986, printed in §5.1 of the note), A_i = Rx(α_{i-1}) Tx(a_{i-1}) Rz(θ_i) Tz(d_i):
+  joint i's frame is link frame i: link_in_joint(i) = I.
+
+Actuators are reflected to the joint as in ``robot-parameters.md``: armature J_m G², viscous B G²,
+Coulomb |G| T_c; the friction torque opposes motion, τ_f(q̇) = -(B G² q̇ + |G| T_c(sign q̇)), zero at q̇ = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from nasrem.errors import ConfigError, RobotNotFound
+
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+CONVENTIONS = ("standard", "modified")
+JOINT_TYPES = ("revolute", "prismatic")
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    T = np.eye(4)
+    i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
+    T[i, i], T[i, j], T[j, i], T[j, j] = c, -s, s, c
+    return T
+
+
+def _trans(x: float, y: float, z: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def pose_from_xyz_rpy(xyz: np.ndarray, rpy: np.ndarray) -> np.ndarray:
+    """4x4 pose from a translation [m] and roll-pitch-yaw [rad] about fixed axes (R = Rz Ry Rx)."""
+    T = _rot("z", rpy[2]) @ _rot("y", rpy[1]) @ _rot("x", rpy[0])
+    T[:3, 3] = xyz
+    return T
+
+
+@dataclass(frozen=True)
+class Motor:
+    """An actuator on the motor side (``robot-parameters.md``): J_m [kg m²], G, B [N m s/rad], T_c [N m]."""
+
+    inertia: float = 0.0
+    gear_ratio: float = 1.0
+    viscous: float = 0.0
+    coulomb: tuple[float, float] = (0.0, 0.0)  # for positive / negative velocity, motor side
+    torque_limit: float = math.inf  # [N m] at the joint
+
+
+@dataclass(frozen=True)
+class Link:
+    """One row of the DH table plus the link's inertial parameters (frame i of the table)."""
+
+    joint: str
+    a: float
+    alpha: float
+    d: float
+    theta: float
+    limits: tuple[float, float] | None = None
+    mass: float = 0.0
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    motor: Motor = field(default_factory=Motor)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """3x3 inertia about the centre of mass, frame-i axes [kg m²]."""
+        ixx, iyy, izz, ixy, iyz, ixz = self.inertia
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """A validated robot description; see the module docstring for the format and frames."""
+
+    name: str
+    convention: str
+    links: tuple[Link, ...]
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    T_world_base: np.ndarray = field(default_factory=lambda: np.eye(4))
+    T_flange_tool: np.ndarray = field(default_factory=lambda: np.eye(4))
+    source: str = "<memory>"
+
+    # ---- construction -------------------------------------------------------------------------
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> RobotDescription:
+        """Load a shipped robot by name (``robots/<name>/<name>.yaml``) or a description by path."""
+        path = resolve_robot_path(name_or_path)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}" if mark is not None else ""
+            raise ConfigError("", f"YAML syntax error{where}: {getattr(exc, 'problem', exc)}", str(path)) from None
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<memory>") -> RobotDescription:
+        """Validate a parsed YAML mapping; raises :class:`ConfigError` naming the key at fault."""
+        v = _Validator(source)
+        if not isinstance(data, dict):
+            raise ConfigError("", "a robot description must be a mapping", source)
+        v.allowed_keys("", data, {"name", "convention", "gravity", "base", "tool", "links"})
+        name = v.string("name", data.get("name"))
+        convention = v.choice("convention", data.get("convention", "standard"), CONVENTIONS)
+        gravity = v.vector("gravity", data.get("gravity", [0.0, 0.0, -9.81]), 3)
+        T_w = v.pose("base", data.get("base"))
+        T_ee = v.pose("tool", data.get("tool"))
+        raw_links = data.get("links")
+        if not isinstance(raw_links, list) or not raw_links:
+            raise ConfigError("links", "must be a non-empty list of links", source)
+        links = tuple(v.link(f"links[{i}]", row) for i, row in enumerate(raw_links))
+        return cls(
+            name=name,
+            convention=convention,
+            links=links,
+            gravity=(gravity[0], gravity[1], gravity[2]),
+            T_world_base=T_w,
+            T_flange_tool=T_ee,
+            source=source,
+        )
+
+    # ---- sizes and per-joint arrays -----------------------------------------------------------
+    @property
+    def dof(self) -> int:
+        return len(self.links)
+
+    @property
+    def has_dynamics(self) -> bool:
+        """True when every link carries inertial data (mass or inertia)."""
+        return any(lk.mass > 0 for lk in self.links)
+
+    def joint_names(self) -> list[str]:
+        return [f"joint{i + 1}" for i in range(self.dof)]
+
+    def link_names(self) -> list[str]:
+        return [f"link{i + 1}" for i in range(self.dof)]
+
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint limits [rad or m]; ±inf where none is given."""
+        lo = np.array([lk.limits[0] if lk.limits else -np.inf for lk in self.links])
+        hi = np.array([lk.limits[1] if lk.limits else np.inf for lk in self.links])
+        return lo, hi
+
+    def armature(self) -> np.ndarray:
+        """Rotor inertia reflected to the joints, J_m G² [kg m²]."""
+        return np.array([lk.motor.inertia * lk.motor.gear_ratio**2 for lk in self.links])
+
+    def viscous_friction(self) -> np.ndarray:
+        """Viscous friction at the joints, B G² [N m s/rad]."""
+        return np.array([lk.motor.viscous * lk.motor.gear_ratio**2 for lk in self.links])
+
+    def coulomb_friction(self) -> tuple[np.ndarray, np.ndarray]:
+        """Coulomb friction at the joints |G| T_c for positive and negative velocity [N m]."""
+        g = np.array([abs(lk.motor.gear_ratio) for lk in self.links])
+        pos = np.array([lk.motor.coulomb[0] for lk in self.links])
+        neg = np.array([lk.motor.coulomb[1] for lk in self.links])
+        return g * pos, g * neg
+
+    def torque_limits(self) -> np.ndarray:
+        """Actuator torque limits at the joints [N m] (inf where the description gives none)."""
+        return np.array([lk.motor.torque_limit for lk in self.links])
+
+    def is_prismatic(self) -> np.ndarray:
+        return np.array([lk.joint == "prismatic" for lk in self.links])
+
+    # ---- frames (shared by the Pinocchio model, the MJCF and the URDF) -------------------------
+    def _dh_distal(self, lk: Link) -> np.ndarray:
+        """Standard DH: link frame i in joint i's frame at zero joint value."""
+        return _rot("z", lk.theta) @ _trans(0, 0, lk.d) @ _trans(lk.a, 0, 0) @ _rot("x", lk.alpha)
+
+    def joint_placement(self, i: int) -> np.ndarray:
+        """Pose of joint i's frame in joint i-1's frame (joint 0: in the world frame), 4x4."""
+        lk = self.links[i]
+        if self.convention == "standard":
+            parent = self.T_world_base if i == 0 else self._dh_distal(self.links[i - 1])
+            return parent.copy()
+        prev = self.T_world_base if i == 0 else np.eye(4)
+        return prev @ _rot("x", lk.alpha) @ _trans(lk.a, 0, 0) @ _rot("z", lk.theta) @ _trans(0, 0, lk.d)
+
+    def link_in_joint(self, i: int) -> np.ndarray:
+        """DH link frame i (where com and inertia are given) in joint i's frame, 4x4."""
+        if self.convention == "standard":
+            return self._dh_distal(self.links[i])
+        return np.eye(4)
+
+    def tool_in_last_joint(self) -> np.ndarray:
+        """Tool frame (T_ee applied to the last link frame) in the last joint's frame, 4x4."""
+        return self.link_in_joint(self.dof - 1) @ self.T_flange_tool
+
+    def com_in_joint(self, i: int) -> np.ndarray:
+        """Centre of mass of link i in joint i's frame [m]."""
+        X = self.link_in_joint(i)
+        return X[:3, :3] @ np.asarray(self.links[i].com) + X[:3, 3]
+
+    def inertia_in_joint(self, i: int) -> np.ndarray:
+        """Inertia of link i about its centre of mass with joint i's axes [kg m²]."""
+        R = self.link_in_joint(i)[:3, :3]
+        return R @ self.links[i].inertia_matrix @ R.T
+
+
+def available_robots() -> list[str]:
+    """Names of the robots shipped under ``robots/``."""
+    if not ROBOTS_DIR.is_dir():
+        return []
+    return sorted(p.name for p in ROBOTS_DIR.iterdir() if (p / f"{p.name}.yaml").is_file())
+
+
+def resolve_robot_path(name_or_path: str | Path) -> Path:
+    """A shipped robot's YAML by name, or an existing file path; :class:`RobotNotFound` otherwise."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml", ".urdf") or p.is_file():
+        if not p.is_file():
+            raise ConfigError("robot", f"no such robot description file: {p}")
+        return p
+    shipped = ROBOTS_DIR / str(name_or_path) / f"{name_or_path}.yaml"
+    if shipped.is_file():
+        return shipped
+    raise RobotNotFound(str(name_or_path), available_robots())
+
+
+class _Validator:
+    """Small typed checks that name the key at fault (no third-party schema library needed)."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, message: str) -> ConfigError:
+        return ConfigError(key, message, self.source)
+
+    def allowed_keys(self, key: str, data: dict[str, Any], allowed: set[str]) -> None:
+        for k in data:
+            if k not in allowed:
+                raise self.fail(f"{key}.{k}" if key else str(k), f"unknown key; allowed: {', '.join(sorted(allowed))}")
+
+    def number(self, key: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            # YAML 1.1 reads "200e-6" as a string; accept numeric strings.
+            if isinstance(value, str):
+                try:
+                    return float(value)
+                except ValueError:
+                    pass
+            raise self.fail(key, f"expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise self.fail(key, f"expected a finite number, got {value!r}")
+        return float(value)
+
+    def string(self, key: str, value: Any) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(key, f"expected a non-empty string, got {value!r}")
+        return value
+
+    def choice(self, key: str, value: Any, allowed: tuple[str, ...]) -> str:
+        if value not in allowed:
+            raise self.fail(key, f"{value!r} is not one of {', '.join(allowed)}")
+        return str(value)
+
+    def vector(self, key: str, value: Any, n: int) -> list[float]:
+        if not isinstance(value, list | tuple) or len(value) != n:
+            raise self.fail(key, f"expected a list of {n} numbers, got {value!r}")
+        return [self.number(f"{key}[{i}]", x) for i, x in enumerate(value)]
+
+    def pose(self, key: str, value: Any) -> np.ndarray:
+        if value is None:
+            return np.eye(4)
+        if not isinstance(value, dict):
+            raise self.fail(key, "expected a mapping with xyz and rpy")
+        self.allowed_keys(key, value, {"xyz", "rpy"})
+        xyz = self.vector(f"{key}.xyz", value.get("xyz", [0, 0, 0]), 3)
+        rpy = self.vector(f"{key}.rpy", value.get("rpy", [0, 0, 0]), 3)
+        return pose_from_xyz_rpy(np.array(xyz), np.array(rpy))
+
+    def link(self, key: str, row: Any) -> Link:
+        if not isinstance(row, dict):
+            raise self.fail(key, "expected a mapping")
+        allowed = {"joint", "a", "alpha", "d", "theta", "limits", "mass", "com", "inertia", "motor"}
+        self.allowed_keys(key, row, allowed)
+        for required in ("joint", "a", "alpha", "d", "theta"):
+            if required not in row:
+                raise self.fail(f"{key}.{required}", "missing (required)")
+        joint = self.choice(f"{key}.joint", row["joint"], JOINT_TYPES)
+        limits = None
+        if row.get("limits") is not None:
+            lo, hi = self.vector(f"{key}.limits", row["limits"], 2)
+            if not lo < hi:
+                raise self.fail(f"{key}.limits", f"lower limit {lo} must be below upper limit {hi}")
+            limits = (lo, hi)
+        mass = self.number(f"{key}.mass", row.get("mass", 0.0))
+        if mass < 0:
+            raise self.fail(f"{key}.mass", f"must be >= 0, got {mass}")
+        com = self.vector(f"{key}.com", row.get("com", [0, 0, 0]), 3)
+        inertia = self.vector(f"{key}.inertia", row.get("inertia", [0, 0, 0, 0, 0, 0]), 6)
+        I = np.array(
+            [
+                [inertia[0], inertia[3], inertia[5]],
+                [inertia[3], inertia[1], inertia[4]],
+                [inertia[5], inertia[4], inertia[2]],
+            ]
+        )
+        if np.linalg.eigvalsh(I).min() < -1e-12:
+            raise self.fail(f"{key}.inertia", f"inertia tensor {inertia} is not positive semi-definite")
+        motor = self.motor(f"{key}.motor", row.get("motor"))
+        return Link(
+            joint=joint,
+            a=self.number(f"{key}.a", row["a"]),
+            alpha=self.number(f"{key}.alpha", row["alpha"]),
+            d=self.number(f"{key}.d", row["d"]),
+            theta=self.number(f"{key}.theta", row["theta"]),
+            limits=limits,
+            mass=mass,
+            com=(com[0], com[1], com[2]),
+            inertia=(inertia[0], inertia[1], inertia[2], inertia[3], inertia[4], inertia[5]),
+            motor=motor,
+        )
+
+    def motor(self, key: str, value: Any) -> Motor:
+        if value is None:
+            return Motor()
+        if not isinstance(value, dict):
+            raise self.fail(key, "expected a mapping")
+        self.allowed_keys(key, value, {"inertia", "gear_ratio", "viscous", "coulomb", "torque_limit"})
+        gear = self.number(f"{key}.gear_ratio", value.get("gear_ratio", 1.0))
+        if gear == 0:
+            raise self.fail(f"{key}.gear_ratio", "must not be 0")
+        coulomb = self.vector(f"{key}.coulomb", value.get("coulomb", [0.0, 0.0]), 2)
+        if coulomb[0] < 0 or coulomb[1] > 0:
+            raise self.fail(f"{key}.coulomb", f"expected [T_c+ >= 0, T_c- <= 0], got {coulomb}")
+        limit = (
+            self.number(f"{key}.torque_limit", value.get("torque_limit", math.inf))
+            if value.get("torque_limit") is not None
+            else math.inf
+        )
+        if limit <= 0:
+            raise self.fail(f"{key}.torque_limit", f"must be > 0 [N m], got {limit}")
+        inertia = self.number(f"{key}.inertia", value.get("inertia", 0.0))
+        viscous = self.number(f"{key}.viscous", value.get("viscous", 0.0))
+        for k, x in (("inertia", inertia), ("viscous", viscous)):
+            if x < 0:
+                raise self.fail(f"{key}.{k}", f"must be >= 0, got {x}")
+        return Motor(inertia, gear, viscous, (coulomb[0], coulomb[1]), limit)

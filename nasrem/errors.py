@@ -1,0 +1,51 @@
+"""The exception hierarchy: one root, specific subclasses that carry what a user needs to act.
+
+The command line catches :class:`NasremError` and prints its message on one line (exit code 2 for
+user mistakes, 1 for runtime faults); anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class NasremError(Exception):
+    """Root of every error nasrem raises on purpose."""
+
+    exit_code = 1
+
+
+class ConfigError(NasremError):
+    """A run configuration or robot description is invalid. ``key`` is the dotted path at fault."""
+
+    exit_code = 2
+
+    def __init__(self, key: str, message: str, source: str | None = None) -> None:
+        self.key = key
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{key}: {message}" if key else f"{where}{message}")
+
+
+class RobotNotFound(ConfigError):
+    """The robot name is neither a folder under ``robots/`` nor a path to a description file."""
+
+    def __init__(self, name: str, available: list[str]) -> None:
+        super().__init__(
+            "robot", f"unknown robot {name!r}; shipped robots are {', '.join(available)} (or give a path)"
+        )
+        self.available = available
+
+
+class KinematicsError(NasremError):
+    """A kinematic quantity cannot be computed (e.g. an exact inverse at a singular configuration)."""
+
+
+class SingularConfiguration(KinematicsError):
+    """The Jacobian has lost rank where an exact inverse was requested."""
+
+
+class GdsError(NasremError):
+    """The global data system refused an operation (layout mismatch, wrong writer, missing segment)."""
+
+
+class RuntimeFault(NasremError):
+    """A process of the node set failed in a way the supervisor could not recover from."""
