@@ -1,0 +1,84 @@
+"""The ``nasrem`` command line.
+
+User mistakes (a bad config, an unknown robot, a missing file) end with one line on stderr naming
+what is wrong and exit code 2, never a traceback; runtime faults exit 1 with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from nasrem.errors import NasremError
+
+
+def _cmd_robot_export(args: argparse.Namespace) -> int:
+    import nasrem
+
+    robot = nasrem.load_robot(args.name)
+    if not (args.mjcf or args.urdf):
+        print(robot.to_mjcf(), end="")
+        return 0
+    if args.mjcf:
+        Path(args.mjcf).write_text(robot.to_mjcf())
+        print(f"wrote {args.mjcf} (MJCF, {robot.dof} joints)")
+    if args.urdf:
+        Path(args.urdf).write_text(robot.to_urdf())
+        print(f"wrote {args.urdf} (URDF, {robot.dof} joints)")
+    return 0
+
+
+def _cmd_robot_list(args: argparse.Namespace) -> int:
+    from nasrem.description import RobotDescription, available_robots
+
+    for name in available_robots():
+        desc = RobotDescription.load(name)
+        kind = "dynamics" if desc.has_dynamics else "kinematics only"
+        print(f"{name:10s} {desc.dof} DOF, {desc.convention} DH, {kind}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="nasrem", description="The servo level of the NASREM architecture (NIST TN 1258)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    robot = sub.add_parser("robot", help="robot descriptions: list, export MJCF/URDF")
+    robot_sub = robot.add_subparsers(dest="robot_command", required=True, metavar="ACTION")
+    export = robot_sub.add_parser("export", help="write the MJCF and/or URDF of a robot")
+    export.add_argument("name", help="a shipped robot (see 'nasrem robot list') or a path to a robot YAML")
+    export.add_argument("--mjcf", metavar="FILE", help="write the MuJoCo model here")
+    export.add_argument("--urdf", metavar="FILE", help="write the URDF here")
+    export.set_defaults(func=_cmd_robot_export)
+    lst = robot_sub.add_parser("list", help="list the shipped robots")
+    lst.set_defaults(func=_cmd_robot_list)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+#: Sub-command registrations contributed by other modules (run, clean, inspect, ...).
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except NasremError as exc:
+        print(f"nasrem: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("nasrem: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Inverses of the manipulator Jacobian (NIST TN 1258 §4.1.2, §5.2).
+
+- :func:`exact_inverse`: J⁻¹ for a square, non-singular J (θ̇ = J⁻¹ ẋ).
+- :func:`block_triangular_inverse`: J⁻¹ for a spherical wrist, J = [J11 0; J21 J22] at the wrist centre,
+  J⁻¹ = [J11⁻¹ 0; -J22⁻¹ J21 J11⁻¹ J22⁻¹] (two 3x3 inverses instead of one 6x6; Paul & Zhang 1986).
+- :func:`pseudoinverse`: J⁺ = Jᵀ (J Jᵀ)⁻¹ through a Cholesky factorisation of the symmetric positive
+  definite J Jᵀ (minimum-norm joint rates; full row rank required).
+- :func:`damped_inverse`: Nakamura & Hanafusa's singularity-robust inverse Jᵀ (J Jᵀ + λ I)⁻¹, with
+  :func:`singularity_robust_lambda` raising λ as the manipulability w = √det(J Jᵀ) falls below w0.
+- :func:`nullspace_projector`: N = I - J⁺ J; θ̇ = J⁺ ẋ + N φ leaves the tool motion unchanged.
+
+:class:`InverseSupport` does the same into preallocated arrays for the servo-rate kinematics process.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg as sla
+
+from nasrem.errors import SingularConfiguration
+
+#: Below this reciprocal condition number an exact inverse is refused.
+RCOND_MIN = 1e-10
+
+
+def manipulability(J: np.ndarray) -> float:
+    """Yoshikawa's manipulability w = √det(J Jᵀ) (zero at a singularity)."""
+    return math.sqrt(max(np.linalg.det(J @ J.T), 0.0))
+
+
+def exact_inverse(J: np.ndarray) -> np.ndarray:
+    """J⁻¹ of a square Jacobian; :class:`SingularConfiguration` when J has (numerically) lost rank."""
+    if J.shape[0] != J.shape[1]:
+        raise ValueError(f"exact inverse needs a square Jacobian, got {J.shape}; use the pseudoinverse")
+    s = np.linalg.svd(J, compute_uv=False)
+    if s[-1] <= RCOND_MIN * s[0]:
+        raise SingularConfiguration(f"Jacobian is singular (σ_min/σ_max = {s[-1] / s[0]:.2e})")
+    return np.linalg.inv(J)
+
+
+def block_triangular_inverse(J: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """J⁻¹ for J = [J11 0; J21 J22] (6x6, spherical wrist, rows [v; ω] at the wrist centre).
+
+    Raises ValueError when the upper-right block is not zero (to ``tol``), and
+    :class:`SingularConfiguration` when J11 (arm) or J22 (wrist) is singular.
+    """
+    if J.shape != (6, 6):
+        raise ValueError(f"block-triangular inverse needs a 6x6 Jacobian, got {J.shape}")
+    if np.abs(J[:3, 3:]).max() > tol * max(1.0, np.abs(J).max()):
+        raise ValueError("the upper-right 3x3 block of J is not zero: not a spherical wrist at the wrist centre")
+    J11, J21, J22 = J[:3, :3], J[3:, :3], J[3:, 3:]
+    try:
+        J11_inv = exact_inverse(J11)
+    except SingularConfiguration as exc:
+        raise SingularConfiguration(f"arm block J11: {exc}") from None
+    try:
+        J22_inv = exact_inverse(J22)
+    except SingularConfiguration as exc:
+        raise SingularConfiguration(f"wrist block J22: {exc}") from None
+    out = np.zeros((6, 6))
+    out[:3, :3] = J11_inv
+    out[3:, 3:] = J22_inv
+    out[3:, :3] = -J22_inv @ J21 @ J11_inv
+    return out
+
+
+def pseudoinverse(J: np.ndarray) -> np.ndarray:
+    """Right pseudoinverse J⁺ = Jᵀ (J Jᵀ)⁻¹ via Cholesky of J Jᵀ (J of full row rank)."""
+    try:
+        c = sla.cho_factor(J @ J.T, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        raise SingularConfiguration("J Jᵀ is not positive definite: J has lost row rank") from None
+    return sla.cho_solve(c, J, check_finite=False).T
+
+
+def singularity_robust_lambda(w: float, w0: float, lambda_max: float) -> float:
+    """Nakamura & Hanafusa's damping: λ = λ_max (1 - w/w0)² for w < w0, else 0."""
+    if w >= w0:
+        return 0.0
+    return lambda_max * (1.0 - w / w0) ** 2
+
+
+def damped_inverse(J: np.ndarray, lam: float) -> np.ndarray:
+    """Singularity-robust inverse Jᵀ (J Jᵀ + λ I)⁻¹ (λ ≥ 0 [same units as J Jᵀ]); exact J⁺ at λ = 0."""
+    JJt = J @ J.T
+    JJt[np.diag_indices_from(JJt)] += lam
+    c = sla.cho_factor(JJt, lower=True, check_finite=False)
+    return sla.cho_solve(c, J, check_finite=False).T
+
+
+def nullspace_projector(J: np.ndarray, J_pinv: np.ndarray | None = None) -> np.ndarray:
+    """N = I - J⁺ J: joint motions N φ do not move the task (J N = 0)."""
+    Jp = pseudoinverse(J) if J_pinv is None else J_pinv
+    return np.eye(J.shape[1]) - Jp @ J
+
+
+class InverseSupport:
+    """Preallocated singularity-robust inverse and null-space projector for a k x N Jacobian.
+
+    ``update(J)`` computes, without allocating: w (manipulability), λ (Nakamura), J_inv (the damped
+    inverse, exactly J⁺ or J⁻¹ away from singularities, where λ = 0) and N = I - J_inv J.
+    """
+
+    def __init__(self, rows: int, dof: int, w0: float = 0.01, lambda_max: float = 0.02) -> None:
+        self.rows, self.dof = rows, dof
+        self.w0, self.lambda_max = w0, lambda_max
+        self.JJt = np.zeros((rows, rows))
+        self.J_inv = np.zeros((dof, rows))
+        self.N = np.zeros((dof, dof))
+        self._tmp = np.zeros((rows, dof))
+        self._eye = np.eye(dof)
+        self.w = 0.0
+        self.lam = 0.0
+
+    def update(self, J: np.ndarray) -> None:
+        np.matmul(J, J.T, out=self.JJt)
+        det = np.linalg.det(self.JJt)
+        self.w = math.sqrt(det) if det > 0.0 else 0.0
+        self.lam = singularity_robust_lambda(self.w, self.w0, self.lambda_max)
+        if self.lam > 0.0:
+            self.JJt[np.diag_indices(self.rows)] += self.lam
+        # (J Jᵀ + λI) X = J  →  J_inv = Xᵀ
+        c = sla.cho_factor(self.JJt, lower=True, overwrite_a=True, check_finite=False)
+        self._tmp[:] = sla.cho_solve(c, J, check_finite=False)
+        self.J_inv[:] = self._tmp.T
+        np.matmul(self.J_inv, J, out=self.N)
+        np.subtract(self._eye, self.N, out=self.N)
