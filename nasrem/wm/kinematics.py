@@ -164,3 +164,42 @@ class CzKinematics:
         else:
             out[:] = wrench_tool
         return out
+
+
+def solve_ik(
+    kin: CzKinematics,
+    T_target: np.ndarray,
+    q_seed: np.ndarray,
+    tol: float = 1e-10,
+    max_iter: int = 500,
+    damping: float = 1e-6,
+) -> np.ndarray:
+    """Joint positions whose tool pose in C_z is ``T_target`` (4x4), by damped Newton steps from a seed.
+
+    Used off the servo path (initial configurations of Cartesian runs). Raises
+    :class:`~nasrem.errors.KinematicsError` when it does not converge (unreachable pose, bad seed).
+    """
+    from nasrem.errors import KinematicsError
+
+    q = np.asarray(q_seed, dtype=float).copy()
+    lo, hi = kin.robot.lower, kin.robot.upper
+    err = np.zeros(6)
+    zero = np.zeros(kin.dof)
+    for _ in range(max_iter):
+        kin.update(q, zero)
+        T = kin.T
+        err[:3] = T_target[:3, 3] - T[:3, 3]
+        err[3:] = pin.log3(T_target[:3, :3] @ T[:3, :3].T)
+        if np.linalg.norm(err) < tol:
+            return q
+        J = kin.J
+        if kin.cz.kind == "end_effector":  # the update's J is in tool axes; the error is in world axes
+            R = T[:3, :3]
+            J = np.vstack([R @ J[:3], R @ J[3:]])
+        lam = damping + 1e-3 * float(err @ err)  # Levenberg-Marquardt: damp more while far away
+        dq = J.T @ np.linalg.solve(J @ J.T + lam * np.eye(6), err)
+        step = np.abs(dq).max()
+        if step > 0.2:  # [rad] keep Newton steps in the region where the linearisation holds
+            dq *= 0.2 / step
+        q = np.clip(q + dq, lo, hi)
+    raise KinematicsError(f"inverse kinematics did not converge (residual {np.linalg.norm(err):.2e})")

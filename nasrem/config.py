@@ -1,0 +1,382 @@
+"""Run configuration: one YAML file per run (``configs/*.yaml``), validated once before any process starts.
+
+Every key is declared in :data:`SCHEMA` with its type, default, allowed values and unit. Validation
+rejects unknown keys, wrong types and out-of-range values with a :class:`ConfigError` naming the
+dotted key and what is allowed; ``--set KEY=VALUE`` overrides use the same dotted keys and the same
+checks. The result is a plain nested dict (JSON-serialisable, so it can be handed to every process
+and written into the run summary) with every default filled in.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from nasrem.errors import ConfigError
+
+SERVO_ALGORITHMS = ("pd", "pd_gravity", "computed_torque", "feedforward", "operational_space", "resolved_rate")
+CARTESIAN_ALGORITHMS = ("operational_space", "resolved_rate")
+CLOCKS = ("realtime", "lockstep")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One configuration value: ``kind`` is float, int, bool, str, choice, vector, vectors, pose, any."""
+
+    kind: str
+    default: Any = None
+    doc: str = ""
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+    size: int | None = None  # vector length; None: any (checked against the robot later)
+    nullable: bool = False
+    soft_hi: float | None = None  # above this: allowed with a warning
+
+
+def _f(default: float | None, doc: str, lo: float | None = None, hi: float | None = None, **kw: Any) -> Field:
+    return Field("float", default, doc, lo, hi, **kw)
+
+
+POSE = Field("pose", None, "a pose {xyz: [m], rpy: [rad]}", nullable=True)
+
+SCHEMA: dict[str, Any] = {
+    "robot": Field("str", None, "a shipped robot name or a path to a robot YAML/URDF"),
+    "duration_s": _f(None, "run length [s]; default: the trajectory's own length; 0: until Ctrl-C", 0.0, nullable=True),
+    "clock": Field("choice", "realtime", "realtime (wall clock) or lockstep (the arm's time drives)", choices=CLOCKS),
+    "servo": {
+        "rate_hz": _f(1000.0, "servo rate [Hz]", 50.0, 4000.0),
+        "cores": Field("vector", None, "CPUs to pin the node set to", nullable=True),
+        "realtime_priority": Field("int", 0, "SCHED_FIFO priority of the servo-rate nodes (0: off)", 0, 99),
+    },
+    "plant": {
+        "payload_mass_kg": _f(0.0, "payload carried by the simulated arm's tool [kg]", 0.0, 100.0),
+        "payload_com_m": Field("vector", [0.0, 0.0, 0.0], "payload centre of mass in the tool frame [m]", size=3),
+        "friction_scale": _f(1.0, "scale of the plant's friction against the model's", 0.0, 10.0),
+        "initial_q": Field(
+            "vector",
+            None,
+            "initial joint positions (default: the first waypoint; Cartesian: the IK seed)",
+            nullable=True,
+        ),
+        "encoder_counts_per_rev": Field("int", 65536, "motor-side encoder resolution [counts/rev]", 16, 2**31),
+        "velocity_noise_std": _f(0.002, "joint velocity sensor noise [rad/s]", 0.0, 10.0),
+        "torque_noise_std": _f(0.02, "joint torque sensor noise [N m]", 0.0, 100.0),
+        "gauge_noise_std": _f(0.002, "wrist strain-gauge noise [gauge units]", 0.0, 10.0),
+        "seed": Field("int", 1, "noise seed (lockstep runs are bit-identical for the same seed)", 0, 2**31),
+    },
+    "sp": {
+        "filter": {
+            "kind": Field(
+                "choice", "kalman", "joint filter: kalman (steady-state, filterpy) or none", choices=("kalman", "none")
+            ),
+            "position_std_rad": _f(
+                None, "encoder noise for the filter design [rad] (default: quantisation)", 1e-12, 1.0, nullable=True
+            ),
+            "velocity_std_rad_s": _f(0.004, "velocity measurement noise for the filter design [rad/s]", 1e-9, 10.0),
+            "accel_std_rad_s2": _f(200.0, "process noise: white acceleration [rad/s²]", 1e-6, 1e4),
+        },
+        "comparator": {
+            "max_jump_rad": _f(0.05, "largest believable change between prediction and reading [rad]", 1e-6, 10.0),
+            "limit_margin_rad": _f(0.1, "readings beyond the joint limits by more than this are rejected", 0.0, 10.0),
+            "max_velocity_rad_s": _f(20.0, "readings faster than this are rejected [rad/s]", 0.1, 1000.0),
+            "fault_after_cycles": Field("int", 20, "consecutive rejected readings before SP reports ERROR", 1, 10000),
+        },
+        "wrist": {
+            "window": Field(
+                "int", 8, "temporal integration of wrist readings over this many samples (1: off)", 1, 1000
+            ),
+            "dropout_after_s": _f(0.01, "no fresh wrist reading for this long: wrist data is stale [s]", 0.001, 10.0),
+        },
+    },
+    "wm": {
+        "kinematics": {
+            "w0": _f(0.01, "manipulability below which the inverse is damped (Nakamura)", 0.0, 10.0),
+            "lambda_max": _f(0.02, "damping at a singularity", 0.0, 10.0),
+        },
+        "dynamics": {
+            "period_s": _f(0.012, "dynamics refresh period [s] (the note: 10-16 ms)", 0.0005, 0.1, soft_hi=0.016),
+        },
+        "coordinator": {"period_s": _f(0.01, "coordinator period [s]", 0.001, 1.0)},
+        "avoidance": {
+            "points_per_link": Field("int", 4, "sample points per link for the obstacle distance", 1, 64),
+        },
+        "stale_after_periods": _f(3.0, "a support record older than this many of its periods is stale", 1.0, 1000.0),
+    },
+    "td": {
+        "servo_algorithm": Field("choice", "computed_torque", "the executor's control law", choices=SERVO_ALGORITHMS),
+        "C_z": {
+            "kind": Field(
+                "choice", "joint", "coordinate system of the task (table 2)", choices=("joint", "end_effector", "world")
+            ),
+            "T_w": POSE,
+            "T_ee": POSE,
+        },
+        "gains": {
+            "kp": Field("vector", [400.0], "joint position gain [1/s²] (one value or one per joint)"),
+            "kv": Field("vector", [40.0], "joint velocity gain [1/s]"),
+            "kp_cartesian": Field("vector", [400.0], "Cartesian position gain [1/s²] (1 or 6 values)"),
+            "kv_cartesian": Field("vector", [40.0], "Cartesian velocity gain [1/s]"),
+            "k_posture": _f(20.0, "null-space posture gain [1/s²]", 0.0, 1e4),
+            "pd_kp": Field("vector", [4000.0], "joint stiffness of the model-free pd laws [N m/rad]"),
+            "pd_kv": Field("vector", [100.0], "joint damping of the model-free pd laws [N m s/rad]"),
+        },
+        "trajectory": {
+            "space": Field(
+                "choice",
+                "joint",
+                "waypoints in joint space or Cartesian (xyz + rpy in C_z)",
+                choices=("joint", "cartesian"),
+            ),
+            "waypoints": Field("vectors", None, "list of waypoints (joint: N values; cartesian: xyz + rpy)"),
+            "segment_s": Field("vector", [2.0], "duration of each segment [s] (one value or one per segment)"),
+            "dwell_s": _f(0.5, "rest at the start and at the end [s]", 0.0, 60.0),
+        },
+        "posture": Field(
+            "vector", None, "null-space posture for redundant arms (default: the initial q)", nullable=True
+        ),
+        "hold": {
+            "kv": Field("vector", [20.0], "damping of the safe hold [N m s/rad] (1 or N values)"),
+        },
+    },
+    "obstacles": Field("any", [], "spheres for local avoidance: [{center: [m], radius: m, eta, rho0: m}]"),
+}
+
+
+def _schema_at(key: str) -> Field | dict[str, Any]:
+    node: Any = SCHEMA
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            parent = key.rsplit(".", 1)[0] if "." in key else ""
+            allowed = sorted(node) if isinstance(node, dict) else []
+            raise ConfigError(key, f"unknown key; allowed{' under ' + parent if parent else ''}: {', '.join(allowed)}")
+        node = node[part]
+    return node
+
+
+def _check(key: str, field: Field, value: Any) -> Any:
+    if value is None:
+        if field.nullable or field.default is None:
+            return None
+        raise ConfigError(key, "must not be empty")
+    kind = field.kind
+    if kind in ("float", "int"):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(key, f"expected a number, got {value!r}")
+        if kind == "int" and not float(value).is_integer():
+            raise ConfigError(key, f"expected a whole number, got {value!r}")
+        v = int(value) if kind == "int" else float(value)
+        if not math.isfinite(v):
+            raise ConfigError(key, f"expected a finite number, got {value!r}")
+        if (field.lo is not None and v < field.lo) or (field.hi is not None and v > field.hi):
+            raise ConfigError(key, f"{v} is out of range [{field.lo}, {field.hi}]")
+        if field.soft_hi is not None and v > field.soft_hi:
+            warnings.warn(f"{key} = {v} is above the recommended {field.soft_hi}", stacklevel=2)
+        return v
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(key, f"expected true or false, got {value!r}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str) or not value:
+            raise ConfigError(key, f"expected a non-empty string, got {value!r}")
+        return value
+    if kind == "choice":
+        if value not in field.choices:
+            raise ConfigError(key, f"{value!r} is not one of {', '.join(field.choices)}")
+        return value
+    if kind == "vector":
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, list | tuple) or not value:
+            raise ConfigError(key, f"expected a list of numbers, got {value!r}")
+        out = [_check(f"{key}[{i}]", Field("float"), x) for i, x in enumerate(value)]
+        if field.size is not None and len(out) != field.size:
+            raise ConfigError(key, f"expected {field.size} values, got {len(out)}")
+        return out
+    if kind == "vectors":
+        if not isinstance(value, list) or not value:
+            raise ConfigError(key, f"expected a list of lists of numbers, got {value!r}")
+        return [_check(f"{key}[{i}]", Field("vector"), row) for i, row in enumerate(value)]
+    if kind == "pose":
+        if not isinstance(value, dict) or set(value) - {"xyz", "rpy"}:
+            raise ConfigError(key, f"expected {{xyz: [x, y, z], rpy: [r, p, y]}}, got {value!r}")
+        return {
+            "xyz": _check(f"{key}.xyz", Field("vector", size=3), value.get("xyz", [0.0, 0.0, 0.0])),
+            "rpy": _check(f"{key}.rpy", Field("vector", size=3), value.get("rpy", [0.0, 0.0, 0.0])),
+        }
+    return copy.deepcopy(value)  # "any": checked by a dedicated validator
+
+
+def _validate_tree(prefix: str, schema: dict[str, Any], data: Any) -> dict[str, Any]:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(prefix, f"expected a mapping, got {data!r}")
+    for k in data:
+        if k not in schema:
+            where = f" under {prefix}" if prefix else ""
+            raise ConfigError(
+                f"{prefix}.{k}" if prefix else str(k), f"unknown key; allowed{where}: {', '.join(schema)}"
+            )
+    out: dict[str, Any] = {}
+    for k, sub in schema.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(sub, dict):
+            out[k] = _validate_tree(key, sub, data.get(k))
+        else:
+            out[k] = _check(key, sub, data[k] if k in data else copy.deepcopy(sub.default))
+    return out
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` → (dotted key, YAML-parsed value); the key must exist in the schema."""
+    if "=" not in item:
+        raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    _schema_at(key)
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        raise ConfigError(key, f"cannot parse value {raw!r}") from None
+    return key, value
+
+
+def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = data
+    for p in parts[:-1]:
+        nxt = node.get(p)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            node[p] = nxt
+        node = nxt
+    node[parts[-1]] = value
+
+
+def _validate_obstacles(obstacles: Any) -> list[dict[str, Any]]:
+    if not isinstance(obstacles, list):
+        raise ConfigError("obstacles", "expected a list of spheres")
+    out = []
+    for i, ob in enumerate(obstacles):
+        key = f"obstacles[{i}]"
+        if not isinstance(ob, dict):
+            raise ConfigError(key, "expected {center: [x, y, z], radius, eta, rho0}")
+        for k in ob:
+            if k not in ("center", "radius", "eta", "rho0"):
+                raise ConfigError(f"{key}.{k}", "unknown key; allowed: center, radius, eta, rho0")
+        out.append(
+            {
+                "center": _check(f"{key}.center", Field("vector", size=3), ob.get("center")),
+                "radius": _check(f"{key}.radius", _f(None, "", 1e-4, 100.0), ob.get("radius")),
+                "eta": _check(f"{key}.eta", _f(None, "", 0.0, 1e6), ob.get("eta", 0.05)),
+                "rho0": _check(f"{key}.rho0", _f(None, "", 1e-4, 100.0), ob.get("rho0", 0.15)),
+            }
+        )
+    return out
+
+
+def _expand(key: str, values: list[float], n: int) -> list[float]:
+    if len(values) == 1:
+        return values * n
+    if len(values) != n:
+        raise ConfigError(key, f"expected 1 or {n} values, got {len(values)}")
+    return values
+
+
+def validate(data: Any, source: str | None = None, robot_check: Callable[[str], int] | None = None) -> dict[str, Any]:
+    """The validated config with defaults filled in; :class:`ConfigError` names the first bad key.
+
+    ``robot_check(name) -> dof`` loads the robot (the default loads its description) so sizes of
+    per-joint vectors are checked against the robot before any process starts.
+    """
+    try:
+        if not isinstance(data, dict):
+            raise ConfigError("", "a run configuration must be a mapping")
+        if "robot" not in data:
+            raise ConfigError("robot", "missing (required)")
+        cfg = _validate_tree("", SCHEMA, data)
+        cfg["obstacles"] = _validate_obstacles(cfg["obstacles"])
+        dof = (robot_check or _robot_dof)(cfg["robot"])
+        cfg["dof"] = dof
+        td = cfg["td"]
+        for g in ("kp", "kv", "pd_kp", "pd_kv"):
+            td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], dof)
+        for g in ("kp_cartesian", "kv_cartesian"):
+            td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], 6)
+        td["hold"]["kv"] = _expand("td.hold.kv", td["hold"]["kv"], dof)
+        traj = td["trajectory"]
+        if traj["waypoints"] is None:
+            raise ConfigError("td.trajectory.waypoints", "missing (required): a list of waypoints")
+        width = dof if traj["space"] == "joint" else 6
+        for i, wp in enumerate(traj["waypoints"]):
+            if len(wp) != width:
+                what = f"{dof} joint values" if traj["space"] == "joint" else "6 values (xyz [m] + rpy [rad])"
+                raise ConfigError(f"td.trajectory.waypoints[{i}]", f"expected {what}, got {len(wp)}")
+        nseg = max(len(traj["waypoints"]) - 1, 1)
+        traj["segment_s"] = _expand("td.trajectory.segment_s", traj["segment_s"], nseg)
+        for i, s in enumerate(traj["segment_s"]):
+            if s <= 0:
+                raise ConfigError(f"td.trajectory.segment_s[{i}]", f"must be > 0 [s], got {s}")
+        for key in ("initial_q",):
+            v = cfg["plant"][key]
+            if v is not None and len(v) != dof:
+                raise ConfigError(f"plant.{key}", f"expected {dof} values, got {len(v)}")
+        if td["posture"] is not None and len(td["posture"]) != dof:
+            raise ConfigError("td.posture", f"expected {dof} values, got {len(td['posture'])}")
+        cart = td["servo_algorithm"] in CARTESIAN_ALGORITHMS
+        if cart and td["C_z"]["kind"] == "joint":
+            raise ConfigError(
+                "td.C_z.kind", f"servo algorithm {td['servo_algorithm']} needs a Cartesian C_z (world or end_effector)"
+            )
+        if traj["space"] == "cartesian" and td["C_z"]["kind"] != "world":
+            raise ConfigError("td.trajectory.space", "Cartesian waypoints are poses in C_z = world")
+        if cart and traj["space"] != "cartesian":
+            raise ConfigError("td.trajectory.space", f"{td['servo_algorithm']} tracks a Cartesian trajectory")
+        return cfg
+    except ConfigError as exc:
+        if source and exc.source is None:
+            raise ConfigError(exc.key, str(exc).split(": ", 1)[1] if exc.key else str(exc), source) from None
+        raise
+
+
+def _robot_dof(name: str) -> int:
+    from nasrem.description.robot_description import RobotDescription, resolve_robot_path
+
+    path = resolve_robot_path(name)
+    if path.suffix == ".urdf":
+        from nasrem.wm.robot import Robot
+
+        return Robot.from_urdf(path).dof
+    return RobotDescription.load(path).dof
+
+
+def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Read, override (``KEY=VALUE`` dotted keys) and validate a run configuration file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("", f"no such config file: {p}")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError("", f"YAML syntax error{where}: {getattr(exc, 'problem', exc)}", str(p)) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError("", "a run configuration must be a mapping", str(p))
+    for item in overrides or []:
+        key, value = parse_override(item)
+        apply_override(data, key, value)
+    cfg = validate(data, source=str(p))
+    cfg["source"] = str(p)
+    return cfg

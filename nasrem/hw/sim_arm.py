@@ -1,0 +1,208 @@
+"""The simulated arm: a MuJoCo model of the robot description standing in for the hardware.
+
+:class:`SimulatedArm` is the plant and its sensors, without any process code (the node in
+:mod:`nasrem.hw.arm_node` runs it on the global data system). Each :meth:`step`:
+
+1. applies the commanded joint torques (zero-order hold over the step, clipped to the actuator
+   limits: the motors saturate like real ones, and saturation is counted),
+2. adds the asymmetric part of the Coulomb friction the MJCF cannot carry (see
+   :func:`nasrem.description.mjcf.coulomb_split`),
+3. integrates MuJoCo by one servo period.
+
+:meth:`sense` then produces what hardware would report (§2.1, table 1): motor encoder counts
+(quantised), joint velocities, joint torques and the wrist strain-gauge readings, with configurable
+noise, sensor ids and a timestamp. The true state is kept alongside for evaluation only.
+
+The plant can be perturbed on purpose (payload on the tool, friction scale) to create model mismatch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from nasrem.description.mjcf import (
+    TOOL_BODY,
+    WRIST_FORCE_SENSOR,
+    WRIST_TORQUE_SENSOR,
+    MjcfOptions,
+    coulomb_split,
+    load_plant,
+)
+from nasrem.description.robot_description import RobotDescription
+from nasrem.wm.actuators import ActuatorTransmission
+from nasrem.wm.forces import StrainGaugeWrist, default_gauge_calibration
+
+N_GAUGES = 8
+
+# Sensor ids (§2.1): type and instance, "the sensor at the nth joint of the mth manipulator".
+SENSOR_JOINT_POSITION = 1
+SENSOR_JOINT_VELOCITY = 2
+SENSOR_JOINT_TORQUE = 3
+SENSOR_WRIST_GAUGE = 4
+
+
+def sensor_id(kind: int, manipulator: int, instance: int) -> int:
+    """A 32-bit sensor id: type (8 bits) | manipulator (8 bits) | instance (16 bits, 1-based joint)."""
+    return (kind << 24) | (manipulator << 16) | instance
+
+
+def decode_sensor_id(sid: int) -> tuple[int, int, int]:
+    """(type, manipulator, instance) of a sensor id."""
+    return (sid >> 24) & 0xFF, (sid >> 16) & 0xFF, sid & 0xFFFF
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Plant perturbations and sensor models (see ``plant.*`` in the run config)."""
+
+    timestep_s: float = 0.001
+    payload_mass_kg: float = 0.0
+    payload_com_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    friction_scale: float = 1.0
+    encoder_counts_per_rev: int = 65536
+    velocity_noise_std: float = 0.0
+    torque_noise_std: float = 0.0
+    gauge_noise_std: float = 0.0
+    seed: int = 1
+    manipulator: int = 1
+    coulomb_smoothing_rad_s: float = 1e-3
+
+    @classmethod
+    def from_config(cls, cfg: dict) -> PlantOptions:
+        p = cfg["plant"]
+        return cls(
+            timestep_s=1.0 / cfg["servo"]["rate_hz"],
+            payload_mass_kg=p["payload_mass_kg"],
+            payload_com_m=tuple(p["payload_com_m"]),
+            friction_scale=p["friction_scale"],
+            encoder_counts_per_rev=p["encoder_counts_per_rev"],
+            velocity_noise_std=p["velocity_noise_std"],
+            torque_noise_std=p["torque_noise_std"],
+            gauge_noise_std=p["gauge_noise_std"],
+            seed=p["seed"],
+        )
+
+
+class SimulatedArm:
+    """MuJoCo plant + sensors for one robot description (see the module docstring)."""
+
+    def __init__(self, desc: RobotDescription, options: PlantOptions, q0: np.ndarray | None = None) -> None:
+        self.desc = desc
+        self.opt = options
+        self.dof = desc.dof
+        self.model = load_plant(
+            desc,
+            MjcfOptions(
+                timestep_s=options.timestep_s,
+                payload_mass_kg=options.payload_mass_kg,
+                payload_com_m=options.payload_com_m,
+            ),
+        )
+        self.model.dof_damping[:] *= options.friction_scale
+        self.model.dof_frictionloss[:] *= options.friction_scale
+        _, self.coulomb_bias = coulomb_split(desc)
+        self.coulomb_bias = self.coulomb_bias * options.friction_scale
+        self.data = mujoco.MjData(self.model)
+        self.torque_limits = desc.torque_limits()
+        self.transmission = ActuatorTransmission([lk.motor.gear_ratio for lk in desc.links])
+        self.wrist = StrainGaugeWrist(default_gauge_calibration(N_GAUGES, seed=7))
+        self.rng = np.random.default_rng(options.seed)
+        self._adr_force = self.model.sensor_adr[
+            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_FORCE_SENSOR)
+        ]
+        self._adr_torque = self.model.sensor_adr[
+            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_TORQUE_SENSOR)
+        ]
+        self.tool_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
+        # Preallocated outputs.
+        self.tau_applied = np.zeros(self.dof)
+        self.counts = np.zeros(self.dof, dtype=np.int64)
+        self.qd_meas = np.zeros(self.dof)
+        self.tau_meas = np.zeros(self.dof)
+        self.gauges = np.zeros(N_GAUGES)
+        self.wrench_true = np.zeros(6)
+        self.saturated = np.zeros(self.dof, dtype=bool)
+        self.saturation_count = 0
+        self.sensor_ids = np.array(
+            [sensor_id(SENSOR_JOINT_POSITION, options.manipulator, i + 1) for i in range(self.dof)]
+            + [sensor_id(SENSOR_JOINT_VELOCITY, options.manipulator, i + 1) for i in range(self.dof)]
+            + [sensor_id(SENSOR_JOINT_TORQUE, options.manipulator, i + 1) for i in range(self.dof)]
+            + [sensor_id(SENSOR_WRIST_GAUGE, options.manipulator, k + 1) for k in range(N_GAUGES)],
+            dtype=np.uint32,
+        )
+        self._cpr = float(options.encoder_counts_per_rev)
+        self._noise = np.zeros(max(self.dof, N_GAUGES))
+        if q0 is not None:
+            self.reset(q0)
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def q(self) -> np.ndarray:
+        """True joint positions [rad or m] (evaluation only)."""
+        return self.data.qpos
+
+    @property
+    def qd(self) -> np.ndarray:
+        """True joint velocities (evaluation only)."""
+        return self.data.qvel
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, q0: np.ndarray, qd0: np.ndarray | None = None) -> None:
+        self.data.qpos[:] = q0
+        self.data.qvel[:] = 0.0 if qd0 is None else qd0
+        self.data.ctrl[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_payload(self, mass_kg: float, com_m: tuple[float, float, float]) -> None:
+        """Change the payload the tool carries (the world model does not know)."""
+        b = self.tool_body
+        self.model.body_mass[b] = mass_kg
+        self.model.body_ipos[b] = com_m
+        self.model.body_inertia[b] = 1e-6 * mass_kg
+        mujoco.mj_setConst(self.model, self.data)
+
+    def step(self, tau_cmd: np.ndarray) -> None:
+        """Apply τ_cmd [N m] (clipped to the torque limits) for one period and integrate."""
+        np.clip(tau_cmd, -self.torque_limits, self.torque_limits, out=self.tau_applied)
+        np.greater(np.abs(tau_cmd), self.torque_limits, out=self.saturated)
+        if self.saturated.any():
+            self.saturation_count += 1
+        if not np.all(np.isfinite(self.tau_applied)):
+            self.tau_applied[:] = 0.0  # a real amplifier would trip; never integrate NaN
+        self.data.ctrl[:] = self.tau_applied
+        # Asymmetric Coulomb remainder: a constant torque -bias while moving (smoothed through zero).
+        np.multiply(self.data.qvel, 1.0 / self.opt.coulomb_smoothing_rad_s, out=self.data.qfrc_applied)
+        np.tanh(self.data.qfrc_applied, out=self.data.qfrc_applied)
+        self.data.qfrc_applied *= -self.coulomb_bias
+        mujoco.mj_step(self.model, self.data)
+
+    def sense(self) -> None:
+        """Fill ``counts``, ``qd_meas``, ``tau_meas``, ``gauges`` (and ``wrench_true``) from the plant."""
+        d, n = self.data, self.dof
+        self.transmission.joint_to_counts(d.qpos, self._cpr, out=self.counts)
+        noise = self._noise
+        s = self.opt.velocity_noise_std
+        self.qd_meas[:] = d.qvel
+        if s > 0:
+            self.qd_meas += s * self.rng.standard_normal(n)
+        self.tau_meas[:] = d.actuator_force
+        if self.opt.torque_noise_std > 0:
+            self.tau_meas += self.opt.torque_noise_std * self.rng.standard_normal(n)
+        # MuJoCo's force/torque sensors: what the last link exerts on the tool body, in the tool frame.
+        self.wrench_true[:3] = d.sensordata[self._adr_force : self._adr_force + 3]
+        self.wrench_true[3:] = d.sensordata[self._adr_torque : self._adr_torque + 3]
+        self.wrist.gauges_from_wrench(self.wrench_true, out=self.gauges)
+        if self.opt.gauge_noise_std > 0:
+            noise[:N_GAUGES] = self.rng.standard_normal(N_GAUGES)
+            self.gauges += self.opt.gauge_noise_std * noise[:N_GAUGES]
+
+    def joint_resolution(self) -> np.ndarray:
+        """Joint-side quantisation step of the encoders [rad]."""
+        return np.abs(2 * math.pi / (self._cpr * np.asarray([lk.motor.gear_ratio for lk in self.desc.links])))

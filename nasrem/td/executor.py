@@ -1,0 +1,217 @@
+"""The Servo Task Decomposition executor (§2.4.3, §4.3): the control law, the safe hold, torque limits.
+
+:class:`ServoExecutor` turns the planned set point and the world model's terms into the actuator
+torque τ_act, for one of the servo algorithms
+
+- ``pd``: τ = Kp e + Kv ė (model-free; torque-unit gains ``td.gains.pd_kp``, ``pd_kv``),
+- ``pd_gravity``: the same plus g(θ),
+- ``computed_torque``: τ = A [Kp e + Kv ė + θ̈_d] + C θ̇ + g - friction(θ̇) with A, C, g and the friction
+  model from the dynamics support (refreshed every ``wm.dynamics.period_s``); C θ̇ uses this cycle's θ̇,
+- ``feedforward``: τ = τ_model(θ_d, θ̇_d, θ̈_d) + Kp e + Kv ė (fig. 8), τ_model from the dynamics support,
+- ``operational_space``: τ = Jᵀ (Λ (ẍ_d + Kp e_x + Kv ė_x) + μ + p) + Nᵀ τ_posture with J at the servo rate
+  and Λ, μ, p, J̄ from the dynamics support; the posture torque keeps redundant arms near ``td.posture``,
+- ``resolved_rate``: θ̇_cmd = J_inv (ẋ_d + Kp_x e_x) with the kinematics support's damped inverse, θ_cmd
+  integrated, tracked with a joint PD + gravity,
+
+plus τ_avd from the avoidance support when obstacles are configured. When its inputs are stale or SP
+reports a comparator fault it switches to a **safe hold**: τ = g(θ) - Kv_hold θ̇ with the newest g, and
+says why (``hold_reason``). Every command is clipped to the actuator torque limits; demands beyond them
+are counted.
+
+No process code: :mod:`nasrem.td.td_node` feeds it from the global data system.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+from nasrem.wm.control import (
+    cartesian_computed_torque,
+    computed_torque,
+    feedforward_torque,
+    pd_gravity_torque,
+    pd_torque,
+    pose_error,
+    posture_torque,
+)
+
+ALGORITHM_IDS = {
+    "pd": 0,
+    "pd_gravity": 1,
+    "computed_torque": 2,
+    "feedforward": 3,
+    "operational_space": 4,
+    "resolved_rate": 5,
+}
+ALGORITHM_NAMES = {v: k for k, v in ALGORITHM_IDS.items()}
+
+
+class Mode(IntEnum):
+    """What the executor is doing this cycle."""
+
+    STARTING = 0
+    RUNNING = 1
+    HOLD = 2
+
+
+class HoldReason(IntEnum):
+    """Why the executor holds (0: it does not)."""
+
+    NONE = 0
+    STALE_STATE = 1
+    STALE_KINEMATICS = 2
+    STALE_DYNAMICS = 3
+    SENSOR_FAULT = 4
+    NO_DATA = 5
+
+
+class ServoInputs:
+    """The executor's inputs, preallocated; the TD node copies records into them each cycle."""
+
+    def __init__(self, dof: int) -> None:
+        n = dof
+        self.q = np.zeros(n)
+        self.qd = np.zeros(n)
+        self.q_d = np.zeros(n)
+        self.qd_d = np.zeros(n)
+        self.qdd_d = np.zeros(n)
+        self.T = np.eye(4)  # tool pose in C_z
+        self.J = np.zeros((6, n))
+        self.J_inv = np.zeros((n, 6))
+        self.T_d = np.eye(4)
+        self.xd_d = np.zeros(6)
+        self.xdd_d = np.zeros(6)
+        self.A = np.eye(n)
+        self.C = np.zeros((n, n))
+        self.g = np.zeros(n)
+        self.friction = np.zeros(n)
+        self.tau_model = np.zeros(n)
+        self.Lambda = np.eye(6)
+        self.mu = np.zeros(6)
+        self.p = np.zeros(6)
+        self.N_T = np.zeros((n, n))
+        self.tau_avd = np.zeros(n)
+
+
+class ServoExecutor:
+    """The control law of one servo algorithm, with safe hold and torque limiting (module docstring)."""
+
+    def __init__(
+        self,
+        dof: int,
+        algorithm: str,
+        gains: dict,
+        torque_limits: np.ndarray,
+        hold_kv: np.ndarray,
+        posture: np.ndarray,
+        period_s: float,
+    ) -> None:
+        self.dof = dof
+        self.period_s = period_s
+        self.torque_limits = np.asarray(torque_limits, dtype=float)
+        self.hold_kv = np.asarray(hold_kv, dtype=float)
+        self.posture = np.asarray(posture, dtype=float).copy()
+        self.tau = np.zeros(dof)
+        self.tau_demand = np.zeros(dof)
+        self.e = np.zeros(dof)
+        self.ed = np.zeros(dof)
+        self.e_x = np.zeros(6)
+        self.ed_x = np.zeros(6)
+        self.xd = np.zeros(6)
+        self.q_cmd = np.zeros(dof)
+        self.qd_cmd = np.zeros(dof)
+        self._tau_posture = np.zeros(dof)
+        self._b = np.zeros(dof)
+        self._tmp = np.zeros(dof)
+        self.mode = Mode.STARTING
+        self.hold_reason = HoldReason.NO_DATA
+        self.saturation_cycles = 0
+        self.q_cmd_initialised = False
+        self.set_algorithm(algorithm, gains)
+
+    def set_algorithm(self, algorithm: str, gains: dict) -> None:
+        if algorithm not in ALGORITHM_IDS:
+            raise ValueError(f"unknown servo algorithm {algorithm!r}; one of {', '.join(ALGORITHM_IDS)}")
+        self.algorithm = algorithm
+        self.algorithm_id = ALGORITHM_IDS[algorithm]
+        self.kp = np.asarray(gains["kp"], dtype=float)
+        self.kv = np.asarray(gains["kv"], dtype=float)
+        self.kp_x = np.asarray(gains["kp_cartesian"], dtype=float)
+        self.kv_x = np.asarray(gains["kv_cartesian"], dtype=float)
+        self.k_posture = float(gains["k_posture"])
+        self.kv_posture = 2.0 * np.sqrt(self.k_posture)
+        self.pd_kp = np.asarray(gains["pd_kp"], dtype=float)
+        self.pd_kv = np.asarray(gains["pd_kv"], dtype=float)
+        self.q_cmd_initialised = False
+
+    @property
+    def cartesian(self) -> bool:
+        return self.algorithm in ("operational_space", "resolved_rate")
+
+    def compute(self, x: ServoInputs, hold_reason: HoldReason) -> np.ndarray:
+        """τ_act [N m] for this cycle (also in ``self.tau``); holds when ``hold_reason`` is not NONE."""
+        if hold_reason != HoldReason.NONE:
+            self.mode = Mode.HOLD
+            self.hold_reason = hold_reason
+            np.multiply(self.hold_kv, x.qd, out=self.tau_demand)
+            np.subtract(x.g, self.tau_demand, out=self.tau_demand)
+            self.q_cmd_initialised = False
+        else:
+            self.mode = Mode.RUNNING
+            self.hold_reason = HoldReason.NONE
+            self._control(x)
+        np.add(self.tau_demand, x.tau_avd, out=self.tau_demand)
+        if np.any(np.abs(self.tau_demand) > self.torque_limits):
+            self.saturation_cycles += 1
+        np.clip(self.tau_demand, -self.torque_limits, self.torque_limits, out=self.tau)
+        return self.tau
+
+    def _control(self, x: ServoInputs) -> None:
+        alg, out = self.algorithm, self.tau_demand
+        np.subtract(x.q_d, x.q, out=self.e)
+        np.subtract(x.qd_d, x.qd, out=self.ed)
+        if alg == "pd":
+            pd_torque(self.e, self.ed, self.pd_kp, self.pd_kv, out=out)
+        elif alg == "pd_gravity":
+            pd_gravity_torque(self.e, self.ed, x.g, self.pd_kp, self.pd_kv, out=out)
+        elif alg == "computed_torque":
+            np.matmul(x.C, x.qd, out=self._b)
+            computed_torque(x.A, self._b, x.g, self.e, self.ed, x.qdd_d, self.kp, self.kv, x.friction, out=out)
+        elif alg == "feedforward":
+            feedforward_torque(x.tau_model, self.e, self.ed, self.pd_kp, self.pd_kv, out=out)
+        elif alg == "operational_space":
+            pose_error(x.T, x.T_d, out=self.e_x)
+            np.matmul(x.J, x.qd, out=self.xd)
+            np.subtract(x.xd_d, self.xd, out=self.ed_x)
+            posture_torque(x.q, x.qd, self.posture, self.k_posture, self.kv_posture, x.A, out=self._tau_posture)
+            cartesian_computed_torque(
+                x.J,
+                x.Lambda,
+                x.mu,
+                x.p,
+                x.xdd_d,
+                self.e_x,
+                self.ed_x,
+                self.kp_x,
+                self.kv_x,
+                x.N_T,
+                self._tau_posture,
+                out=out,
+            )
+            out -= x.friction
+        elif alg == "resolved_rate":
+            if not self.q_cmd_initialised:
+                self.q_cmd[:] = x.q
+                self.q_cmd_initialised = True
+            pose_error(x.T, x.T_d, out=self.e_x)
+            np.multiply(self.kp_x, self.e_x, out=self.ed_x)
+            self.ed_x += x.xd_d
+            np.matmul(x.J_inv, self.ed_x, out=self.qd_cmd)
+            self.q_cmd += self.qd_cmd * self.period_s
+            np.subtract(self.q_cmd, x.q, out=self.e)
+            np.subtract(self.qd_cmd, x.qd, out=self.ed)
+            pd_gravity_torque(self.e, self.ed, x.g, self.pd_kp, self.pd_kv, out=out)
+        else:  # pragma: no cover - guarded by set_algorithm
+            raise ValueError(alg)

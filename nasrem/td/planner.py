@@ -1,0 +1,178 @@
+"""Servo Task Decomposition planning (§2.4.2): smooth trajectories through configured waypoints.
+
+Each segment between two waypoints is a quintic polynomial in time, so position, velocity and
+acceleration are continuous and jerk is bounded. Interior waypoints are passed with a velocity from
+the neighbouring segments' mean slopes (zero where the path turns back, so no overshoot), zero
+acceleration; the path starts and ends at rest. After the last segment the planner holds the final
+waypoint.
+
+- :class:`JointTrajectory`: z_d = θ_d in joint space, with θ̇_d, θ̈_d and jerk.
+- :class:`CartesianTrajectory`: poses in C_z = world (xyz [m] + rpy [rad] waypoints): the position
+  follows the same quintic scheme; the orientation turns about the fixed axis between consecutive
+  waypoint orientations with a rest-to-rest quintic angle, so ω_d, ω̇_d are along that axis.
+
+Both evaluate into preallocated arrays (``sample(t)``) for use in the servo cycle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nasrem.errors import ConfigError
+from nasrem.wm.representations import matrix_to_angle_axis, rpy_to_matrix
+
+
+def _knot_velocities(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """Velocities at the waypoints: 0 at the ends; at interior points the mean of the adjacent slopes,
+    or 0 where the slopes change sign (a turning point)."""
+    n = len(points)
+    v = np.zeros_like(points)
+    for i in range(1, n - 1):
+        s0 = (points[i] - points[i - 1]) / durations[i - 1]
+        s1 = (points[i + 1] - points[i]) / durations[i]
+        v[i] = np.where(s0 * s1 > 0, 0.5 * (s0 + s1), 0.0)
+    return v
+
+
+def _quintic_coefficients(p0: np.ndarray, p1: np.ndarray, v0: np.ndarray, v1: np.ndarray, T: float) -> np.ndarray:
+    """(6, dim) coefficients of p(τ) = Σ c_k τ^k on [0, T] with zero acceleration at both ends."""
+    d = p1 - p0
+    c = np.zeros((6, len(p0)))
+    c[0], c[1] = p0, v0
+    c[3] = (10 * d - (6 * v0 + 4 * v1) * T) / T**3
+    c[4] = (-15 * d + (8 * v0 + 7 * v1) * T) / T**4
+    c[5] = (6 * d - (3 * v0 + 3 * v1) * T) / T**5
+    return c
+
+
+class _PiecewiseQuintic:
+    def __init__(self, points: np.ndarray, durations: np.ndarray, t0: float) -> None:
+        self.points = points
+        self.t_knots = t0 + np.concatenate([[0.0], np.cumsum(durations)])
+        v = _knot_velocities(points, durations)
+        self.coeffs = [
+            _quintic_coefficients(points[i], points[i + 1], v[i], v[i + 1], float(durations[i]))
+            for i in range(len(durations))
+        ]
+
+    def eval(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
+        if t <= self.t_knots[0]:
+            pos[:] = self.points[0]
+            vel[:] = acc[:] = jerk[:] = 0.0
+            return
+        if t >= self.t_knots[-1]:
+            pos[:] = self.points[-1]
+            vel[:] = acc[:] = jerk[:] = 0.0
+            return
+        i = int(np.searchsorted(self.t_knots, t, side="right")) - 1
+        tau = t - self.t_knots[i]
+        c = self.coeffs[i]
+        t2, t3, t4 = tau * tau, tau * tau * tau, tau**4
+        pos[:] = c[0] + c[1] * tau + c[2] * t2 + c[3] * t3 + c[4] * t4 + c[5] * t4 * tau
+        vel[:] = c[1] + 2 * c[2] * tau + 3 * c[3] * t2 + 4 * c[4] * t3 + 5 * c[5] * t4
+        acc[:] = 2 * c[2] + 6 * c[3] * tau + 12 * c[4] * t2 + 20 * c[5] * t3
+        jerk[:] = 6 * c[3] + 24 * c[4] * tau + 60 * c[5] * t2
+
+
+def _durations(segment_s: list[float], n_points: int) -> np.ndarray:
+    d = np.asarray(segment_s, dtype=float)
+    if len(d) == 1 and n_points > 2:
+        d = np.full(n_points - 1, d[0])
+    if len(d) != max(n_points - 1, 1):
+        raise ConfigError("td.trajectory.segment_s", f"expected 1 or {n_points - 1} durations, got {len(d)}")
+    return d
+
+
+class JointTrajectory:
+    """θ_d(t) through joint-space waypoints (N values each, [rad or m]); starts after ``dwell_s``."""
+
+    def __init__(self, waypoints: list[list[float]], segment_s: list[float], dwell_s: float = 0.0) -> None:
+        pts = np.asarray(waypoints, dtype=float)
+        if len(pts) == 1:
+            pts = np.vstack([pts, pts])
+        self.dof = pts.shape[1]
+        self._pq = _PiecewiseQuintic(pts, _durations(segment_s, len(pts)), dwell_s)
+        self.duration_s = float(self._pq.t_knots[-1] + dwell_s)
+        self.pos = np.zeros(self.dof)
+        self.vel = np.zeros(self.dof)
+        self.acc = np.zeros(self.dof)
+        self.jerk = np.zeros(self.dof)
+
+    @property
+    def start(self) -> np.ndarray:
+        return self._pq.points[0]
+
+    def sample(self, t: float) -> None:
+        """Fill ``pos``, ``vel`` [/s], ``acc`` [/s²], ``jerk`` [/s³] at time t [s]."""
+        self._pq.eval(t, self.pos, self.vel, self.acc, self.jerk)
+
+
+class CartesianTrajectory:
+    """A tool-pose path in C_z = world through xyz [m] + rpy [rad] waypoints; starts after ``dwell_s``.
+
+    After ``sample(t)``: ``T`` (4x4 desired pose), ``twist`` [v; ω], ``accel`` [v̇; ω̇], ``jerk`` (6,).
+    """
+
+    def __init__(self, waypoints: list[list[float]], segment_s: list[float], dwell_s: float = 0.0) -> None:
+        pts = np.asarray(waypoints, dtype=float)
+        if len(pts) == 1:
+            pts = np.vstack([pts, pts])
+        durations = _durations(segment_s, len(pts))
+        self._pos = _PiecewiseQuintic(pts[:, :3], durations, dwell_s)
+        self._R = [rpy_to_matrix(*p[3:]) for p in pts]
+        self._axes, self._angles = [], []
+        for i in range(len(pts) - 1):
+            axis, angle = matrix_to_angle_axis(self._R[i].T @ self._R[i + 1])
+            self._axes.append(self._R[i] @ axis)  # world axes
+            self._angles.append(angle)
+        self._ang = [
+            _quintic_coefficients(np.zeros(1), np.array([a]), np.zeros(1), np.zeros(1), float(T))
+            for a, T in zip(self._angles, durations, strict=True)
+        ]
+        self.t_knots = self._pos.t_knots
+        self.duration_s = float(self.t_knots[-1] + dwell_s)
+        self.T = np.eye(4)
+        self.twist = np.zeros(6)
+        self.accel = np.zeros(6)
+        self.jerk = np.zeros(6)
+        self._p, self._v, self._a, self._j = (np.zeros(3) for _ in range(4))
+
+    @property
+    def start(self) -> np.ndarray:
+        """The first waypoint's pose, 4x4."""
+        T = np.eye(4)
+        T[:3, :3] = self._R[0]
+        T[:3, 3] = self._pos.points[0]
+        return T
+
+    def sample(self, t: float) -> None:
+        self._pos.eval(t, self._p, self._v, self._a, self._j)
+        self.T[:3, 3] = self._p
+        self.twist[:3], self.accel[:3], self.jerk[:3] = self._v, self._a, self._j
+        if t <= self.t_knots[0] or t >= self.t_knots[-1]:
+            self.T[:3, :3] = self._R[0] if t <= self.t_knots[0] else self._R[-1]
+            self.twist[3:] = self.accel[3:] = self.jerk[3:] = 0.0
+            return
+        i = int(np.searchsorted(self.t_knots, t, side="right")) - 1
+        tau = t - self.t_knots[i]
+        c = self._ang[i][:, 0]
+        th = c[3] * tau**3 + c[4] * tau**4 + c[5] * tau**5
+        thd = 3 * c[3] * tau**2 + 4 * c[4] * tau**3 + 5 * c[5] * tau**4
+        thdd = 6 * c[3] * tau + 12 * c[4] * tau**2 + 20 * c[5] * tau**3
+        thddd = 6 * c[3] + 24 * c[4] * tau + 60 * c[5] * tau**2
+        k = self._axes[i]
+        # Rotation about the world-fixed axis k: R(t) = Rot(k, θ) R_i.
+        kx, ky, kz = k
+        s, co = np.sin(th), np.cos(th)
+        v = 1 - co
+        Rk = np.array(
+            [
+                [kx * kx * v + co, kx * ky * v - kz * s, kx * kz * v + ky * s],
+                [kx * ky * v + kz * s, ky * ky * v + co, ky * kz * v - kx * s],
+                [kx * kz * v - ky * s, ky * kz * v + kx * s, kz * kz * v + co],
+            ]
+        )
+        self.T[:3, :3] = Rk @ self._R[i]
+        self.twist[3:] = k * thd
+        self.accel[3:] = k * thdd
+        self.jerk[3:] = k * thddd
