@@ -61,8 +61,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _register_run(sub: argparse._SubParsersAction) -> None:
+    from nasrem.run import register
+
+    register(sub)
+
+
+def _cmd_clean(args: argparse.Namespace) -> int:
+    from nasrem.gds.cleanup import clean_orphans, find_orphans
+
+    if args.dry_run:
+        found = find_orphans()
+        for s in found:
+            print(f"would remove {s.name} ({s.reason})")
+        print(f"{len(found)} orphaned segment(s)")
+        return 0
+    removed = clean_orphans()
+    for s in removed:
+        print(f"removed {s.name} ({s.reason})")
+    print(f"{len(removed)} orphaned segment(s) removed")
+    return 0
+
+
+def _register_clean(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("clean", help="remove shared-memory segments of runs whose supervisor died")
+    p.add_argument("--dry-run", action="store_true", help="only list them")
+    p.set_defaults(func=_cmd_clean)
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from nasrem.gds.inspect import inspect_main
+
+    return int(inspect_main(args.segment, once=args.once, interval_s=args.interval) or 0)
+
+
+def _register_inspect(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("inspect", help="attach read-only to a running system and print its records live")
+    p.add_argument("segment", nargs="?", help="segment name (default: list the live runs, or the only one)")
+    p.add_argument("--once", action="store_true", help="print one snapshot and exit")
+    p.add_argument("--interval", type=float, default=0.5, metavar="S", help="refresh period [s]")
+    p.set_defaults(func=_cmd_inspect)
+
+
 #: Sub-command registrations contributed by other modules (run, clean, inspect, ...).
-_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _register_run,
+    _register_clean,
+    _register_inspect,
+]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -177,9 +177,11 @@ class SimulatedArm:
         if not np.all(np.isfinite(self.tau_applied)):
             self.tau_applied[:] = 0.0  # a real amplifier would trip; never integrate NaN
         self.data.ctrl[:] = self.tau_applied
-        # Asymmetric Coulomb remainder: a constant torque -bias while moving (smoothed through zero).
+        # Asymmetric Coulomb remainder: a constant torque -bias while moving, whichever the direction
+        # (T_c(sign θ̇) = sym·sign θ̇ + bias), faded in through zero speed: -bias |tanh(θ̇ / smoothing)|.
         np.multiply(self.data.qvel, 1.0 / self.opt.coulomb_smoothing_rad_s, out=self.data.qfrc_applied)
         np.tanh(self.data.qfrc_applied, out=self.data.qfrc_applied)
+        np.abs(self.data.qfrc_applied, out=self.data.qfrc_applied)
         self.data.qfrc_applied *= -self.coulomb_bias
         mujoco.mj_step(self.model, self.data)
 

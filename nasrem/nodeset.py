@@ -1,0 +1,83 @@
+"""The node set of a run: which processes, their schedules, and how they chain (§4, fig. 4, fig. 5).
+
+Servo-rate chain, every tick k (real time: each stage is woken by the previous stage's publication,
+so the chain completes within one period; lockstep: each stage waits for its inputs of tick k)::
+
+    arm ──hw.sensors──▶ sp ──sp.joint_state──▶ kinematics ──wm.kinematics──▶ executor ──td.command──▶ arm (k+1)
+
+Slower nodes: ``dynamics`` and ``avoidance`` every ``wm.dynamics.period_s`` (reading SP's newest
+state; the executor uses their newest terms and checks their age), ``coordinator`` every
+``wm.coordinator.period_s``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from nasrem.errors import ConfigError
+from nasrem.runtime.rt import RtOptions
+from nasrem.runtime.schedule import Input, Schedule
+from nasrem.runtime.spec import NodeSpec, RestartPolicy
+
+FACTORIES = {
+    "arm": "nasrem.hw.arm_node:ArmNode",
+    "sp": "nasrem.sp.sp_node:SensoryProcessingNode",
+    "coordinator": "nasrem.wm.nodes.coordinator_node:CoordinatorNode",
+    "kinematics": "nasrem.wm.nodes.kinematics_node:KinematicsNode",
+    "dynamics": "nasrem.wm.nodes.dynamics_node:DynamicsNode",
+    "avoidance": "nasrem.wm.nodes.avoidance_node:AvoidanceNode",
+    "executor": "nasrem.td.td_node:ServoTaskDecompositionNode",
+}
+
+
+def servo_period_ns(cfg: dict[str, Any]) -> int:
+    return round(1e9 / cfg["servo"]["rate_hz"])
+
+
+def ticks_of(period_s: float, servo_ns: int, key: str) -> int:
+    """A slower node's period in whole servo ticks (lockstep needs whole ticks)."""
+    ticks = round(period_s * 1e9 / servo_ns)
+    if ticks < 1:
+        raise ConfigError(key, f"{period_s} s is shorter than the servo period {servo_ns / 1e9} s")
+    return ticks
+
+
+def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
+    """The NodeSpecs of the run, in start order (the arm last, so it starts when everyone listens)."""
+    servo = servo_period_ns(cfg)
+    dyn = ticks_of(cfg["wm"]["dynamics"]["period_s"], servo, "wm.dynamics.period_s") * servo
+    coord = ticks_of(cfg["wm"]["coordinator"]["period_s"], servo, "wm.coordinator.period_s") * servo
+    cores = cfg["servo"]["cores"]
+    prio = cfg["servo"]["realtime_priority"]
+    affinity = tuple(int(c) for c in cores) if cores else None
+    rt_servo = RtOptions(cpus=affinity, priority=prio or None)
+    rt_slow = RtOptions(cpus=affinity, priority=(prio - 1) if prio > 1 else None)
+    policy = RestartPolicy()
+    obstacles = bool(cfg["obstacles"])
+    executor_inputs = [Input("sp.joint_state", 0), Input("wm.kinematics", 0), Input("wm.dynamics", 0)]
+    if obstacles:
+        executor_inputs.append(Input("wm.avoidance", 0))
+    schedules = {
+        "coordinator": Schedule(coord, 0),
+        "dynamics": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 1)]),
+        "avoidance": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0)]),
+        "kinematics": Schedule(servo, 0, wake_on=["sp.joint_state"], inputs=[Input("sp.joint_state", 0)]),
+        "executor": Schedule(servo, 0, wake_on=["wm.kinematics"], inputs=executor_inputs),
+        "sp": Schedule(servo, 0, wake_on=["hw.sensors"], inputs=[Input("hw.sensors", 0)]),
+        "arm": Schedule(servo, 0, inputs=[Input("td.command", 1)]),
+    }
+    names = ["coordinator", "dynamics", "kinematics", "executor", "sp", "arm"]
+    if obstacles:
+        names.insert(2, "avoidance")
+    slow = {"coordinator", "dynamics", "avoidance"}
+    return [
+        NodeSpec(
+            name=n,
+            factory=FACTORIES[n],
+            config=cfg,
+            schedule=schedules[n],
+            restart_policy=policy,
+            rt=rt_slow if n in slow else rt_servo,
+        )
+        for n in names
+    ]

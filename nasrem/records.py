@@ -1,0 +1,322 @@
+"""The interfaces of NIST TN 1258 fig. 4 as records of the global data system.
+
+One record per arrow of fig. 4 (and per support computation of fig. 5), each with exactly one writer
+process, sized from the robot's DOF. The table below is the contract between the processes; every
+other module finds its records here by name.
+
+=====================  ==============  =======================================================================
+record                 writer          content (§ of the note)
+=====================  ==============  =======================================================================
+``hw.sensors``         ``arm``         raw readings: encoder counts, joint velocities and torques, wrist
+                                       strain gauges, sensor ids, timestamps (§2.1, table 1)
+``sp.joint_state``     ``sp``          filtered θ, θ̇, τ, validity, sensor ids, timestamps (SP → WM, §2.1)
+``sp.wrist``           ``sp``          wrist wrench from the gauges, temporally integrated (§2.1, §3)
+``wm.sp_request``      ``coordinator`` WM → SP requests: start/end criteria, update rate, filter and comparator
+                                       parameters (§2.1)
+``wm.activation``      ``coordinator`` which support computations are active for the current Servo_algorithm
+                                       and their health (§4, fig. 5)
+``wm.kinematics``      ``kinematics``  z, ż, wrench in C_z, Jacobian, damped inverse, null-space projector
+                                       (§2.4.3, §4.1)
+``wm.dynamics``        ``dynamics``    A, C (b = C θ̇), g, friction, τ_model; A′ (Λ), b′ (μ), g′ (p), J̄ for
+                                       operational space; payload estimate (§4.1.2, §4.2, §2.4.3)
+``wm.avoidance``       ``avoidance``   τ_avd and the distance to the nearest obstacle (§4.3)
+``td.params``          ``executor``    Servo_algorithm and C_z (TD → WM, §2.2, §2.4.3)
+``td.setpoint``        ``executor``    planned z_d, ż_d, z̈_d and jerk (TD planning → WM, §2.4.2)
+``td.command``         ``executor``    τ_act of the cycle (TD → WM and → the arm, §2.4.3)
+``op.params``          ``supervisor``  C_o, Op_algorithm, R_o, T_w, T_ee (operator → WM, §2.2, table 2)
+``l2.obstacles``       ``supervisor``  obstacle spheres and avoidance constants (WM L2 → WM L1, §2.3)
+``hist.hw``            ``arm``         ring: every servo sample of the plant (true state, applied torque, latency)
+``hist.sp``            ``sp``          ring: raw and filtered readings (§1: histories of the sensor readings)
+``hist.servo``         ``executor``    ring: every servo cycle's set point, state, torque and mode
+=====================  ==============  =======================================================================
+
+The supervisor writes ``op.params`` and ``l2.obstacles`` from the run configuration, standing in for
+the operator interface and the Prim level until those get processes of their own.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from nasrem.gds.layout import Layout, RecordSpec, RingSpec
+
+N_GAUGES = 8
+MAX_OBSTACLES = 8
+HISTORY_CAPACITY = 1 << 16  # samples: 65 s at 1 kHz
+
+#: Names of the processes of the node set, in start order.
+NODE_NAMES = ("arm", "sp", "coordinator", "kinematics", "dynamics", "avoidance", "executor")
+
+# wm.activation bits: the support computations of fig. 5.
+SUPPORT_KINEMATICS = 1 << 0
+SUPPORT_INVERSE = 1 << 1
+SUPPORT_DYNAMICS = 1 << 2
+SUPPORT_OPSPACE = 1 << 3
+SUPPORT_TAU_MODEL = 1 << 4
+SUPPORT_AVOIDANCE = 1 << 5
+SUPPORT_PAYLOAD = 1 << 6
+SUPPORT_NAMES = {
+    SUPPORT_KINEMATICS: "kinematics",
+    SUPPORT_INVERSE: "inverse",
+    SUPPORT_DYNAMICS: "dynamics",
+    SUPPORT_OPSPACE: "operational_space",
+    SUPPORT_TAU_MODEL: "tau_model",
+    SUPPORT_AVOIDANCE: "avoidance",
+    SUPPORT_PAYLOAD: "payload",
+}
+
+CZ_KINDS = {"joint": 0, "end_effector": 1, "world": 2}
+CZ_NAMES = {v: k for k, v in CZ_KINDS.items()}
+OP_ALGORITHMS = {"autonomous": 0, "teleoperation": 1, "shared": 2}
+
+
+def _dt(fields: list[tuple[Any, ...]]) -> np.dtype:
+    return np.dtype(fields)
+
+
+def record_dtypes(dof: int) -> dict[str, np.dtype]:
+    """The dtype of every record and ring sample for an N-DOF arm."""
+    n = dof
+    return {
+        "hw.sensors": _dt(
+            [
+                ("tick", "i8"),
+                ("sim_time_ns", "i8"),
+                ("t_sample_ns", "i8"),  # monotonic clock when the sample was taken
+                ("counts", "i8", (n,)),  # motor encoder counts
+                ("qd", "f8", (n,)),  # [rad/s]
+                ("tau", "f8", (n,)),  # [N m] joint torque sensors
+                ("gauges", "f8", (N_GAUGES,)),  # wrist strain gauges
+                ("sensor_ids", "u4", (3 * n + N_GAUGES,)),
+                ("q_true", "f8", (n,)),  # ground truth, for evaluation only (SP and TD never read it)
+                ("qd_true", "f8", (n,)),
+                ("tau_applied", "f8", (n,)),
+                ("cmd_tick", "i8"),  # the sensor tick the applied command was computed from
+            ]
+        ),
+        "sp.joint_state": _dt(
+            [
+                ("src_tick", "i8"),
+                ("t_sample_ns", "i8"),
+                ("q", "f8", (n,)),
+                ("qd", "f8", (n,)),
+                ("tau", "f8", (n,)),
+                ("valid", "u1", (n,)),
+                ("reject_flags", "u1", (n,)),
+                ("sensor_ids", "u4", (3 * n,)),
+                ("fault", "u1"),
+                ("rejections_total", "i8"),
+            ]
+        ),
+        "sp.wrist": _dt(
+            [
+                ("src_tick", "i8"),
+                ("wrench", "f8", (6,)),  # [N, N m] in the tool frame
+                ("valid", "u1"),
+                ("window", "i4"),
+                ("last_good_tick", "i8"),
+            ]
+        ),
+        "wm.sp_request": _dt(
+            [
+                ("request_id", "i8"),
+                ("start_tick", "i8"),  # start criterion: process readings from this tick on
+                ("end_tick", "i8"),  # end criterion (-1: continuous, the default mode)
+                ("rate_divider", "i4"),  # update rate: every k-th sample
+                ("filter_kind", "i4"),  # 0 none, 1 kalman
+                ("position_std_rad", "f8"),  # 0: from the encoder resolution
+                ("velocity_std_rad_s", "f8"),
+                ("accel_std_rad_s2", "f8"),
+                ("max_jump_rad", "f8"),
+                ("limit_margin_rad", "f8"),
+                ("max_velocity_rad_s", "f8"),
+                ("fault_after_cycles", "i4"),
+                ("wrist_window", "i4"),
+            ]
+        ),
+        "wm.activation": _dt(
+            [
+                ("algorithm", "i4"),
+                ("cz_kind", "i4"),
+                ("active", "u4"),  # SUPPORT_* bits
+                ("healthy", "u4"),  # SUPPORT_* bits of supports whose data is fresh
+                ("obstacles", "i4"),
+            ]
+        ),
+        "wm.kinematics": _dt(
+            [
+                ("src_tick", "i8"),
+                ("cz_kind", "i4"),
+                ("q", "f8", (n,)),  # the joint state the terms were computed at
+                ("T", "f8", (4, 4)),  # tool pose in C_z
+                ("z_dot", "f8", (6,)),  # [v; ω] in C_z (joint kind: first N of θ̇ where N <= 6)
+                ("J", "f8", (6, n)),
+                ("J_inv", "f8", (n, 6)),
+                ("N", "f8", (n, n)),  # I - J_inv J
+                ("manipulability", "f8"),
+                ("damping", "f8"),  # λ of the singularity-robust inverse
+                ("wrench", "f8", (6,)),  # wrist wrench at the tool point in C_z axes
+                ("wrench_valid", "u1"),
+            ]
+        ),
+        "wm.dynamics": _dt(
+            [
+                ("src_tick", "i8"),
+                ("q", "f8", (n,)),
+                ("A", "f8", (n, n)),
+                ("C", "f8", (n, n)),
+                ("g", "f8", (n,)),
+                ("friction", "f8", (n,)),
+                ("tau_model", "f8", (n,)),
+                ("setpoint_tick", "i8"),  # the set point τ_model was computed for
+                ("Lambda", "f8", (6, 6)),
+                ("mu", "f8", (6,)),
+                ("p", "f8", (6,)),
+                ("J_bar", "f8", (n, 6)),
+                ("N_T", "f8", (n, n)),  # (I - J̄ J)ᵀ
+                ("opspace_valid", "u1"),
+                ("payload_mass_kg", "f8"),
+                ("payload_com_m", "f8", (3,)),
+            ]
+        ),
+        "wm.avoidance": _dt(
+            [
+                ("src_tick", "i8"),
+                ("tau_avd", "f8", (n,)),
+                ("min_distance_m", "f8"),
+                ("closest_link", "i4"),
+                ("closest_point", "f8", (3,)),
+                ("force", "f8", (3,)),
+            ]
+        ),
+        "td.params": _dt(
+            [
+                ("algorithm", "i4"),
+                ("cz_kind", "i4"),
+                ("T_w", "f8", (4, 4)),
+                ("T_ee", "f8", (4, 4)),
+                ("space", "i4"),  # 0 joint, 1 cartesian trajectory
+            ]
+        ),
+        "td.setpoint": _dt(
+            [
+                ("tick", "i8"),
+                ("q_d", "f8", (n,)),
+                ("qd_d", "f8", (n,)),
+                ("qdd_d", "f8", (n,)),
+                ("jerk_d", "f8", (n,)),
+                ("T_d", "f8", (4, 4)),
+                ("xd_d", "f8", (6,)),
+                ("xdd_d", "f8", (6,)),
+                ("xjerk_d", "f8", (6,)),
+            ]
+        ),
+        "td.command": _dt(
+            [
+                ("tick", "i8"),
+                ("src_tick", "i8"),  # the sensor sample this torque was computed from
+                ("t_sample_ns", "i8"),  # that sample's time (for the sensor-to-torque latency)
+                ("tau", "f8", (n,)),  # τ_act [N m]
+                ("mode", "u1"),
+                ("hold_reason", "u1"),
+                ("algorithm", "i4"),
+            ]
+        ),
+        "op.params": _dt(
+            [
+                ("c_o_kind", "i4"),
+                ("op_algorithm", "i4"),
+                ("T_w", "f8", (4, 4)),
+                ("T_ee", "f8", (4, 4)),
+                ("R_o", "f8", (6, 6)),  # selection of the C_o directions the operator commands
+            ]
+        ),
+        "l2.obstacles": _dt(
+            [
+                ("count", "i4"),
+                ("center", "f8", (MAX_OBSTACLES, 3)),  # [m] world frame
+                ("radius", "f8", (MAX_OBSTACLES,)),  # [m]
+                ("eta", "f8", (MAX_OBSTACLES,)),
+                ("rho0", "f8", (MAX_OBSTACLES,)),  # [m] distance of influence
+            ]
+        ),
+        "hist.hw": _dt(
+            [
+                ("tick", "i8"),
+                ("sim_time_ns", "i8"),
+                ("t_sample_ns", "i8"),
+                ("q_true", "f8", (n,)),
+                ("qd_true", "f8", (n,)),
+                ("tau_applied", "f8", (n,)),
+                ("qd_meas", "f8", (n,)),
+                ("tau_meas", "f8", (n,)),
+                ("wrench_true", "f8", (6,)),
+                ("cmd_tick", "i8"),
+                ("latency_ns", "i8"),  # sensor-to-torque for the command applied in this tick (-1: none new)
+                ("saturated", "u1"),
+            ]
+        ),
+        "hist.sp": _dt(
+            [
+                ("tick", "i8"),
+                ("q_raw", "f8", (n,)),
+                ("q", "f8", (n,)),
+                ("qd", "f8", (n,)),
+                ("valid", "u1", (n,)),
+                ("wrench", "f8", (6,)),
+                ("wrist_valid", "u1"),
+            ]
+        ),
+        "hist.servo": _dt(
+            [
+                ("tick", "i8"),
+                ("src_tick", "i8"),
+                ("q_d", "f8", (n,)),
+                ("qd_d", "f8", (n,)),
+                ("q", "f8", (n,)),
+                ("qd", "f8", (n,)),
+                ("tau", "f8", (n,)),
+                ("tau_demand", "f8", (n,)),
+                ("tau_avd", "f8", (n,)),
+                ("mode", "u1"),
+                ("hold_reason", "u1"),
+                ("x_d", "f8", (3,)),  # desired tool position in C_z [m]
+                ("x", "f8", (3,)),  # tool position in C_z [m]
+                ("e_x", "f8", (6,)),
+                ("dynamics_age_ticks", "i8"),
+                ("kinematics_age_ticks", "i8"),
+                ("manipulability", "f8"),
+                ("damping", "f8"),
+            ]
+        ),
+    }
+
+
+WRITERS = {
+    "hw.sensors": "arm",
+    "sp.joint_state": "sp",
+    "sp.wrist": "sp",
+    "wm.sp_request": "coordinator",
+    "wm.activation": "coordinator",
+    "wm.kinematics": "kinematics",
+    "wm.dynamics": "dynamics",
+    "wm.avoidance": "avoidance",
+    "td.params": "executor",
+    "td.setpoint": "executor",
+    "td.command": "executor",
+    "op.params": "supervisor",
+    "l2.obstacles": "supervisor",
+    "hist.hw": "arm",
+    "hist.sp": "sp",
+    "hist.servo": "executor",
+}
+
+
+def build_layout(dof: int, extra_records: list[RecordSpec] | None = None) -> Layout:
+    """The node set's layout for an N-DOF arm (plus, e.g., the runtime's per-node stats records)."""
+    dts = record_dtypes(dof)
+    records = [RecordSpec(name, dts[name], WRITERS[name]) for name in dts if not name.startswith("hist.")]
+    rings = [RingSpec(name, dts[name], HISTORY_CAPACITY, WRITERS[name]) for name in dts if name.startswith("hist.")]
+    return Layout(records=records + list(extra_records or []), rings=rings)

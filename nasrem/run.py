@@ -1,0 +1,471 @@
+"""``nasrem run CONFIG``: validate, start the node set, watch it, summarise it.
+
+The supervisor process (this one) creates the global data system, writes the operator's and Level 2's
+records from the config (standing in for those interfaces), starts the nodes, and while they run reads
+the history rings (``hist.hw``, ``hist.servo``) with its own cursors, so every servo sample is counted
+in the summary however long the run: tracking errors against the plant's true state, safety events,
+torque limits, the sensor-to-torque latency. At the end it prints a summary table and, with
+``--summary PATH``, writes the JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nasrem.config import load_config
+from nasrem.errors import ConfigError
+from nasrem.gds.global_data_system import GlobalDataSystem
+from nasrem.gds.ring import RingReader
+from nasrem.gds.status import Status
+from nasrem.initial import coordinate_system, make_trajectory, pose_from_config
+from nasrem.nodeset import build_node_specs, servo_period_ns
+from nasrem.records import CZ_KINDS, MAX_OBSTACLES, OP_ALGORITHMS, build_layout
+from nasrem.runtime.stats import stats_record_name, summarize
+from nasrem.runtime.supervisor import Health, Supervisor
+from nasrem.td.executor import HoldReason, Mode
+from nasrem.wm.kinematics import CzKinematics
+from nasrem.wm.robot import Robot
+
+TAIL_S = 10.0
+READ_CHUNK = 4096
+
+
+def write_static_records(gds: GlobalDataSystem, cfg: dict[str, Any], robot: Robot) -> None:
+    """The operator's parameters (C_o, Op_algorithm, T_w, T_ee; §2.2) and Level 2's obstacles (§2.3)."""
+    op = gds.writer("op.params")
+    cz = coordinate_system(robot, cfg)
+    v = op.value
+    v["c_o_kind"] = CZ_KINDS[cz.kind]
+    v["op_algorithm"] = OP_ALGORITHMS["autonomous"]
+    v["T_w"][:] = cz.T_w
+    v["T_ee"][:] = cz.T_ee
+    v["R_o"][:] = np.eye(6)
+    op.publish(-1, Status.OK, 0)
+    ob = gds.writer("l2.obstacles")
+    o = ob.value
+    obstacles = cfg["obstacles"][:MAX_OBSTACLES]
+    o["count"] = len(obstacles)
+    for i, s in enumerate(obstacles):
+        o["center"][i] = s["center"]
+        o["radius"][i] = s["radius"]
+        o["eta"][i] = s["eta"]
+        o["rho0"][i] = s["rho0"]
+    ob.publish(-1, Status.OK if obstacles else Status.DISABLED, 0)
+
+
+class _Accumulator:
+    """Sum of squares, count and max of a scalar stream, plus per-second buckets for a tail window."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.sum_sq = 0.0
+        self.count = 0
+        self.max = 0.0
+        self.rate_hz = rate_hz
+        self.buckets: deque[tuple[int, float, int]] = deque()
+
+    def add(self, ticks: np.ndarray, values: np.ndarray) -> None:
+        if values.size == 0:
+            return
+        sq = values * values
+        self.sum_sq += float(sq.sum())
+        self.count += int(values.size)
+        self.max = max(self.max, float(values.max()))
+        seconds = (ticks / self.rate_hz).astype(np.int64)
+        for sec in np.unique(seconds):
+            m = seconds == sec
+            if self.buckets and self.buckets[-1][0] == sec:
+                s0, s1, c = self.buckets.pop()
+                self.buckets.append((s0, s1 + float(sq[m].sum()), c + int(m.sum())))
+            else:
+                self.buckets.append((int(sec), float(sq[m].sum()), int(m.sum())))
+        while self.buckets and self.buckets[-1][0] - self.buckets[0][0] >= TAIL_S:
+            self.buckets.popleft()
+
+    def rms(self) -> float | None:
+        return math.sqrt(self.sum_sq / self.count) if self.count else None
+
+    def tail_rms(self) -> float | None:
+        s = sum(b[1] for b in self.buckets)
+        c = sum(b[2] for b in self.buckets)
+        return math.sqrt(s / c) if c else None
+
+
+class RunMonitor:
+    """Reads the history rings during the run and accumulates the summary (see the module docstring)."""
+
+    def __init__(self, cfg: dict[str, Any], robot: Robot) -> None:
+        self.cfg = cfg
+        self.robot = robot
+        self.dof = robot.dof
+        self.rate_hz = cfg["servo"]["rate_hz"]
+        self.joint_space = cfg["td"]["trajectory"]["space"] == "joint"
+        self.kin_true = CzKinematics(robot, coordinate_system(robot, cfg))
+        self.kin_des = CzKinematics(robot, coordinate_system(robot, cfg))
+        self.joint_err = _Accumulator(self.rate_hz)
+        self.cart_err = _Accumulator(self.rate_hz)
+        self.torque_limits = robot.torque_limits
+        self.servo_samples = 0
+        self.hw_samples = 0
+        self.lost = {"hist.hw": 0, "hist.servo": 0}
+        self.latency_ns: list[np.ndarray] = []
+        self.torque_limit_violations = 0
+        self.saturation_cycles = 0
+        self.hold_cycles = 0
+        self.events: list[dict[str, Any]] = []
+        self.last_mode = int(Mode.STARTING)
+        self.last_reason = int(HoldReason.NO_DATA)
+        self.peak_qd = np.zeros(self.dof)
+        # Join of the executor's set points with the plant's true state by tick.
+        cap = 1 << 17
+        self._cap = cap
+        self._qd_tick = np.full(cap, -1, dtype=np.int64)
+        self._q_d = np.zeros((cap, self.dof))
+        self._x_d = np.zeros((cap, 3))
+        self._hw: RingReader | None = None
+        self._servo: RingReader | None = None
+        self.last_error_rad = float("nan")
+        self.last_tick = -1
+        self._zero = np.zeros(self.dof)
+
+    def attach(self, gds: GlobalDataSystem) -> None:
+        self._hw = gds.ring_reader("hist.hw", start="oldest")
+        self._servo = gds.ring_reader("hist.servo", start="oldest")
+        self._hw_buf = self._hw.new_buffer(READ_CHUNK)
+        self._servo_buf = self._servo.new_buffer(READ_CHUNK)
+
+    def drain(self) -> None:
+        """Read everything new from both rings (servo first, so the join finds its set points)."""
+        assert self._hw is not None and self._servo is not None
+        while True:
+            n, lost = self._servo.read_new(self._servo_buf)
+            self.lost["hist.servo"] += lost
+            if n:
+                self._on_servo(self._servo_buf[:n])
+            m, lost = self._hw.read_new(self._hw_buf)
+            self.lost["hist.hw"] += lost
+            if m:
+                self._on_hw(self._hw_buf[:m])
+            if n < READ_CHUNK and m < READ_CHUNK:
+                return
+
+    def _on_servo(self, s: np.ndarray) -> None:
+        self.servo_samples += len(s)
+        ticks = s["src_tick"]
+        slot = ticks % self._cap
+        self._qd_tick[slot] = ticks
+        self._q_d[slot] = s["q_d"]
+        if not self.joint_space:
+            self._x_d[slot] = s["x_d"]
+        demand = np.abs(s["tau_demand"]) > self.torque_limits
+        self.saturation_cycles += int(demand.any(axis=1).sum())
+        self.hold_cycles += int((s["mode"] == Mode.HOLD).sum())
+        modes, reasons = s["mode"], s["hold_reason"]
+        change = np.flatnonzero((modes != np.roll(modes, 1)) | (reasons != np.roll(reasons, 1)))
+        for i in change:
+            m, r = int(modes[i]), int(reasons[i])
+            if m == self.last_mode and r == self.last_reason:
+                continue
+            if m == Mode.HOLD or self.last_mode == Mode.HOLD:
+                self.events.append(
+                    {
+                        "tick": int(ticks[i]),
+                        "t_s": round(int(ticks[i]) / self.rate_hz, 4),
+                        "event": "hold" if m == Mode.HOLD else "resume",
+                        "reason": HoldReason(r).name.lower() if m == Mode.HOLD else None,
+                    }
+                )
+            self.last_mode, self.last_reason = m, r
+
+    def _on_hw(self, h: np.ndarray) -> None:
+        self.hw_samples += len(h)
+        ticks = h["tick"]
+        self.last_tick = int(ticks[-1])
+        over = np.abs(h["tau_applied"]) > self.torque_limits * (1 + 1e-9)
+        self.torque_limit_violations += int(over.any(axis=1).sum())
+        lat = h["latency_ns"]
+        if (lat >= 0).any():
+            self.latency_ns.append(lat[lat >= 0].copy())
+        np.maximum(self.peak_qd, np.abs(h["qd_true"]).max(axis=0), out=self.peak_qd)
+        slot = ticks % self._cap
+        have = self._qd_tick[slot] == ticks
+        if not have.any():
+            return
+        t, q_true, q_d = ticks[have], h["q_true"][have], self._q_d[slot[have]]
+        if self.joint_space:
+            err = np.abs(q_d - q_true).max(axis=1)
+            self.joint_err.add(t, err)
+            self.last_error_rad = float(err[-1])
+            cart = np.empty(len(t))
+            for i in range(len(t)):
+                self.kin_true.update(q_true[i], self._zero)
+                self.kin_des.update(q_d[i], self._zero)
+                cart[i] = np.linalg.norm(self.kin_des.T[:3, 3] - self.kin_true.T[:3, 3])
+        else:
+            x_d = self._x_d[slot[have]]
+            cart = np.empty(len(t))
+            for i in range(len(t)):
+                self.kin_true.update(q_true[i], self._zero)
+                cart[i] = np.linalg.norm(x_d[i] - self.kin_true.T[:3, 3])
+            self.last_error_rad = float("nan")
+        self.cart_err.add(t, cart)
+
+    def latency_percentiles_us(self) -> dict[str, float] | None:
+        if not self.latency_ns:
+            return None
+        lat = np.concatenate(self.latency_ns) / 1e3
+        return {
+            "p50": round(float(np.percentile(lat, 50)), 1),
+            "p99": round(float(np.percentile(lat, 99)), 1),
+            "p999": round(float(np.percentile(lat, 99.9)), 1),
+            "max": round(float(lat.max()), 1),
+            "samples": int(lat.size),
+        }
+
+
+def _node_summary(gds: GlobalDataSystem, name: str) -> dict[str, Any]:
+    r = gds.reader(stats_record_name(name))
+    v = r.new_value()
+    r.read(v)
+    s = summarize(v)
+    cycles = int(s["cycles"])
+    misses = int(s["misses"])
+    return {
+        "cycles": cycles,
+        "misses": misses,
+        "miss_rate": round(misses / max(cycles + misses, 1), 6),
+        "max_consecutive_misses": int(s["max_consecutive_misses"]),
+        "lateness_us": {k: round(float(s[f"lateness_{k}_us"]), 1) for k in ("p50", "p99", "p999", "max")},
+        "compute_us": {k: round(float(s[f"compute_{k}_us"]), 1) for k in ("p50", "p99", "max")},
+        "restarts": int(s.get("restarts", 0)),
+        "state": s["state_name"],
+    }
+
+
+def _round(x: float | None, digits: int = 6) -> float | None:
+    return None if x is None or math.isnan(x) else float(f"{x:.{digits}g}")
+
+
+def build_summary(
+    cfg: dict[str, Any], mon: RunMonitor, sup: Supervisor, wall_s: float, exit_code: int
+) -> dict[str, Any]:
+    nodes = {n: _node_summary(sup.gds, n) for n in sup.node_names}
+    servo_cycles = mon.servo_samples
+    return {
+        "config": cfg.get("source"),
+        "robot": cfg["robot"],
+        "mode": cfg["clock"],
+        "servo_algorithm": cfg["td"]["servo_algorithm"],
+        "servo_rate_hz": cfg["servo"]["rate_hz"],
+        "dynamics_period_s": cfg["wm"]["dynamics"]["period_s"],
+        "servo_cycles": servo_cycles,
+        "arm_samples": mon.hw_samples,
+        "duration_s": round(mon.hw_samples / cfg["servo"]["rate_hz"], 4),
+        "wall_s": round(wall_s, 3),
+        "tracking": {
+            "rms_joint_error_rad": _round(mon.joint_err.rms()),
+            "max_joint_error_rad": _round(mon.joint_err.max) if mon.joint_err.count else None,
+            "tail_rms_joint_error_rad": _round(mon.joint_err.tail_rms()),
+            "rms_cartesian_error_m": _round(mon.cart_err.rms()),
+            "max_cartesian_error_m": _round(mon.cart_err.max) if mon.cart_err.count else None,
+            "tail_rms_cartesian_error_m": _round(mon.cart_err.tail_rms()),
+            "peak_joint_speed_rad_s": [round(float(x), 3) for x in mon.peak_qd],
+        },
+        "nodes": nodes,
+        "latency_us": {"sensor_to_torque": mon.latency_percentiles_us()},
+        "restarts": sum(n["restarts"] for n in nodes.values()),
+        "safety": {
+            "events": mon.events,
+            "torque_limit_violations": mon.torque_limit_violations,
+            "saturation_cycles": mon.saturation_cycles,
+            "hold_cycles": mon.hold_cycles,
+        },
+        "samples_lost": mon.lost,
+        "exit_code": exit_code,
+        "stop_reason": sup.reason,
+        "shm_leaked": None,
+        "machine": {"cpus": os.cpu_count(), "platform": sys.platform},
+    }
+
+
+def print_summary_table(s: dict[str, Any], out: Any = sys.stdout) -> None:
+    tr = s["tracking"]
+
+    def fmt(x: Any, unit: str = "") -> str:
+        return "-" if x is None else (f"{x:.3g}{unit}" if isinstance(x, float) else f"{x}{unit}")
+
+    lat = s["latency_us"]["sensor_to_torque"]
+    print(
+        f"\n{s['robot']} {s['servo_algorithm']} ({s['mode']}): {s['servo_cycles']} servo cycles, "
+        f"{s['duration_s']} s simulated in {s['wall_s']} s wall",
+        file=out,
+    )
+    print(
+        f"  tracking: joint rms {fmt(tr['rms_joint_error_rad'], ' rad')}, max {fmt(tr['max_joint_error_rad'], ' rad')},"
+        f" tail rms {fmt(tr['tail_rms_joint_error_rad'], ' rad')}; tool rms {fmt(tr['rms_cartesian_error_m'], ' m')}",
+        file=out,
+    )
+    if lat:
+        print(f"  sensor-to-torque latency: p50 {lat['p50']} us, p99 {lat['p99']} us, max {lat['max']} us", file=out)
+    sf = s["safety"]
+    print(
+        f"  safety: {len(sf['events'])} events, {sf['hold_cycles']} hold cycles, "
+        f"{sf['saturation_cycles']} saturated demands, {sf['torque_limit_violations']} torque-limit violations; "
+        f"restarts {s['restarts']}",
+        file=out,
+    )
+    print(
+        f"  {'node':12s} {'cycles':>8s} {'misses':>7s} {'miss%':>7s} {'maxrow':>6s} "
+        f"{'late p50/p99/max us':>22s} {'compute p50/p99/max us':>24s}",
+        file=out,
+    )
+    for name, n in s["nodes"].items():
+        lt, cp = n["lateness_us"], n["compute_us"]
+        print(
+            f"  {name:12s} {n['cycles']:8d} {n['misses']:7d} {100 * n['miss_rate']:6.2f}% "
+            f"{n['max_consecutive_misses']:6d} {lt['p50']:7.0f}/{lt['p99']:6.0f}/{lt['max']:7.0f} "
+            f"{cp['p50']:8.0f}/{cp['p99']:6.0f}/{cp['max']:7.0f}",
+            file=out,
+        )
+
+
+class StatusLine:
+    """A compact live status line: cycle, tracking error, misses, process health."""
+
+    def __init__(self, mon: RunMonitor, interval_s: float, stream: Any = sys.stderr) -> None:
+        self.mon = mon
+        self.interval_s = interval_s
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.next_t = 0.0
+
+    def __call__(self, health: Health) -> None:
+        self.mon.drain()
+        now = time.monotonic()
+        if now < self.next_t:
+            return
+        self.next_t = now + self.interval_s
+        misses = sum(n.misses for n in health.nodes)
+        dead = [n.name for n in health.nodes if not n.alive and n.state not in ("DONE", "STARTING")]
+        err = self.mon.last_error_rad
+        err_s = f"err {err * 1e3:.3f} mrad" if not math.isnan(err) else f"tool rms {_fmt_m(self.mon.cart_err.rms())}"
+        line = (
+            f"t {self.mon.last_tick / self.mon.rate_hz:6.2f} s  cycle {self.mon.last_tick:7d}  {err_s}  "
+            f"misses {misses}  holds {self.mon.hold_cycles}  "
+            f"{'ok' if not dead else 'DOWN: ' + ','.join(dead)}"
+            + (f"  restarts {health.restarts_total}" if health.restarts_total else "")
+        )
+        if self.tty:
+            self.stream.write("\r" + line.ljust(100)[:120])
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def finish(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _fmt_m(x: float | None) -> str:
+    return "-" if x is None else f"{x * 1e3:.2f} mm"
+
+
+def run_duration_s(cfg: dict[str, Any], duration: float | None) -> float:
+    """The run length: ``--duration``, else the config's ``duration_s``, else the trajectory's length."""
+    if duration is not None:
+        return duration
+    if cfg["duration_s"] is not None:
+        return float(cfg["duration_s"])
+    return make_trajectory(cfg).duration_s
+
+
+def run(cfg: dict[str, Any], duration_s: float, status_interval_s: float = 1.0, quiet: bool = False) -> dict[str, Any]:
+    """Run the node set of ``cfg`` for ``duration_s`` (0: until stopped) and return the summary."""
+    robot = Robot.load(cfg["robot"])
+    layout = build_layout(robot.dof)
+    specs = build_node_specs(cfg)
+    lockstep = cfg["clock"] == "lockstep"
+    servo_ns = servo_period_ns(cfg)
+    max_ticks = None
+    if lockstep:
+        if duration_s <= 0:
+            raise ConfigError("--duration", "a lockstep run needs a finite duration")
+        max_ticks = round(duration_s * 1e9 / servo_ns) + 1
+    log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
+    sup = Supervisor(
+        layout,
+        specs,
+        clock=cfg["clock"],
+        base_period_ns=servo_ns,
+        max_ticks=max_ticks,
+        on_created=lambda gds: write_static_records(gds, cfg, robot),
+        log=log,
+    )
+    mon = RunMonitor(cfg, robot)
+    status = StatusLine(mon, status_interval_s) if not quiet else None
+    t0 = time.monotonic()
+    segment = None
+    try:
+        sup.start()
+        segment = sup.gds.path
+        mon.attach(sup.gds)
+
+        def on_tick(health: Health) -> None:
+            if status is not None:
+                status(health)
+            else:
+                mon.drain()
+
+        code = sup.run(None if lockstep or duration_s <= 0 else duration_s, on_tick=on_tick)
+        mon.drain()
+        if status is not None:
+            status.finish()
+        summary = build_summary(cfg, mon, sup, time.monotonic() - t0, code)
+    finally:
+        sup.close()
+    summary["shm_leaked"] = bool(segment and Path(segment).exists())
+    return summary
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="a run configuration (YAML), e.g. configs/puma.yaml")
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="run length [s] (default: the config's; 0: until Ctrl-C)"
+    )
+    p.add_argument("--lockstep", action="store_true", help="the simulated arm's time drives every node")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (dotted)")
+    p.add_argument("--summary", metavar="PATH", help="write the run summary as JSON here")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config, args.set)
+    if args.lockstep:
+        cfg["clock"] = "lockstep"
+    if args.duration is not None and args.duration < 0:
+        raise ConfigError("--duration", f"must be >= 0 [s], got {args.duration}")
+    duration = run_duration_s(cfg, args.duration)
+    summary = run(cfg, duration, quiet=args.quiet)
+    print_summary_table(summary)
+    if args.summary:
+        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"summary written to {args.summary}")
+    if summary["exit_code"]:
+        print(f"nasrem: run failed: {summary['stop_reason']}", file=sys.stderr)
+    return int(summary["exit_code"])
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run the node set of a configuration")
+    add_run_arguments(p)
+    p.set_defaults(func=cmd_run)

@@ -1,0 +1,136 @@
+"""Level-1 Sensory Processing's process (§2.1, §3): raw readings in, filtered readings out.
+
+Each servo tick: read the arm's sample (``hw.sensors``), run the comparators and the joint filter
+(:class:`~nasrem.sp.joint_processing.JointSensoryProcessing`) and the wrist's temporal integration,
+publish ``sp.joint_state`` and ``sp.wrist`` and append both to the ``hist.sp`` history. SP obeys the
+world model's requests (``wm.sp_request``: start/end criteria, update rate, filter and comparator
+parameters); with none it runs the continuous default mode of §2.1.
+
+Status: ``OK``; ``ERROR`` when a joint's readings have been rejected ``fault_after_cycles`` times in a
+row (the executor then holds); wrist ``STALE`` when no good gauge reading arrived for
+``sp.wrist.dropout_after_s``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from nasrem.description.robot_description import RobotDescription
+from nasrem.gds.record import ReadMeta
+from nasrem.gds.status import Status
+from nasrem.hw.wrist_sensor import wrist_sensor
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.sp.joint_processing import FilterParameters, JointSensoryProcessing, WristSensoryProcessing
+from nasrem.wm.actuators import ActuatorTransmission
+
+
+def filter_parameters_from_request(req: np.ndarray) -> FilterParameters:
+    return FilterParameters(
+        kind="kalman" if int(req["filter_kind"]) == 1 else "none",
+        position_std_rad=float(req["position_std_rad"]) or None,
+        velocity_std_rad_s=float(req["velocity_std_rad_s"]),
+        accel_std_rad_s2=float(req["accel_std_rad_s2"]),
+        max_jump_rad=float(req["max_jump_rad"]),
+        limit_margin_rad=float(req["limit_margin_rad"]),
+        max_velocity_rad_s=float(req["max_velocity_rad_s"]),
+        fault_after_cycles=int(req["fault_after_cycles"]),
+    )
+
+
+class SensoryProcessingNode(Node):
+    """Level-1 SP for the joints and the wrist (see the module docstring)."""
+
+    name = "sp"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"  # publish with the wall-clock time, else sim time
+        cfg: dict[str, Any] = ctx.config
+        desc = RobotDescription.load(cfg["robot"])
+        dt = ctx.schedule.period_ns * 1e-9
+        lo, hi = desc.position_limits()
+        transmission = ActuatorTransmission([lk.motor.gear_ratio for lk in desc.links])
+        self.joints = JointSensoryProcessing(
+            dt, transmission, cfg["plant"]["encoder_counts_per_rev"], lo, hi, FilterParameters.from_config(cfg["sp"])
+        )
+        # The wrist's calibration R_w: the sensor's data sheet, the same one the simulated arm uses.
+        self.wrist = WristSensoryProcessing(wrist_sensor(), cfg["sp"]["wrist"]["window"])
+        self.dropout_ticks = max(1, round(cfg["sp"]["wrist"]["dropout_after_s"] / dt))
+        self.hw = ctx.gds.reader("hw.sensors")
+        self.raw = self.hw.new_value()
+        self.raw_meta = ReadMeta()
+        self.req_reader = ctx.gds.reader("wm.sp_request")
+        self.req = self.req_reader.new_value()
+        self.req_meta = ReadMeta()
+        self.req_seq = 0
+        self.start_tick, self.end_tick, self.rate_divider = 0, -1, 1
+        self.joint_out = ctx.gds.writer("sp.joint_state")
+        self.wrist_out = ctx.gds.writer("sp.wrist")
+        self.hist = ctx.gds.ring_writer("hist.sp")
+        self.sample = self.hist.new_sample()
+        self.last_wrist_good = -1
+        self.last_src_tick = -2
+
+    def _apply_request(self) -> None:
+        if self.req_reader.seq() == self.req_seq:
+            return
+        meta = self.req_reader.read(self.req, self.req_meta)
+        if meta.seq == 0 or not meta.consistent:
+            return
+        self.req_seq = meta.seq
+        r = self.req
+        self.start_tick, self.end_tick = int(r["start_tick"]), int(r["end_tick"])
+        self.rate_divider = max(1, int(r["rate_divider"]))
+        params = filter_parameters_from_request(r)
+        if params != self.joints.params:
+            self.joints.set_parameters(params)
+        window = max(1, int(r["wrist_window"]))
+        if window != self.wrist.window:
+            self.wrist = WristSensoryProcessing(self.wrist.wrist, window)
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        self._apply_request()
+        meta = self.hw.read(self.raw, self.raw_meta)
+        src = int(self.raw["tick"])
+        if meta.seq == 0 or src == self.last_src_tick or not meta.consistent:
+            return  # nothing new from the arm (real time: it is late); publish nothing stale as fresh
+        self.last_src_tick = src
+        in_window = src >= self.start_tick and (self.end_tick < 0 or src <= self.end_tick)
+        if not in_window or src % self.rate_divider:
+            return
+        raw = self.raw
+        j = self.joints
+        j.process(raw["counts"], raw["qd"], raw["tau"])
+        self.wrist.process(raw["gauges"])
+        if self.wrist.valid:
+            self.last_wrist_good = src
+        v = self.joint_out.value
+        v["src_tick"] = src
+        v["t_sample_ns"] = raw["t_sample_ns"]
+        v["q"][:] = j.q
+        v["qd"][:] = j.qd
+        v["tau"][:] = j.tau
+        v["valid"][:] = j.valid
+        v["reject_flags"][:] = j.reject_flags
+        v["sensor_ids"][:] = raw["sensor_ids"][: 3 * j.n]
+        v["fault"] = j.fault
+        v["rejections_total"] = j.rejections_total
+        self.joint_out.publish(src, Status.ERROR if j.fault else Status.OK, None if self.realtime else t_ns)
+        w = self.wrist_out.value
+        wrist_fresh = self.last_wrist_good >= 0 and src - self.last_wrist_good <= self.dropout_ticks
+        w["src_tick"] = src
+        w["wrench"][:] = self.wrist.wrench
+        w["valid"] = wrist_fresh
+        w["window"] = self.wrist.window
+        w["last_good_tick"] = self.last_wrist_good
+        self.wrist_out.publish(src, Status.OK if wrist_fresh else Status.STALE, None if self.realtime else t_ns)
+        s = self.sample
+        s["tick"] = src
+        s["q_raw"][:] = j.q_raw
+        s["q"][:] = j.q
+        s["qd"][:] = j.qd
+        s["valid"][:] = j.valid
+        s["wrench"][:] = self.wrist.wrench
+        s["wrist_valid"] = wrist_fresh
+        self.hist.append(s)

@@ -1,0 +1,187 @@
+"""The Servo Task Decomposition process (§2.4): job assignment, planning and the executor.
+
+Each servo tick, triggered by the kinematics support's publication for the newest sample:
+
+- **job assignment** (§2.4.1): with Op_algorithm ``autonomous`` the set points come from the planner
+  (teleoperation and shared control are the operator's, see ``op.params``),
+- **planning** (§2.4.2): the set point z_d, ż_d, z̈_d and jerk at the sample's time, published on
+  ``td.setpoint`` (the dynamics support computes τ_model from it),
+- **executor** (§2.4.3): checks that its inputs are fresh (SP's state, the kinematics of that state,
+  the dynamics no older than ``wm.stale_after_periods`` of their period) and that SP reports no fault;
+  computes τ_act with the configured servo algorithm or holds safely, publishes ``td.command`` (to the
+  arm and back to the WM) and appends the servo sample to ``hist.servo``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from nasrem.gds.status import Status
+from nasrem.initial import coordinate_system, initial_configuration, make_trajectory
+from nasrem.records import CZ_KINDS
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.td.executor import ALGORITHM_IDS, HoldReason, Mode, ServoExecutor, ServoInputs
+from nasrem.td.planner import CartesianTrajectory, JointTrajectory
+from nasrem.wm.nodes.common import LatestValue
+from nasrem.wm.robot import Robot
+
+
+class ServoTaskDecompositionNode(Node):
+    name = "executor"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"  # publish with the wall-clock time, else sim time
+        cfg: dict[str, Any] = ctx.config
+        self.cfg = cfg
+        robot = Robot.load(cfg["robot"])
+        self.dof = n = robot.dof
+        self.dt = ctx.schedule.period_ns * 1e-9
+        td = cfg["td"]
+        q0 = initial_configuration(cfg, robot)
+        posture = np.array(td["posture"], dtype=float) if td["posture"] is not None else q0
+        self.executor = ServoExecutor(
+            n, td["servo_algorithm"], td["gains"], robot.torque_limits, td["hold"]["kv"], posture, self.dt
+        )
+        self.trajectory: JointTrajectory | CartesianTrajectory = make_trajectory(cfg)
+        self.joint_space = isinstance(self.trajectory, JointTrajectory)
+        self.inputs = ServoInputs(n)
+        self.inputs.q_d[:] = q0
+        # Freshness limits [ticks].
+        stale = cfg["wm"]["stale_after_periods"]
+        self.stale_state = max(1, math.ceil(stale))
+        self.dyn_period_ticks = max(1, round(cfg["wm"]["dynamics"]["period_s"] / self.dt))
+        self.stale_dynamics = math.ceil(stale * self.dyn_period_ticks)
+        self.uses_avoidance = bool(cfg["obstacles"])
+        # Records.
+        g = ctx.gds
+        self.state = LatestValue(g.reader("sp.joint_state"))
+        self.kin = LatestValue(g.reader("wm.kinematics"))
+        self.dyn = LatestValue(g.reader("wm.dynamics"))
+        self.avd = LatestValue(g.reader("wm.avoidance"))
+        self.params_out = g.writer("td.params")
+        self.setpoint_out = g.writer("td.setpoint")
+        self.command_out = g.writer("td.command")
+        self.hist = g.ring_writer("hist.servo")
+        self.sample = self.hist.new_sample()
+        cz = coordinate_system(robot, cfg)
+        p = self.params_out.value
+        p["algorithm"] = ALGORITHM_IDS[td["servo_algorithm"]]
+        p["cz_kind"] = CZ_KINDS[cz.kind]
+        p["T_w"][:] = cz.T_w
+        p["T_ee"][:] = cz.T_ee
+        p["space"] = 0 if self.joint_space else 1
+        self.params_out.publish(-1, Status.OK, ctx.clock.now_ns())
+        self._plan(0)
+        self.setpoint_out.publish(-1, Status.OK, ctx.clock.now_ns())
+        self.last_src = -2
+
+    def _plan(self, tick: int) -> None:
+        """Planning: the set point at the sample's time into ``td.setpoint`` and the executor's inputs."""
+        traj, x, sp = self.trajectory, self.inputs, self.setpoint_out.value
+        traj.sample(tick * self.dt)
+        sp["tick"] = tick
+        if isinstance(traj, JointTrajectory):
+            x.q_d[:] = traj.pos
+            x.qd_d[:] = traj.vel
+            x.qdd_d[:] = traj.acc
+            sp["jerk_d"][:] = traj.jerk
+        else:
+            x.T_d[:] = traj.T
+            x.xd_d[:] = traj.twist
+            x.xdd_d[:] = traj.accel
+            sp["T_d"][:] = traj.T
+            sp["xd_d"][:] = traj.twist
+            sp["xdd_d"][:] = traj.accel
+            sp["xjerk_d"][:] = traj.jerk
+        sp["q_d"][:] = x.q_d
+        sp["qd_d"][:] = x.qd_d
+        sp["qdd_d"][:] = x.qdd_d
+
+    def _hold_reason(self, src: int) -> HoldReason:
+        if not (self.kin.published and self.dyn.published):
+            return HoldReason.NO_DATA
+        s = self.state.value
+        if self.state.meta.status == Status.ERROR or bool(s["fault"]):
+            return HoldReason.SENSOR_FAULT
+        if src - int(self.kin.value["src_tick"]) > self.stale_state:
+            return HoldReason.STALE_KINEMATICS
+        if src - int(self.dyn.value["src_tick"]) > self.stale_dynamics:
+            return HoldReason.STALE_DYNAMICS
+        if self.executor.algorithm == "operational_space" and not bool(self.dyn.value["opspace_valid"]):
+            return HoldReason.STALE_DYNAMICS
+        return HoldReason.NONE
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        self.state.poll()
+        if not self.state.published:
+            return
+        s = self.state.value
+        src = int(s["src_tick"])
+        if src == self.last_src:
+            return  # no new sample since the last command
+        self.last_src = src
+        self.kin.poll()
+        self.dyn.poll()
+        x = self.inputs
+        x.q[:] = s["q"]
+        x.qd[:] = s["qd"]
+        if self.kin.published:
+            k = self.kin.value
+            x.T[:] = k["T"]
+            x.J[:] = k["J"]
+            x.J_inv[:] = k["J_inv"]
+        if self.dyn.published:
+            d = self.dyn.value
+            x.A[:] = d["A"]
+            x.C[:] = d["C"]
+            x.g[:] = d["g"]
+            x.friction[:] = d["friction"]
+            x.tau_model[:] = d["tau_model"]
+            x.Lambda[:] = d["Lambda"]
+            x.mu[:] = d["mu"]
+            x.p[:] = d["p"]
+            x.N_T[:] = d["N_T"]
+        if self.uses_avoidance and self.avd.poll():
+            x.tau_avd[:] = self.avd.value["tau_avd"]
+        self._plan(src)
+        self.setpoint_out.publish(src, Status.OK, None if self.realtime else t_ns)
+        reason = self._hold_reason(src)
+        tau = self.executor.compute(x, reason)
+        c = self.command_out.value
+        c["tick"] = tick
+        c["src_tick"] = src
+        c["t_sample_ns"] = s["t_sample_ns"]
+        c["tau"][:] = tau
+        c["mode"] = int(self.executor.mode)
+        c["hold_reason"] = int(self.executor.hold_reason)
+        c["algorithm"] = self.executor.algorithm_id
+        self.command_out.publish(
+            src, Status.OK if self.executor.mode == Mode.RUNNING else Status.STALE, None if self.realtime else t_ns
+        )
+        self._record(src, tick)
+
+    def _record(self, src: int, tick: int) -> None:
+        x, e, h = self.inputs, self.executor, self.sample
+        h["tick"] = tick
+        h["src_tick"] = src
+        h["q_d"][:] = x.q_d
+        h["qd_d"][:] = x.qd_d
+        h["q"][:] = x.q
+        h["qd"][:] = x.qd
+        h["tau"][:] = e.tau
+        h["tau_demand"][:] = e.tau_demand
+        h["tau_avd"][:] = x.tau_avd
+        h["mode"] = int(e.mode)
+        h["hold_reason"] = int(e.hold_reason)
+        h["x"][:] = x.T[:3, 3]
+        h["x_d"][:] = x.T_d[:3, 3] if not self.joint_space else np.nan  # joint space: FK(q_d) offline
+        h["e_x"][:] = e.e_x
+        h["dynamics_age_ticks"] = src - int(self.dyn.value["src_tick"]) if self.dyn.published else -1
+        h["kinematics_age_ticks"] = src - int(self.kin.value["src_tick"]) if self.kin.published else -1
+        if self.kin.published:
+            h["manipulability"] = self.kin.value["manipulability"]
+            h["damping"] = self.kin.value["damping"]
+        self.hist.append(h)

@@ -1,0 +1,76 @@
+"""WM local obstacle avoidance (§4.3, §2.3): τ_avd from Level 2's obstacle parameters.
+
+Level 2 (Prim) publishes spheres with their constants η, ρ0 on ``l2.obstacles``; this support computes
+Khatib's FIRAS avoidance torque τ_avd = Σ J_pᵀ Λ_p f* over sample points along every link, at the
+dynamics rate, and publishes it with the distance to the nearest obstacle on ``wm.avoidance``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nasrem.gds.status import Status
+from nasrem.records import SUPPORT_AVOIDANCE
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.wm.avoidance import ObstacleAvoidance, Sphere
+from nasrem.wm.nodes.common import LatestValue
+from nasrem.wm.robot import Robot
+
+
+class AvoidanceNode(Node):
+    name = "avoidance"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"  # publish with the wall-clock time, else sim time
+        cfg = ctx.config
+        self.robot = Robot.load(cfg["robot"])
+        self.points_per_link = cfg["wm"]["avoidance"]["points_per_link"]
+        self.state = LatestValue(ctx.gds.reader("sp.joint_state"))
+        self.obstacles = LatestValue(ctx.gds.reader("l2.obstacles"))
+        self.activation = LatestValue(ctx.gds.reader("wm.activation"))
+        self.out = ctx.gds.writer("wm.avoidance")
+        self.fields: list[ObstacleAvoidance] = []
+        self.tau = np.zeros(self.robot.dof)
+        self.active = SUPPORT_AVOIDANCE
+
+    def _set_obstacles(self) -> None:
+        """One FIRAS field per sphere (each sphere has its own η and ρ0)."""
+        ob = self.obstacles.value
+        self.fields = [
+            ObstacleAvoidance(
+                self.robot,
+                [Sphere(tuple(ob["center"][i]), float(ob["radius"][i]))],
+                eta=float(ob["eta"][i]),
+                rho0_m=float(ob["rho0"][i]),
+                points_per_link=self.points_per_link,
+            )
+            for i in range(int(ob["count"]))
+        ]
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        if self.obstacles.poll():
+            self._set_obstacles()
+        if self.activation.poll():
+            self.active = int(self.activation.value["active"])
+        self.state.poll()
+        if not self.state.published:
+            return
+        s = self.state.value
+        v = self.out.value
+        self.tau[:] = 0.0
+        d_min, link, point = math.inf, 0, np.zeros(3)
+        if self.active & SUPPORT_AVOIDANCE:
+            for f in self.fields:
+                self.tau += f.compute(s["q"])
+                if f.min_distance_m < d_min:
+                    d_min, link, point = f.min_distance_m, f.closest_link, f.closest_point_m
+        v["src_tick"] = s["src_tick"]
+        v["tau_avd"][:] = self.tau
+        v["min_distance_m"] = d_min
+        v["closest_link"] = link
+        v["closest_point"][:] = point
+        self.out.publish(
+            int(s["src_tick"]), Status.OK if self.fields else Status.DISABLED, None if self.realtime else t_ns
+        )

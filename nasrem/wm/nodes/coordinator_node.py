@@ -1,0 +1,120 @@
+"""The WM coordinator (§4, fig. 5): activates the support computations the servo algorithm needs.
+
+It reads Task Decomposition's algorithm parameters (``td.params``: Servo_algorithm, C_z) and the
+operator's (``op.params``), activates exactly the support computations that algorithm needs and
+deactivates the rest (``wm.activation``), sends Sensory Processing its requests (``wm.sp_request``,
+§2.1), and monitors the support processes: a support whose record is older than
+``wm.stale_after_periods`` of its periods is reported unhealthy.
+
+Which support serves which algorithm:
+
+==================  ====================================================================
+algorithm           supports
+==================  ====================================================================
+pd                  kinematics, dynamics (g only feeds the safe hold)
+pd_gravity          kinematics, dynamics
+computed_torque     kinematics, dynamics
+feedforward         kinematics, dynamics, τ_model
+operational_space   kinematics, inverse, dynamics, operational space
+resolved_rate       kinematics, inverse, dynamics
+(any, obstacles)    + avoidance
+==================  ====================================================================
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from nasrem.gds.status import Status
+from nasrem.records import (
+    SUPPORT_AVOIDANCE,
+    SUPPORT_DYNAMICS,
+    SUPPORT_INVERSE,
+    SUPPORT_KINEMATICS,
+    SUPPORT_OPSPACE,
+    SUPPORT_TAU_MODEL,
+)
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.td.executor import ALGORITHM_IDS, ALGORITHM_NAMES
+from nasrem.wm.nodes.common import LatestValue
+
+SUPPORTS_OF = {
+    "pd": SUPPORT_KINEMATICS | SUPPORT_DYNAMICS,
+    "pd_gravity": SUPPORT_KINEMATICS | SUPPORT_DYNAMICS,
+    "computed_torque": SUPPORT_KINEMATICS | SUPPORT_DYNAMICS,
+    "feedforward": SUPPORT_KINEMATICS | SUPPORT_DYNAMICS | SUPPORT_TAU_MODEL,
+    "operational_space": SUPPORT_KINEMATICS | SUPPORT_INVERSE | SUPPORT_DYNAMICS | SUPPORT_OPSPACE,
+    "resolved_rate": SUPPORT_KINEMATICS | SUPPORT_INVERSE | SUPPORT_DYNAMICS,
+}
+
+
+def supports_for(algorithm: str, obstacles: int) -> int:
+    """The SUPPORT_* bits the algorithm needs (plus avoidance when there are obstacles)."""
+    return SUPPORTS_OF[algorithm] | (SUPPORT_AVOIDANCE if obstacles > 0 else 0)
+
+
+def sp_request_from_config(req: Any, sp: dict[str, Any], request_id: int) -> None:
+    """Fill a ``wm.sp_request`` value with SP's default (continuous) mode and the configured filter."""
+    f, c = sp["filter"], sp["comparator"]
+    req["request_id"] = request_id
+    req["start_tick"] = 0
+    req["end_tick"] = -1
+    req["rate_divider"] = 1
+    req["filter_kind"] = 1 if f["kind"] == "kalman" else 0
+    req["position_std_rad"] = f["position_std_rad"] or 0.0
+    req["velocity_std_rad_s"] = f["velocity_std_rad_s"]
+    req["accel_std_rad_s2"] = f["accel_std_rad_s2"]
+    req["max_jump_rad"] = c["max_jump_rad"]
+    req["limit_margin_rad"] = c["limit_margin_rad"]
+    req["max_velocity_rad_s"] = c["max_velocity_rad_s"]
+    req["fault_after_cycles"] = c["fault_after_cycles"]
+    req["wrist_window"] = sp["wrist"]["window"]
+
+
+class CoordinatorNode(Node):
+    name = "coordinator"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"  # publish with the wall-clock time, else sim time
+        cfg = ctx.config
+        self.params = LatestValue(ctx.gds.reader("td.params"))
+        self.obstacles = LatestValue(ctx.gds.reader("l2.obstacles"))
+        self.out = ctx.gds.writer("wm.activation")
+        self.request = ctx.gds.writer("wm.sp_request")
+        sp_request_from_config(self.request.value, cfg["sp"], 1)
+        self.request.publish(-1, Status.OK)
+        servo_ns = round(1e9 / cfg["servo"]["rate_hz"])
+        stale = cfg["wm"]["stale_after_periods"]
+        self.watch = [
+            (SUPPORT_KINEMATICS, ctx.gds.reader("wm.kinematics"), stale * servo_ns),
+            (SUPPORT_DYNAMICS, ctx.gds.reader("wm.dynamics"), stale * cfg["wm"]["dynamics"]["period_s"] * 1e9),
+            (SUPPORT_AVOIDANCE, ctx.gds.reader("wm.avoidance"), stale * cfg["wm"]["dynamics"]["period_s"] * 1e9),
+        ]
+        self.algorithm = cfg["td"]["servo_algorithm"]
+        self.n_obstacles = len(cfg["obstacles"])
+        self._publish(-1, ctx.clock.now_ns())
+
+    def _publish(self, tick: int, t_ns: int) -> None:
+        v = self.out.value
+        active = supports_for(self.algorithm, self.n_obstacles)
+        healthy = 0
+        if tick >= 0:
+            for bit, reader, max_age_ns in self.watch:
+                if reader.seq() and reader.age_ns(t_ns) <= max_age_ns:
+                    healthy |= bit
+        v["algorithm"] = ALGORITHM_IDS[self.algorithm]
+        v["active"] = active
+        v["healthy"] = healthy
+        v["obstacles"] = self.n_obstacles
+        unhealthy = active & SUPPORT_KINEMATICS & ~healthy
+        self.out.publish(
+            tick, Status.STALE if (tick >= 0 and unhealthy) else Status.OK, None if self.realtime else t_ns
+        )
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        if self.params.poll():
+            self.algorithm = ALGORITHM_NAMES[int(self.params.value["algorithm"])]
+            self.out.value["cz_kind"] = self.params.value["cz_kind"]
+        if self.obstacles.poll():
+            self.n_obstacles = int(self.obstacles.value["count"])
+        self._publish(tick, t_ns)

@@ -1,0 +1,86 @@
+"""WM dynamics support every ``wm.dynamics.period_s`` (§4.2, §4.1.2, fig. 5, fig. 7, fig. 8).
+
+From SP's newest joint state: A (with rotor inertia), C (b = C θ̇), g and the friction model's torque;
+τ_model at TD's newest set point when feedforward control is active; A′ = Λ, b′ = μ, g′ = p, J̄ and the
+null-space torque projector in C_z when operational-space control is active. Published on
+``wm.dynamics`` with the tick of the state they were computed from, so the executor knows their age.
+"""
+
+from __future__ import annotations
+
+from nasrem.gds.status import Status
+from nasrem.initial import coordinate_system
+from nasrem.records import SUPPORT_OPSPACE, SUPPORT_TAU_MODEL
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.wm.dynamics import DynamicsSupport
+from nasrem.wm.kinematics import CoordinateSystem
+from nasrem.wm.nodes.common import LatestValue, cz_from_params, robot_for_cz
+from nasrem.wm.opspace import OperationalSpaceSupport
+from nasrem.wm.robot import Robot
+
+
+class DynamicsNode(Node):
+    name = "dynamics"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"  # publish with the wall-clock time, else sim time
+        cfg = ctx.config
+        self.cfg = cfg
+        self.robot = Robot.load(cfg["robot"])
+        self.dyn = DynamicsSupport(self.robot)
+        self.state = LatestValue(ctx.gds.reader("sp.joint_state"))
+        self.setpoint = LatestValue(ctx.gds.reader("td.setpoint"))
+        self.params = LatestValue(ctx.gds.reader("td.params"))
+        self.activation = LatestValue(ctx.gds.reader("wm.activation"))
+        self.out = ctx.gds.writer("wm.dynamics")
+        self.active = 0
+        self.opspace: OperationalSpaceSupport | None = None
+        self._build_opspace(coordinate_system(self.robot, cfg))
+
+    def _build_opspace(self, cz: CoordinateSystem) -> None:
+        """Operational space in C_z: a model whose world is the C_z reference and whose tool is T_ee."""
+        if cz.kind == "joint":
+            self.opspace = None
+            return
+        reference = "world" if cz.kind == "world" else "end_effector"
+        self.opspace = OperationalSpaceSupport(robot_for_cz(self.cfg, cz), frame="tool", reference=reference)
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        if self.params.poll():
+            self._build_opspace(cz_from_params(self.robot, self.params.value))
+        if self.activation.poll():
+            self.active = int(self.activation.value["active"])
+        self.state.poll()
+        if not self.state.published:
+            return
+        s = self.state.value
+        q, qd = s["q"], s["qd"]
+        dyn = self.dyn
+        dyn.update(q, qd)
+        v = self.out.value
+        v["src_tick"] = s["src_tick"]
+        v["q"][:] = q
+        v["A"][:] = dyn.A
+        v["C"][:] = dyn.C
+        v["g"][:] = dyn.g
+        v["friction"][:] = dyn.friction
+        if self.active & SUPPORT_TAU_MODEL and (self.setpoint.poll() or self.setpoint.published):
+            sp = self.setpoint.value
+            dyn.compute_tau_model(sp["q_d"], sp["qd_d"], sp["qdd_d"])
+            v["tau_model"][:] = dyn.tau_model
+            v["setpoint_tick"] = sp["tick"]
+        status = Status.OK
+        ops = self.opspace
+        if self.active & SUPPORT_OPSPACE and ops is not None:
+            ops.update(q, qd)
+            v["Lambda"][:] = ops.Lambda
+            v["mu"][:] = ops.mu
+            v["p"][:] = ops.p
+            v["J_bar"][:] = ops.J_bar
+            v["N_T"][:] = ops.N_T
+            v["opspace_valid"] = True
+            if ops.sigma_min < ops.singular_threshold:
+                status = Status.SINGULAR
+        else:
+            v["opspace_valid"] = False
+        self.out.publish(int(s["src_tick"]), status, None if self.realtime else t_ns)

@@ -1,0 +1,76 @@
+"""WM kinematics support at the servo rate (§4.1, fig. 5): z, ż, wrench, Jacobian and inverse in C_z.
+
+Every servo tick, from SP's newest joint state (and wrist wrench): the tool pose and twist in the C_z
+that Task Decomposition selected (``td.params``), the 6xN Jacobian in C_z, the singularity-robust
+inverse with its damping λ and manipulability, and the null-space projector (when the coordinator
+activated the inverse), published on ``wm.kinematics``. Status ``SINGULAR`` while the inverse is damped.
+"""
+
+from __future__ import annotations
+
+from nasrem.gds.status import Status
+from nasrem.initial import coordinate_system
+from nasrem.records import CZ_KINDS, SUPPORT_INVERSE
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.wm.inverses import InverseSupport
+from nasrem.wm.kinematics import CzKinematics
+from nasrem.wm.nodes.common import LatestValue, cz_from_params
+from nasrem.wm.robot import Robot
+
+
+class KinematicsNode(Node):
+    name = "kinematics"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"  # publish with the wall-clock time, else sim time
+        cfg = ctx.config
+        self.robot = Robot.load(cfg["robot"])
+        self.state = LatestValue(ctx.gds.reader("sp.joint_state"))
+        self.wrist = LatestValue(ctx.gds.reader("sp.wrist"))
+        self.params = LatestValue(ctx.gds.reader("td.params"))
+        self.activation = LatestValue(ctx.gds.reader("wm.activation"))
+        self.out = ctx.gds.writer("wm.kinematics")
+        self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg))
+        k = cfg["wm"]["kinematics"]
+        self.inverse = InverseSupport(6, self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
+        self.active = SUPPORT_INVERSE
+        self.last_src = -2
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        if self.params.poll():
+            self.kin.set_coordinates(cz_from_params(self.robot, self.params.value))
+        if self.activation.poll():
+            self.active = int(self.activation.value["active"])
+        if not self.state.poll():
+            return
+        s = self.state.value
+        src = int(s["src_tick"])
+        if src == self.last_src:
+            return
+        self.last_src = src
+        self.wrist.poll()
+        kin = self.kin
+        w = self.wrist.value
+        wrench_ok = self.wrist.published and bool(w["valid"])
+        kin.update(s["q"], s["qd"], w["wrench"] if wrench_ok else None)
+        v = self.out.value
+        v["src_tick"] = src
+        v["cz_kind"] = CZ_KINDS[kin.cz.kind]
+        v["q"][:] = s["q"]
+        v["T"][:] = kin.T
+        n6 = min(6, kin.z_dot.shape[0])
+        v["z_dot"][:n6] = kin.z_dot[:n6]
+        v["J"][:] = kin.J
+        status = Status.OK
+        if self.active & SUPPORT_INVERSE:
+            inv = self.inverse
+            inv.update(kin.J)
+            v["J_inv"][:] = inv.J_inv
+            v["N"][:] = inv.N
+            v["manipulability"] = inv.w
+            v["damping"] = inv.lam
+            if inv.lam > 0.0:
+                status = Status.SINGULAR
+        v["wrench"][:] = kin.wrench if wrench_ok else 0.0
+        v["wrench_valid"] = wrench_ok
+        self.out.publish(src, status, None if self.realtime else t_ns)
