@@ -29,9 +29,7 @@ class RobotNotFound(ConfigError):
     """The robot name is neither a folder under ``robots/`` nor a path to a description file."""
 
     def __init__(self, name: str, available: list[str]) -> None:
-        super().__init__(
-            "robot", f"unknown robot {name!r}; shipped robots are {', '.join(available)} (or give a path)"
-        )
+        super().__init__("robot", f"unknown robot {name!r}; shipped robots are {', '.join(available)} (or give a path)")
         self.available = available
 
 

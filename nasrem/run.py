@@ -27,7 +27,7 @@ from nasrem.errors import ConfigError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.gds.status import Status
-from nasrem.initial import coordinate_system, make_trajectory, pose_from_config
+from nasrem.initial import coordinate_system, make_trajectory
 from nasrem.nodeset import build_node_specs, servo_period_ns
 from nasrem.records import CZ_KINDS, MAX_OBSTACLES, OP_ALGORITHMS, build_layout
 from nasrem.runtime.stats import stats_record_name, summarize
