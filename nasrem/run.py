@@ -11,6 +11,7 @@ torque limits, the sensor-to-torque latency. At the end it prints a summary tabl
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -125,17 +126,14 @@ class RunMonitor:
         self.last_mode = int(Mode.STARTING)
         self.last_reason = int(HoldReason.NO_DATA)
         self.peak_qd = np.zeros(self.dof)
-        # Join of the executor's set points with the plant's true state by tick.
-        cap = 1 << 17
-        self._cap = cap
-        self._qd_tick = np.full(cap, -1, dtype=np.int64)
-        self._q_d = np.zeros((cap, self.dof))
-        self._x_d = np.zeros((cap, 3))
+        #: sha256 over every servo sample's commanded torque, in tick order (lockstep: bit-identical runs)
+        self.servo_digest = hashlib.sha256()
+        # The planned trajectory, evaluated at each sample's time: the reference the errors are against.
+        self.trajectory = make_trajectory(cfg)
         self._hw: RingReader | None = None
         self._servo: RingReader | None = None
         self.last_error_rad = float("nan")
         self.last_tick = -1
-        self._zero = np.zeros(self.dof)
 
     def attach(self, gds: GlobalDataSystem) -> None:
         self._hw = gds.ring_reader("hist.hw", start="oldest")
@@ -160,12 +158,8 @@ class RunMonitor:
 
     def _on_servo(self, s: np.ndarray) -> None:
         self.servo_samples += len(s)
+        self.servo_digest.update(np.ascontiguousarray(s["tau"]).tobytes())
         ticks = s["src_tick"]
-        slot = ticks % self._cap
-        self._qd_tick[slot] = ticks
-        self._q_d[slot] = s["q_d"]
-        if not self.joint_space:
-            self._x_d[slot] = s["x_d"]
         demand = np.abs(s["tau_demand"]) > self.torque_limits
         self.saturation_cycles += int(demand.any(axis=1).sum())
         self.hold_cycles += int((s["mode"] == Mode.HOLD).sum())
@@ -196,28 +190,23 @@ class RunMonitor:
         if (lat >= 0).any():
             self.latency_ns.append(lat[lat >= 0].copy())
         np.maximum(self.peak_qd, np.abs(h["qd_true"]).max(axis=0), out=self.peak_qd)
-        slot = ticks % self._cap
-        have = self._qd_tick[slot] == ticks
-        if not have.any():
-            return
-        t, q_true, q_d = ticks[have], h["q_true"][have], self._q_d[slot[have]]
-        if self.joint_space:
-            err = np.abs(q_d - q_true).max(axis=1)
-            self.joint_err.add(t, err)
-            self.last_error_rad = float(err[-1])
-            cart = np.empty(len(t))
-            for i in range(len(t)):
-                self.kin_true.update(q_true[i], self._zero)
-                self.kin_des.update(q_d[i], self._zero)
+        traj, n = self.trajectory, len(ticks)
+        err = np.empty(n)
+        cart = np.empty(n)
+        q_true = h["q_true"]
+        for i in range(n):
+            traj.sample(int(ticks[i]) / self.rate_hz)
+            self.kin_true.update_pose(q_true[i])
+            if self.joint_space:
+                err[i] = np.abs(traj.pos - q_true[i]).max()
+                self.kin_des.update_pose(traj.pos)
                 cart[i] = np.linalg.norm(self.kin_des.T[:3, 3] - self.kin_true.T[:3, 3])
-        else:
-            x_d = self._x_d[slot[have]]
-            cart = np.empty(len(t))
-            for i in range(len(t)):
-                self.kin_true.update(q_true[i], self._zero)
-                cart[i] = np.linalg.norm(x_d[i] - self.kin_true.T[:3, 3])
-            self.last_error_rad = float("nan")
-        self.cart_err.add(t, cart)
+            else:
+                cart[i] = np.linalg.norm(traj.T[:3, 3] - self.kin_true.T[:3, 3])
+        if self.joint_space:
+            self.joint_err.add(ticks, err)
+            self.last_error_rad = float(err[-1])
+        self.cart_err.add(ticks, cart)
 
     def latency_percentiles_us(self) -> dict[str, float] | None:
         if not self.latency_ns:
@@ -290,6 +279,7 @@ def build_summary(
             "hold_cycles": mon.hold_cycles,
         },
         "samples_lost": mon.lost,
+        "servo_digest": mon.servo_digest.hexdigest(),
         "exit_code": exit_code,
         "stop_reason": sup.reason,
         "shm_leaked": None,

@@ -210,3 +210,16 @@ def test_exported_urdf_loads_back_into_the_same_model(name: str, tmp_path) -> No
         M_rigid = robot.inertia(q) - np.diag(robot.model.armature)
         np.testing.assert_allclose(again.inertia(q), M_rigid, atol=1e-10)
         np.testing.assert_allclose(again.gravity(q), robot.gravity(q), atol=1e-10)
+
+
+def test_cz_pose_only_update_matches_the_full_update() -> None:
+    robot = nasrem.load_robot("puma560")
+    cz = CoordinateSystem(
+        "world",
+        transform_from_xyz_rpy([0.1, 0.2, 0.0], [0.0, 0.0, 0.5]),
+        transform_from_xyz_rpy([0, 0, 0.05], [0, 0, 0]),
+    )
+    full, pose = CzKinematics(robot, cz), CzKinematics(robot, cz)
+    q = np.array([0.3, -0.4, 0.5, 0.2, -0.6, 0.1])
+    full.update(q, np.zeros(6))
+    np.testing.assert_allclose(pose.update_pose(q), full.T, atol=1e-14)

@@ -151,6 +151,16 @@ class CzKinematics:
         if wrench_tool is not None:
             self.wrench_in_cz(wrench_tool, out=self.wrench)
 
+    def update_pose(self, q: np.ndarray) -> np.ndarray:
+        """Only the tool pose ``T`` in C_z (one forward pass, no Jacobian); returns it."""
+        pin.forwardKinematics(self.model, self.data, q)
+        M_flange = pin.updateFramePlacement(self.model, self.data, self.robot.flange_id)
+        T_world = self._T_world
+        np.matmul(M_flange.rotation, self.T_ee[:3, :3], out=T_world[:3, :3])
+        T_world[:3, 3] = M_flange.translation + M_flange.rotation @ self.T_ee[:3, 3]
+        np.matmul(self.T_ref_world, T_world, out=self.T)
+        return self.T
+
     def wrench_in_cz(self, wrench_tool: np.ndarray, out: np.ndarray) -> np.ndarray:
         """A wrench [f; m] measured in the tool frame, acting at the tool point, in C_z axes (§4.1.3).
 
