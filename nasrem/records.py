@@ -25,6 +25,7 @@ record                 writer          content (§ of the note)
 ``td.command``         ``executor``    τ_act of the cycle (TD → WM and → the arm, §2.4.3)
 ``op.params``          ``supervisor``  C_o, Op_algorithm, R_o, T_w, T_ee (operator → WM, §2.2, table 2)
 ``l2.obstacles``       ``supervisor``  obstacle spheres and avoidance constants (WM L2 → WM L1, §2.3)
+``fault.sensor``       ``supervisor``  sensor faults to inject at the arm's readings (soak tests)
 ``hist.hw``            ``arm``         ring: every servo sample of the plant (true state, applied torque, latency)
 ``hist.sp``            ``sp``          ring: raw and filtered readings (§1: histories of the sensor readings)
 ``hist.servo``         ``executor``    ring: every servo cycle's set point, state, torque and mode
@@ -67,6 +68,13 @@ SUPPORT_NAMES = {
     SUPPORT_PAYLOAD: "payload",
 }
 
+# fault.sensor kinds
+FAULT_NONE = 0
+FAULT_NAN = 1  # the joint's position and velocity channels read NaN
+FAULT_SPIKE = 2  # the joint's position reads `value` rad off
+FAULT_DROPOUT = 3  # the wrist gauges read NaN
+FAULT_KINDS = {"sensor-nan": FAULT_NAN, "sensor-spike": FAULT_SPIKE, "sensor-dropout": FAULT_DROPOUT}
+
 CZ_KINDS = {"joint": 0, "end_effector": 1, "world": 2}
 CZ_NAMES = {v: k for k, v in CZ_KINDS.items()}
 OP_ALGORITHMS = {"autonomous": 0, "teleoperation": 1, "shared": 2}
@@ -85,7 +93,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("tick", "i8"),
                 ("sim_time_ns", "i8"),
                 ("t_sample_ns", "i8"),  # monotonic clock when the sample was taken
-                ("counts", "i8", (n,)),  # motor encoder counts
+                ("counts", "f8", (n,)),  # motor encoder counts (whole numbers; NaN: a dead channel)
                 ("qd", "f8", (n,)),  # [rad/s]
                 ("tau", "f8", (n,)),  # [N m] joint torque sensors
                 ("gauges", "f8", (N_GAUGES,)),  # wrist strain gauges
@@ -242,6 +250,16 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("rho0", "f8", (MAX_OBSTACLES,)),  # [m] distance of influence
             ]
         ),
+        "fault.sensor": _dt(
+            [
+                ("fault_id", "i8"),
+                ("kind", "i4"),  # FAULT_* below
+                ("joint", "i4"),  # 0-based joint index (position channels)
+                ("value", "f8"),  # spike size [rad]
+                ("start_tick", "i8"),
+                ("end_tick", "i8"),  # last tick affected (inclusive)
+            ]
+        ),
         "hist.hw": _dt(
             [
                 ("tick", "i8"),
@@ -308,6 +326,7 @@ WRITERS = {
     "td.command": "executor",
     "op.params": "supervisor",
     "l2.obstacles": "supervisor",
+    "fault.sensor": "supervisor",
     "hist.hw": "arm",
     "hist.sp": "sp",
     "hist.servo": "executor",

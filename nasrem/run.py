@@ -18,6 +18,7 @@ import os
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -379,8 +380,20 @@ def run_duration_s(cfg: dict[str, Any], duration: float | None) -> float:
     return make_trajectory(cfg).duration_s
 
 
-def run(cfg: dict[str, Any], duration_s: float, status_interval_s: float = 1.0, quiet: bool = False) -> dict[str, Any]:
-    """Run the node set of ``cfg`` for ``duration_s`` (0: until stopped) and return the summary."""
+def run(
+    cfg: dict[str, Any],
+    duration_s: float,
+    status_interval_s: float = 1.0,
+    quiet: bool = False,
+    on_poll: Callable[[Supervisor, RunMonitor, Health], None] | None = None,
+    on_end: Callable[[Supervisor, RunMonitor, dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Run the node set of ``cfg`` for ``duration_s`` (0: until stopped) and return the summary.
+
+    ``on_poll(supervisor, monitor, health)`` is called at every supervisor poll (about every 50 ms)
+    after the monitor has read the rings: fault injection and extra measurements hook in here.
+    ``on_end(supervisor, monitor, summary)`` may add to the summary before the segment is closed.
+    """
     robot = Robot.load(cfg["robot"])
     layout = build_layout(robot.dof)
     specs = build_node_specs(cfg)
@@ -415,12 +428,16 @@ def run(cfg: dict[str, Any], duration_s: float, status_interval_s: float = 1.0, 
                 status(health)
             else:
                 mon.drain()
+            if on_poll is not None:
+                on_poll(sup, mon, health)
 
         code = sup.run(None if lockstep or duration_s <= 0 else duration_s, on_tick=on_tick)
         mon.drain()
         if status is not None:
             status.finish()
         summary = build_summary(cfg, mon, sup, time.monotonic() - t0, code)
+        if on_end is not None:
+            on_end(sup, mon, summary)
     finally:
         sup.close()
     summary["shm_leaked"] = bool(segment and Path(segment).exists())

@@ -1,4 +1,4 @@
-"""Named views of a record value's fields, made once, so the servo cycle does no field look-ups.
+"""Reader conveniences for nodes: the newest value of a record, and named views of its fields.
 
 Indexing a structured value by field name (``value["q"]``) builds a new view object each time (about a
 microsecond); a cycle that touches twenty fields pays twenty of them. :class:`FieldViews` makes the
@@ -11,6 +11,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from nasrem.gds.record import ReadMeta, RecordReader
 
 
 class FieldViews:
@@ -26,3 +28,27 @@ class FieldViews:
     def __getattr__(self, name: str) -> Any:  # only called for unknown names
         fields = ", ".join(self._value.dtype.names or ())
         raise AttributeError(f"record has no field {name!r}; fields are {fields}")
+
+
+class LatestValue:
+    """A record reader with its own value buffer and metadata; ``poll()`` is True when it changed."""
+
+    def __init__(self, reader: RecordReader) -> None:
+        self.reader = reader
+        self.value = reader.new_value()
+        self.meta = ReadMeta()
+        self._seen = 0
+
+    def poll(self) -> bool:
+        """Read when the sequence moved; True when a new consistent value was copied."""
+        if self.reader.seq() == self._seen:
+            return False
+        meta = self.reader.read(self.value, self.meta)
+        if meta.seq == 0 or not meta.consistent:
+            return False
+        self._seen = meta.seq
+        return True
+
+    @property
+    def published(self) -> bool:
+        return self._seen != 0

@@ -23,8 +23,10 @@ import numpy as np
 from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
 from nasrem.initial import initial_configuration
+from nasrem.records import FAULT_DROPOUT, FAULT_NAN, FAULT_SPIKE
 from nasrem.runtime.node import Node, NodeContext
 
 
@@ -53,6 +55,9 @@ class ArmNode(Node):
         self.last_seen_seq = 0
         v = self.sensors.value
         v["sensor_ids"][:] = self.arm.sensor_ids
+        self.fault = LatestValue(ctx.gds.reader("fault.sensor"))
+        self.cpr_over_2pi = cfg["plant"]["encoder_counts_per_rev"] / (2 * np.pi)
+        self.gear = np.array([lk.motor.gear_ratio for lk in desc.links])
         self._publish(-1, ctx.clock.now_ns())
 
     def _latch_command(self) -> None:
@@ -77,6 +82,21 @@ class ArmNode(Node):
             self.arm.step(self.tau_hold)
         self._publish(tick, time.monotonic_ns() if self.realtime else t_ns)
 
+    def _inject(self, tick: int, v: np.ndarray) -> None:
+        """Corrupt this sample's readings as ``fault.sensor`` asks (soak tests): NaN channels, a
+        position spike, a wrist dropout. The plant itself is untouched."""
+        f = self.fault.value
+        if not int(f["start_tick"]) <= tick <= int(f["end_tick"]):
+            return
+        kind, j = int(f["kind"]), int(f["joint"])
+        if kind == FAULT_NAN:
+            v["counts"][j] = np.nan
+            v["qd"][j] = np.nan
+        elif kind == FAULT_SPIKE:
+            v["counts"][j] += round(float(f["value"]) * self.gear[j] * self.cpr_over_2pi)
+        elif kind == FAULT_DROPOUT:
+            v["gauges"][:] = np.nan
+
     def _publish(self, tick: int, t_sample_ns: int) -> None:
         arm, v, s = self.arm, self.sensors.value, self.sample
         arm.sense()
@@ -88,6 +108,9 @@ class ArmNode(Node):
         v["qd"][:] = arm.qd_meas
         v["tau"][:] = arm.tau_meas
         v["gauges"][:] = arm.gauges
+        self.fault.poll()
+        if self.fault.published:
+            self._inject(tick, v)
         v["q_true"][:] = arm.q
         v["qd_true"][:] = arm.qd
         v["tau_applied"][:] = arm.tau_applied

@@ -20,12 +20,12 @@ from typing import Any
 import numpy as np
 
 from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
 from nasrem.initial import coordinate_system, initial_configuration, make_trajectory
 from nasrem.records import CZ_KINDS
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import ALGORITHM_IDS, HoldReason, Mode, ServoExecutor, ServoInputs
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory
-from nasrem.wm.nodes.common import LatestValue
 from nasrem.wm.robot import Robot
 
 

@@ -12,10 +12,10 @@ import math
 import numpy as np
 
 from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
 from nasrem.records import SUPPORT_AVOIDANCE
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.wm.avoidance import ObstacleAvoidance, Sphere
-from nasrem.wm.nodes.common import LatestValue
 from nasrem.wm.robot import Robot
 
 

@@ -1,4 +1,4 @@
-"""What the WM processes share: the robot model of C_z, reading a record only when it changed."""
+"""What the WM processes share: the robot model of C_z."""
 
 from __future__ import annotations
 
@@ -8,34 +8,9 @@ from typing import Any
 import numpy as np
 
 from nasrem.description.robot_description import RobotDescription, resolve_robot_path
-from nasrem.gds.record import ReadMeta, RecordReader
 from nasrem.records import CZ_NAMES
 from nasrem.wm.kinematics import CoordinateSystem
 from nasrem.wm.robot import Robot
-
-
-class LatestValue:
-    """A record reader with its own value buffer and metadata; ``poll()`` is True when it changed."""
-
-    def __init__(self, reader: RecordReader) -> None:
-        self.reader = reader
-        self.value = reader.new_value()
-        self.meta = ReadMeta()
-        self._seen = 0
-
-    def poll(self) -> bool:
-        """Read when the sequence moved; True when a new consistent value was copied."""
-        if self.reader.seq() == self._seen:
-            return False
-        meta = self.reader.read(self.value, self.meta)
-        if meta.seq == 0 or not meta.consistent:
-            return False
-        self._seen = meta.seq
-        return True
-
-    @property
-    def published(self) -> bool:
-        return self._seen != 0
 
 
 def cz_from_params(robot: Robot, params: np.ndarray) -> CoordinateSystem:

@@ -26,6 +26,7 @@ from __future__ import annotations
 from typing import Any
 
 from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
 from nasrem.records import (
     SUPPORT_AVOIDANCE,
     SUPPORT_DYNAMICS,
@@ -36,7 +37,6 @@ from nasrem.records import (
 )
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import ALGORITHM_IDS, ALGORITHM_NAMES
-from nasrem.wm.nodes.common import LatestValue
 
 SUPPORTS_OF = {
     "pd": SUPPORT_KINEMATICS | SUPPORT_DYNAMICS,

@@ -9,12 +9,13 @@ null-space torque projector in C_z when operational-space control is active. Pub
 from __future__ import annotations
 
 from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
 from nasrem.initial import coordinate_system
 from nasrem.records import SUPPORT_OPSPACE, SUPPORT_TAU_MODEL
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.wm.dynamics import DynamicsSupport
 from nasrem.wm.kinematics import CoordinateSystem
-from nasrem.wm.nodes.common import LatestValue, cz_from_params, robot_for_cz
+from nasrem.wm.nodes.common import cz_from_params, robot_for_cz
 from nasrem.wm.opspace import OperationalSpaceSupport
 from nasrem.wm.robot import Robot
 

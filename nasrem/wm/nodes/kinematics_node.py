@@ -9,12 +9,13 @@ activated the inverse), published on ``wm.kinematics``. Status ``SINGULAR`` whil
 from __future__ import annotations
 
 from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
 from nasrem.initial import coordinate_system
 from nasrem.records import CZ_KINDS, SUPPORT_INVERSE
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.wm.inverses import InverseSupport
 from nasrem.wm.kinematics import CzKinematics
-from nasrem.wm.nodes.common import LatestValue, cz_from_params
+from nasrem.wm.nodes.common import cz_from_params
 from nasrem.wm.robot import Robot
 
 
