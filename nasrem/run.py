@@ -35,6 +35,7 @@ from nasrem.records import CZ_KINDS, MAX_OBSTACLES, OP_ALGORITHMS, build_layout
 from nasrem.runtime.stats import stats_record_name, summarize
 from nasrem.runtime.supervisor import Health, Supervisor
 from nasrem.td.executor import HoldReason, Mode
+from nasrem.td.planner import JointTrajectory
 from nasrem.wm.kinematics import CzKinematics
 from nasrem.wm.robot import Robot
 
@@ -198,7 +199,7 @@ class RunMonitor:
         for i in range(n):
             traj.sample(int(ticks[i]) / self.rate_hz)
             self.kin_true.update_pose(q_true[i])
-            if self.joint_space:
+            if isinstance(traj, JointTrajectory):
                 err[i] = np.abs(traj.pos - q_true[i]).max()
                 self.kin_des.update_pose(traj.pos)
                 cart[i] = np.linalg.norm(self.kin_des.T[:3, 3] - self.kin_true.T[:3, 3])
