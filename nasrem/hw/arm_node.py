@@ -23,7 +23,7 @@ import numpy as np
 from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
-from nasrem.gds.views import LatestValue
+from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
 from nasrem.initial import initial_configuration
 from nasrem.records import FAULT_DROPOUT, FAULT_NAN, FAULT_SPIKE
@@ -56,6 +56,9 @@ class ArmNode(Node):
         v = self.sensors.value
         v["sensor_ids"][:] = self.arm.sensor_ids
         self.fault = LatestValue(ctx.gds.reader("fault.sensor"))
+        self._out = FieldViews(self.sensors.value)
+        self._hist = FieldViews(self.sample)
+        self._tau_cmd = self.cmd["tau"]
         self.cpr_over_2pi = cfg["plant"]["encoder_counts_per_rev"] / (2 * np.pi)
         self.gear = np.array([lk.motor.gear_ratio for lk in desc.links])
         self._publish(-1, ctx.clock.now_ns())
@@ -69,8 +72,8 @@ class ArmNode(Node):
         if meta.seq == 0 or not meta.consistent:
             return
         self.last_seen_seq = meta.seq
-        tau = self.cmd["tau"]
-        if np.all(np.isfinite(tau)):
+        tau = self._tau_cmd
+        if np.isfinite(tau).all():
             self.tau_hold[:] = tau
         self.cmd_tick = int(self.cmd["src_tick"])
         if self.realtime:
@@ -98,36 +101,36 @@ class ArmNode(Node):
             v["gauges"][:] = np.nan
 
     def _publish(self, tick: int, t_sample_ns: int) -> None:
-        arm, v, s = self.arm, self.sensors.value, self.sample
+        arm, v, s = self.arm, self._out, self._hist
         arm.sense()
         sim_ns = round(arm.time_s * 1e9)
-        v["tick"] = tick
-        v["sim_time_ns"] = sim_ns
-        v["t_sample_ns"] = t_sample_ns
-        v["counts"][:] = arm.counts
-        v["qd"][:] = arm.qd_meas
-        v["tau"][:] = arm.tau_meas
-        v["gauges"][:] = arm.gauges
+        v.tick[...] = tick
+        v.sim_time_ns[...] = sim_ns
+        v.t_sample_ns[...] = t_sample_ns
+        v.counts[:] = arm.counts
+        v.qd[:] = arm.qd_meas
+        v.tau[:] = arm.tau_meas
+        v.gauges[:] = arm.gauges
         self.fault.poll()
         if self.fault.published:
-            self._inject(tick, v)
-        v["q_true"][:] = arm.q
-        v["qd_true"][:] = arm.qd
-        v["tau_applied"][:] = arm.tau_applied
-        v["cmd_tick"] = self.cmd_tick
+            self._inject(tick, self.sensors.value)
+        v.q_true[:] = arm.q
+        v.qd_true[:] = arm.qd
+        v.tau_applied[:] = arm.tau_applied
+        v.cmd_tick[...] = self.cmd_tick
         self.sensors.publish(tick, Status.OK, t_sample_ns)
         if tick < 0:
             return
-        s["tick"] = tick
-        s["sim_time_ns"] = sim_ns
-        s["t_sample_ns"] = t_sample_ns
-        s["q_true"][:] = arm.q
-        s["qd_true"][:] = arm.qd
-        s["tau_applied"][:] = arm.tau_applied
-        s["qd_meas"][:] = arm.qd_meas
-        s["tau_meas"][:] = arm.tau_meas
-        s["wrench_true"][:] = arm.wrench_true
-        s["cmd_tick"] = self.cmd_tick
-        s["latency_ns"] = self.latency_ns  # of the command latched at this tick
-        s["saturated"] = bool(arm.saturated.any())
-        self.hist.append(s)
+        s.tick[...] = tick
+        s.sim_time_ns[...] = sim_ns
+        s.t_sample_ns[...] = t_sample_ns
+        s.q_true[:] = arm.q
+        s.qd_true[:] = arm.qd
+        s.tau_applied[:] = arm.tau_applied
+        s.qd_meas[:] = arm.qd_meas
+        s.tau_meas[:] = arm.tau_meas
+        s.wrench_true[:] = arm.wrench_true
+        s.cmd_tick[...] = self.cmd_tick
+        s.latency_ns[...] = self.latency_ns  # of the command latched at this tick
+        s.saturated[...] = arm.saturated.any()
+        self.hist.append(self.sample)

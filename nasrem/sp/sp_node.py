@@ -20,6 +20,7 @@ import numpy as np
 from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
+from nasrem.gds.views import FieldViews
 from nasrem.hw.wrist_sensor import wrist_sensor
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.sp.joint_processing import FilterParameters, JointSensoryProcessing, WristSensoryProcessing
@@ -71,6 +72,11 @@ class SensoryProcessingNode(Node):
         self.sample = self.hist.new_sample()
         self.last_wrist_good = -1
         self.last_src_tick = -2
+        self._raw = FieldViews(self.raw)
+        self._joint = FieldViews(self.joint_out.value)
+        self._wrist = FieldViews(self.wrist_out.value)
+        self._hist = FieldViews(self.sample)
+        self._ids_copied = False
 
     def _apply_request(self) -> None:
         if self.req_reader.seq() == self.req_seq:
@@ -92,45 +98,48 @@ class SensoryProcessingNode(Node):
     def cycle(self, tick: int, t_ns: int) -> None:
         self._apply_request()
         meta = self.hw.read(self.raw, self.raw_meta)
-        src = int(self.raw["tick"])
+        src = int(self._raw.tick)
         if meta.seq == 0 or src == self.last_src_tick or not meta.consistent:
             return  # nothing new from the arm (real time: it is late); publish nothing stale as fresh
         self.last_src_tick = src
         in_window = src >= self.start_tick and (self.end_tick < 0 or src <= self.end_tick)
         if not in_window or src % self.rate_divider:
             return
-        raw = self.raw
+        raw = self._raw
         j = self.joints
-        j.process(raw["counts"], raw["qd"], raw["tau"])
-        self.wrist.process(raw["gauges"])
+        if not self._ids_copied:  # sensor ids travel with the readings (§2.1); fixed for a run
+            self._joint.sensor_ids[:] = raw.sensor_ids[: 3 * j.n]
+            self._ids_copied = True
+        j.process(raw.counts, raw.qd, raw.tau)
+        self.wrist.process(raw.gauges)
         if self.wrist.valid:
             self.last_wrist_good = src
-        v = self.joint_out.value
-        v["src_tick"] = src
-        v["t_sample_ns"] = raw["t_sample_ns"]
-        v["q"][:] = j.q
-        v["qd"][:] = j.qd
-        v["tau"][:] = j.tau
-        v["valid"][:] = j.valid
-        v["reject_flags"][:] = j.reject_flags
-        v["sensor_ids"][:] = raw["sensor_ids"][: 3 * j.n]
-        v["fault"] = j.fault
-        v["rejections_total"] = j.rejections_total
-        self.joint_out.publish(src, Status.ERROR if j.fault else Status.OK, None if self.realtime else t_ns)
-        w = self.wrist_out.value
+        stamp = None if self.realtime else t_ns
+        v = self._joint
+        v.src_tick[...] = src
+        v.t_sample_ns[...] = raw.t_sample_ns
+        v.q[:] = j.q
+        v.qd[:] = j.qd
+        v.tau[:] = j.tau
+        v.valid[:] = j.valid
+        v.reject_flags[:] = j.reject_flags
+        v.fault[...] = j.fault
+        v.rejections_total[...] = j.rejections_total
+        self.joint_out.publish(src, Status.ERROR if j.fault else Status.OK, stamp)
+        w = self._wrist
         wrist_fresh = self.last_wrist_good >= 0 and src - self.last_wrist_good <= self.dropout_ticks
-        w["src_tick"] = src
-        w["wrench"][:] = self.wrist.wrench
-        w["valid"] = wrist_fresh
-        w["window"] = self.wrist.window
-        w["last_good_tick"] = self.last_wrist_good
-        self.wrist_out.publish(src, Status.OK if wrist_fresh else Status.STALE, None if self.realtime else t_ns)
-        s = self.sample
-        s["tick"] = src
-        s["q_raw"][:] = j.q_raw
-        s["q"][:] = j.q
-        s["qd"][:] = j.qd
-        s["valid"][:] = j.valid
-        s["wrench"][:] = self.wrist.wrench
-        s["wrist_valid"] = wrist_fresh
-        self.hist.append(s)
+        w.src_tick[...] = src
+        w.wrench[:] = self.wrist.wrench
+        w.valid[...] = wrist_fresh
+        w.window[...] = self.wrist.window
+        w.last_good_tick[...] = self.last_wrist_good
+        self.wrist_out.publish(src, Status.OK if wrist_fresh else Status.STALE, stamp)
+        h = self._hist
+        h.tick[...] = src
+        h.q_raw[:] = j.q_raw
+        h.q[:] = j.q
+        h.qd[:] = j.qd
+        h.valid[:] = j.valid
+        h.wrench[:] = self.wrist.wrench
+        h.wrist_valid[...] = wrist_fresh
+        self.hist.append(self.sample)

@@ -16,6 +16,8 @@ Both evaluate into preallocated arrays (``sample(t)``) for use in the servo cycl
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 from nasrem.errors import ConfigError
@@ -54,6 +56,10 @@ class _PiecewiseQuintic:
             _quintic_coefficients(points[i], points[i + 1], v[i], v[i + 1], float(durations[i]))
             for i in range(len(durations))
         ]
+        self._knots = [float(x) for x in self.t_knots]
+        self._basis = np.zeros((4, 6))
+        self._basis[0, 0], self._basis[1, 1], self._basis[2, 2], self._basis[3, 3] = 1.0, 1.0, 2.0, 6.0
+        self._out = np.zeros((4, points.shape[1]))
 
     def eval(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
         if t <= self.t_knots[0]:
@@ -64,14 +70,24 @@ class _PiecewiseQuintic:
             pos[:] = self.points[-1]
             vel[:] = acc[:] = jerk[:] = 0.0
             return
-        i = int(np.searchsorted(self.t_knots, t, side="right")) - 1
-        tau = t - self.t_knots[i]
-        c = self.coeffs[i]
-        t2, t3, t4 = tau * tau, tau * tau * tau, tau**4
-        pos[:] = c[0] + c[1] * tau + c[2] * t2 + c[3] * t3 + c[4] * t4 + c[5] * t4 * tau
-        vel[:] = c[1] + 2 * c[2] * tau + 3 * c[3] * t2 + 4 * c[4] * t3 + 5 * c[5] * t4
-        acc[:] = 2 * c[2] + 6 * c[3] * tau + 12 * c[4] * t2 + 20 * c[5] * t3
-        jerk[:] = 6 * c[3] + 24 * c[4] * tau + 60 * c[5] * t2
+        i = bisect.bisect_right(self._knots, t) - 1
+        tau = t - self._knots[i]
+        # [p; v; a; j] = B(τ) C: the monomial basis and its derivatives times the segment's
+        # coefficients, one small matrix product instead of ~20 vector temporaries per call.
+        t2 = tau * tau
+        t3 = t2 * tau
+        t4 = t3 * tau
+        B = self._basis
+        B[0, 1], B[0, 2], B[0, 3], B[0, 4], B[0, 5] = tau, t2, t3, t4, t4 * tau
+        B[1, 2], B[1, 3], B[1, 4], B[1, 5] = 2 * tau, 3 * t2, 4 * t3, 5 * t4
+        B[2, 3], B[2, 4], B[2, 5] = 6 * tau, 12 * t2, 20 * t3
+        B[3, 4], B[3, 5] = 24 * tau, 60 * t2
+        out = self._out
+        np.matmul(B, self.coeffs[i], out=out)
+        pos[:] = out[0]
+        vel[:] = out[1]
+        acc[:] = out[2]
+        jerk[:] = out[3]
 
 
 def _durations(segment_s: list[float], n_points: int) -> np.ndarray:

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from nasrem.gds.status import Status
-from nasrem.gds.views import LatestValue
+from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.initial import coordinate_system, initial_configuration, make_trajectory
 from nasrem.records import CZ_KINDS
 from nasrem.runtime.node import Node, NodeContext
@@ -66,6 +66,12 @@ class ServoTaskDecompositionNode(Node):
         self.command_out = g.writer("td.command")
         self.hist = g.ring_writer("hist.servo")
         self.sample = self.hist.new_sample()
+        # Field views made once: the cycle does no field look-ups.
+        self._st = FieldViews(self.state.value)
+        self._kin = FieldViews(self.kin.value)
+        self._dyn = FieldViews(self.dyn.value)
+        self._cmd = FieldViews(self.command_out.value)
+        self._hist = FieldViews(self.sample)
         cz = coordinate_system(robot, cfg)
         p = self.params_out.value
         p["algorithm"] = ALGORITHM_IDS[td["servo_algorithm"]]
@@ -103,14 +109,13 @@ class ServoTaskDecompositionNode(Node):
     def _hold_reason(self, src: int) -> HoldReason:
         if not (self.kin.published and self.dyn.published):
             return HoldReason.NO_DATA
-        s = self.state.value
-        if self.state.meta.status == Status.ERROR or bool(s["fault"]):
+        if self.state.meta.status == Status.ERROR or bool(self._st.fault):
             return HoldReason.SENSOR_FAULT
-        if src - int(self.kin.value["src_tick"]) > self.stale_state:
+        if src - int(self._kin.src_tick) > self.stale_state:
             return HoldReason.STALE_KINEMATICS
-        if src - int(self.dyn.value["src_tick"]) > self.stale_dynamics:
+        if src - int(self._dyn.src_tick) > self.stale_dynamics:
             return HoldReason.STALE_DYNAMICS
-        if self.executor.algorithm == "operational_space" and not bool(self.dyn.value["opspace_valid"]):
+        if self.executor.algorithm == "operational_space" and not bool(self._dyn.opspace_valid):
             return HoldReason.STALE_DYNAMICS
         return HoldReason.NONE
 
@@ -118,70 +123,70 @@ class ServoTaskDecompositionNode(Node):
         self.state.poll()
         if not self.state.published:
             return
-        s = self.state.value
-        src = int(s["src_tick"])
+        st = self._st
+        src = int(st.src_tick)
         if src == self.last_src:
             return  # no new sample since the last command
         self.last_src = src
-        self.kin.poll()
-        self.dyn.poll()
         x = self.inputs
-        x.q[:] = s["q"]
-        x.qd[:] = s["qd"]
-        if self.kin.published:
-            k = self.kin.value
-            x.T[:] = k["T"]
-            x.J[:] = k["J"]
-            x.J_inv[:] = k["J_inv"]
-        if self.dyn.published:
-            d = self.dyn.value
-            x.A[:] = d["A"]
-            x.C[:] = d["C"]
-            x.g[:] = d["g"]
-            x.friction[:] = d["friction"]
-            x.tau_model[:] = d["tau_model"]
-            x.Lambda[:] = d["Lambda"]
-            x.mu[:] = d["mu"]
-            x.p[:] = d["p"]
-            x.N_T[:] = d["N_T"]
+        x.q[:] = st.q
+        x.qd[:] = st.qd
+        if self.kin.poll():
+            k = self._kin
+            x.T[:] = k.T
+            x.J[:] = k.J
+            x.J_inv[:] = k.J_inv
+        if self.dyn.poll():  # every dynamics period: copy the terms only when they changed
+            d = self._dyn
+            x.A[:] = d.A
+            x.C[:] = d.C
+            x.g[:] = d.g
+            x.friction[:] = d.friction
+            x.tau_model[:] = d.tau_model
+            x.Lambda[:] = d.Lambda
+            x.mu[:] = d.mu
+            x.p[:] = d.p
+            x.N_T[:] = d.N_T
         if self.uses_avoidance and self.avd.poll():
             x.tau_avd[:] = self.avd.value["tau_avd"]
         self._plan(src)
-        self.setpoint_out.publish(src, Status.OK, None if self.realtime else t_ns)
+        realtime_stamp = None if self.realtime else t_ns
+        self.setpoint_out.publish(src, Status.OK, realtime_stamp)
         reason = self._hold_reason(src)
-        tau = self.executor.compute(x, reason)
-        c = self.command_out.value
-        c["tick"] = tick
-        c["src_tick"] = src
-        c["t_sample_ns"] = s["t_sample_ns"]
-        c["tau"][:] = tau
-        c["mode"] = int(self.executor.mode)
-        c["hold_reason"] = int(self.executor.hold_reason)
-        c["algorithm"] = self.executor.algorithm_id
-        self.command_out.publish(
-            src, Status.OK if self.executor.mode == Mode.RUNNING else Status.STALE, None if self.realtime else t_ns
-        )
+        e = self.executor
+        tau = e.compute(x, reason)
+        c = self._cmd
+        c.tick[...] = tick
+        c.src_tick[...] = src
+        c.t_sample_ns[...] = st.t_sample_ns
+        c.tau[:] = tau
+        c.mode[...] = e.mode
+        c.hold_reason[...] = e.hold_reason
+        c.algorithm[...] = e.algorithm_id
+        self.command_out.publish(src, Status.OK if e.mode == Mode.RUNNING else Status.STALE, realtime_stamp)
         self._record(src, tick)
 
     def _record(self, src: int, tick: int) -> None:
-        x, e, h = self.inputs, self.executor, self.sample
-        h["tick"] = tick
-        h["src_tick"] = src
-        h["q_d"][:] = x.q_d
-        h["qd_d"][:] = x.qd_d
-        h["q"][:] = x.q
-        h["qd"][:] = x.qd
-        h["tau"][:] = e.tau
-        h["tau_demand"][:] = e.tau_demand
-        h["tau_avd"][:] = x.tau_avd
-        h["mode"] = int(e.mode)
-        h["hold_reason"] = int(e.hold_reason)
-        h["x"][:] = x.T[:3, 3]
-        h["x_d"][:] = x.T_d[:3, 3] if not self.joint_space else np.nan  # joint space: FK(q_d) offline
-        h["e_x"][:] = e.e_x
-        h["dynamics_age_ticks"] = src - int(self.dyn.value["src_tick"]) if self.dyn.published else -1
-        h["kinematics_age_ticks"] = src - int(self.kin.value["src_tick"]) if self.kin.published else -1
-        if self.kin.published:
-            h["manipulability"] = self.kin.value["manipulability"]
-            h["damping"] = self.kin.value["damping"]
-        self.hist.append(h)
+        x, e, h = self.inputs, self.executor, self._hist
+        h.tick[...] = tick
+        h.src_tick[...] = src
+        h.q_d[:] = x.q_d
+        h.qd_d[:] = x.qd_d
+        h.q[:] = x.q
+        h.qd[:] = x.qd
+        h.tau[:] = e.tau
+        h.tau_demand[:] = e.tau_demand
+        h.tau_avd[:] = x.tau_avd
+        h.mode[...] = e.mode
+        h.hold_reason[...] = e.hold_reason
+        h.x[:] = x.T[:3, 3]
+        h.x_d[:] = x.T_d[:3, 3] if not self.joint_space else np.nan  # joint space: FK(q_d) offline
+        h.e_x[:] = e.e_x
+        dyn_src = int(self._dyn.src_tick) if self.dyn.published else None
+        kin_src = int(self._kin.src_tick) if self.kin.published else None
+        h.dynamics_age_ticks[...] = -1 if dyn_src is None else src - dyn_src
+        h.kinematics_age_ticks[...] = -1 if kin_src is None else src - kin_src
+        if kin_src is not None:
+            h.manipulability[...] = self._kin.manipulability
+            h.damping[...] = self._kin.damping
+        self.hist.append(self.sample)
