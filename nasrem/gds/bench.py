@@ -1,0 +1,304 @@
+"""Benchmarks of the global data system next to ``multiprocessing`` pipes and queues, in one run.
+
+:func:`run_all` returns a dict (machine, per-operation costs, hand-off latencies, ratios) that
+``scripts/bench_gds.py`` prints as a table and a later ``nasrem bench`` can reuse. Timings on shared
+machines are noisy: compare the columns of one run (the ratios), not numbers across runs.
+
+* ``write`` / ``read``: one :meth:`RecordWriter.publish` / :meth:`RecordReader.read` of the payload,
+  timed one by one (timer overhead subtracted).
+* ``gds handoff``: publish in this process -> a reader *blocked* in ``wait_newer`` in another process
+  has woken and copied the value (one way, CLOCK_MONOTONIC is shared by all processes).
+* ``gds round trip``: publish -> the other process reads and publishes an ack -> this process sees it.
+* ``pipe round trip``: ``Connection.send_bytes`` of the same payload, echoed back.
+* ``pipe handoff`` / ``queue handoff``: one way, sender timestamp inside the payload.
+
+Each hand-off sample is taken with the receiver idle and blocked (the sender pauses 0.2-0.5 ms
+between samples), which is the situation of a node waiting for its upstream.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import platform
+import random
+import struct
+import time
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from nasrem.gds.global_data_system import GlobalDataSystem
+from nasrem.gds.layout import Layout, RecordSpec
+from nasrem.gds.status import Status
+
+#: The benchmark payload: a 7-joint servo sample (about the size of the project's real records).
+PAYLOAD_DTYPE = np.dtype(
+    [
+        ("stamp_ns", "<i8"),
+        ("q", "<f8", (7,)),
+        ("qd", "<f8", (7,)),
+        ("tau", "<f8", (7,)),
+        ("wrench", "<f8", (6,)),
+        ("valid", "<u1", (8,)),
+    ]
+)
+_WRITER = "bench_writer"
+_READER = "bench_reader"
+
+
+def bench_layout() -> Layout:
+    """Two records: the data (written here) and the ack (written by the other process)."""
+    return Layout(
+        records=[
+            RecordSpec("bench.data", PAYLOAD_DTYPE, _WRITER, "benchmark payload"),
+            RecordSpec("bench.ack", PAYLOAD_DTYPE, _READER, "benchmark acknowledgement"),
+        ]
+    )
+
+
+def machine_info() -> dict[str, Any]:
+    """Where the numbers were measured."""
+    model = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "affinity": len(os.sched_getaffinity(0)),
+        "machine": platform.machine(),
+        "kernel": platform.release(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "load_avg_1m": os.getloadavg()[0],
+    }
+
+
+def _summary_ns(samples: np.ndarray) -> dict[str, float]:
+    s = np.asarray(samples, dtype=np.float64)
+    return {
+        "n": int(s.size),
+        "p50": float(np.percentile(s, 50)),
+        "p99": float(np.percentile(s, 99)),
+        "mean": float(s.mean()),
+        "max": float(s.max()),
+    }
+
+
+def _timer_overhead_ns(n: int = 2000) -> float:
+    mono = time.monotonic_ns
+    d = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        t0 = mono()
+        d[i] = mono() - t0
+    return float(np.median(d))
+
+
+def bench_write_read(n: int = 20_000) -> dict[str, dict[str, float]]:
+    """Cost of one publish and one read of :data:`PAYLOAD_DTYPE` [ns], in this process."""
+    layout = bench_layout()
+    mono = time.monotonic_ns
+    with GlobalDataSystem.create(layout, process=_WRITER) as gds:
+        w = gds.writer("bench.data")
+        r = gds.reader("bench.data")
+        out = r.new_value()
+        over = _timer_overhead_ns()
+        wt = np.empty(n, dtype=np.int64)
+        rt = np.empty(n, dtype=np.int64)
+        for i in range(1000):
+            w.publish(i, Status.OK, i)
+            r.read(out)
+        for i in range(n):
+            t0 = mono()
+            w.publish(i, Status.OK, t0)
+            t1 = mono()
+            r.read(out)
+            t2 = mono()
+            wt[i] = t1 - t0
+            rt[i] = t2 - t1
+    return {
+        "write_ns": _summary_ns(np.maximum(wt - over, 0)),
+        "read_ns": _summary_ns(np.maximum(rt - over, 0)),
+        "timer_overhead_ns": {"n": 1, "p50": over, "p99": over, "mean": over, "max": over},
+    }
+
+
+def _gds_reader_main(name: str, n: int, conn: Connection) -> None:
+    gds = GlobalDataSystem.attach(name, bench_layout(), _READER)
+    r = gds.reader("bench.data")
+    ack = gds.writer("bench.ack")
+    out = r.new_value()
+    lat = np.empty(n, dtype=np.int64)
+    conn.send("ready")
+    seq = r.seq()
+    for i in range(n):
+        seq = r.wait_newer(seq, 5.0)
+        meta = r.read(out)
+        t = time.monotonic_ns()
+        lat[i] = t - meta.t_ns
+        ack.value["stamp_ns"] = t
+        ack.publish(meta.cycle, Status.OK, t)
+        seq = meta.seq
+    conn.send(lat)
+    conn.close()
+    gds.close()
+
+
+def bench_gds_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
+    """One-way hand-off and round trip through the GDS to another process [ns]."""
+    ctx = multiprocessing.get_context("spawn")
+    layout = bench_layout()
+    rng = random.Random(1)
+    with GlobalDataSystem.create(layout, process=_WRITER) as gds:
+        w = gds.writer("bench.data")
+        ack = gds.reader("bench.ack")
+        parent, child = ctx.Pipe()
+        p = ctx.Process(target=_gds_reader_main, args=(gds.name, n, child), daemon=True)
+        p.start()
+        try:
+            if not parent.poll(60.0):
+                raise TimeoutError("benchmark reader did not start")
+            parent.recv()
+            rtt = np.empty(n, dtype=np.int64)
+            time.sleep(0.05)
+            for i in range(n):
+                time.sleep(rng.uniform(2e-4, 5e-4))
+                t0 = time.monotonic_ns()
+                w.value["stamp_ns"] = t0
+                w.publish(i, Status.OK, t0)
+                ack.wait_cycle_until(i, t0 + 5_000_000_000)
+                rtt[i] = time.monotonic_ns() - t0
+            lat = parent.recv()
+        finally:
+            p.join(10.0)
+            if p.is_alive():
+                p.kill()
+    return {"gds_handoff_ns": _summary_ns(lat), "gds_rtt_ns": _summary_ns(rtt)}
+
+
+def _pipe_echo_main(conn: Connection, n: int) -> None:
+    lat = np.empty(n, dtype=np.int64)
+    conn.send_bytes(b"ready")
+    for i in range(n):
+        data = conn.recv_bytes()
+        lat[i] = time.monotonic_ns() - struct.unpack_from("<q", data)[0]
+        conn.send_bytes(data)
+    conn.send(lat)
+    conn.close()
+
+
+def bench_pipe(n: int = 1000) -> dict[str, dict[str, float]]:
+    """``multiprocessing.Pipe``: one way and round trip of the same payload [ns]."""
+    ctx = multiprocessing.get_context("spawn")
+    payload = bytearray(np.zeros((), dtype=PAYLOAD_DTYPE).tobytes())
+    parent, child = ctx.Pipe()
+    p = ctx.Process(target=_pipe_echo_main, args=(child, n), daemon=True)
+    p.start()
+    rng = random.Random(2)
+    try:
+        parent.recv_bytes()
+        rtt = np.empty(n, dtype=np.int64)
+        time.sleep(0.05)
+        for i in range(n):
+            time.sleep(rng.uniform(2e-4, 5e-4))
+            t0 = time.monotonic_ns()
+            struct.pack_into("<q", payload, 0, t0)
+            parent.send_bytes(payload)
+            parent.recv_bytes()
+            rtt[i] = time.monotonic_ns() - t0
+        lat = parent.recv()
+    finally:
+        p.join(10.0)
+        if p.is_alive():
+            p.kill()
+    return {"pipe_handoff_ns": _summary_ns(lat), "pipe_rtt_ns": _summary_ns(rtt)}
+
+
+def _queue_main(q: Any, results: Any, n: int) -> None:
+    lat = np.empty(n, dtype=np.int64)
+    results.put("ready")
+    for i in range(n):
+        data = q.get()
+        lat[i] = time.monotonic_ns() - struct.unpack_from("<q", data)[0]
+    results.put(lat)
+
+
+def bench_queue(n: int = 1000) -> dict[str, dict[str, float]]:
+    """``multiprocessing.Queue``: one-way hand-off of the same payload [ns]."""
+    ctx = multiprocessing.get_context("spawn")
+    payload = bytearray(np.zeros((), dtype=PAYLOAD_DTYPE).tobytes())
+    q = ctx.Queue()
+    results = ctx.Queue()
+    p = ctx.Process(target=_queue_main, args=(q, results, n), daemon=True)
+    p.start()
+    rng = random.Random(3)
+    try:
+        results.get(timeout=60.0)
+        time.sleep(0.05)
+        for _ in range(n):
+            time.sleep(rng.uniform(2e-4, 5e-4))
+            struct.pack_into("<q", payload, 0, time.monotonic_ns())
+            q.put(bytes(payload))
+        lat = results.get(timeout=60.0)
+    finally:
+        p.join(10.0)
+        if p.is_alive():
+            p.kill()
+        q.close()
+        results.close()
+    return {"queue_handoff_ns": _summary_ns(lat)}
+
+
+def run_all(n_ops: int = 20_000, n_handoff: int = 1000) -> dict[str, Any]:
+    """Every benchmark, in one run; ratios are relative to the GDS hand-off / round trip (p50)."""
+    out: dict[str, Any] = {"machine": machine_info(), "payload_bytes": PAYLOAD_DTYPE.itemsize}
+    res: dict[str, dict[str, float]] = {}
+    res.update(bench_write_read(n_ops))
+    res.update(bench_gds_handoff(n_handoff))
+    res.update(bench_pipe(n_handoff))
+    res.update(bench_queue(n_handoff))
+    out["results"] = res
+    g1 = res["gds_handoff_ns"]["p50"]
+    g2 = res["gds_rtt_ns"]["p50"]
+    out["ratios"] = {
+        "pipe_handoff / gds_handoff": res["pipe_handoff_ns"]["p50"] / g1,
+        "queue_handoff / gds_handoff": res["queue_handoff_ns"]["p50"] / g1,
+        "pipe_rtt / gds_rtt": res["pipe_rtt_ns"]["p50"] / g2,
+    }
+    return out
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """The report as a text table (µs), with the machine it ran on."""
+    m = report["machine"]
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores ({m['affinity']} usable), {m['machine']}, "
+        f"Linux {m['kernel']}, Python {m['python']}, numpy {m['numpy']}, load {m['load_avg_1m']:.2f}",
+        f"payload: {report['payload_bytes']} bytes",
+        f"{'measurement':<28}{'n':>8}{'p50 [µs]':>12}{'p99 [µs]':>12}{'mean [µs]':>12}",
+    ]
+    labels = {
+        "write_ns": "gds record write",
+        "read_ns": "gds record read",
+        "gds_handoff_ns": "gds hand-off (futex wake)",
+        "gds_rtt_ns": "gds round trip",
+        "pipe_handoff_ns": "Pipe hand-off",
+        "pipe_rtt_ns": "Pipe round trip",
+        "queue_handoff_ns": "Queue hand-off",
+    }
+    for key, label in labels.items():
+        s = report["results"].get(key)
+        if s is None:
+            continue
+        lines.append(f"{label:<28}{s['n']:>8}{s['p50'] / 1e3:>12.2f}{s['p99'] / 1e3:>12.2f}{s['mean'] / 1e3:>12.2f}")
+    lines.append("ratios (p50):")
+    for key, value in report["ratios"].items():
+        lines.append(f"  {key:<30}{value:>8.2f}x")
+    return "\n".join(lines)

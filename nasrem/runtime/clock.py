@@ -1,0 +1,235 @@
+"""The two clocks a node runs under, with the same node code: real time and lockstep.
+
+Both have the same small interface, used by the runner's loop::
+
+    clock.start()
+    while clock.wait():                 # blocks until the next tick is due; False = stop
+        node.cycle(clock.tick, clock.t_ns)
+        misses = clock.finish(end_ns)   # deadline misses (skipped ticks) of this cycle
+
+``tick`` is always counted in *base* ticks (the servo tick of the run) from the run's epoch, so a
+dynamics node with a 10 ms period at a 1 ms base sees ticks 0, 10, 20... under both clocks. ``t_ns``
+is the tick's scheduled time: the absolute CLOCK_MONOTONIC deadline in real time, ``tick * base``
+(from 0) in lockstep, so node code that only uses differences and ages behaves the same.
+"""
+
+from __future__ import annotations
+
+import errno
+import time
+from collections.abc import Callable, Sequence
+
+from nasrem.gds.record import RecordReader
+from nasrem.runtime import rt
+from nasrem.runtime.lockstep import Dependency, NodePlan
+from nasrem.runtime.schedule import Schedule
+
+
+class RealTimeClock:
+    """Absolute deadlines on a fixed grid ``epoch + phase + j * period`` (no drift, no catch-up bursts).
+
+    Each wait sleeps with an absolute ``clock_nanosleep`` until ``spin_ns`` before the deadline and
+    busy-waits the rest. With ``wake_on`` readers it instead blocks on their futexes (timeout: the
+    same deadline) and starts the cycle as soon as *all* of them have published since the previous
+    cycle, but never before the previous deadline. A cycle that ends after the next deadline makes the
+    clock skip to the first grid point still ahead; every skipped tick is a deadline miss.
+
+    Lateness is wake time - deadline, or, for an early (data-triggered) wake-up, wake time - the
+    newest upstream write time.
+    """
+
+    kind = "realtime"
+
+    def __init__(
+        self,
+        schedule: Schedule,
+        base_period_ns: int,
+        epoch_ns: int,
+        wake_on: Sequence[RecordReader] = (),
+        spin_ns: int = 50_000,
+        stop: Callable[[], bool] = lambda: False,
+    ) -> None:
+        self.period_ns = schedule.period_ns
+        self.phase_ns = schedule.phase_ns
+        self.base_period_ns = base_period_ns
+        self.epoch_ns = epoch_ns
+        self._wake_on = list(wake_on)
+        self._last_seq = [0] * len(self._wake_on)
+        self._spin_ns = spin_ns
+        self._stop = stop
+        self._j = 0
+        #: Base tick of the current cycle.
+        self.tick = -1
+        #: Scheduled time of the current cycle (its deadline) [ns, monotonic].
+        self.t_ns = 0
+        #: Lateness of the current wake-up [ns].
+        self.lateness_ns = 0
+        #: Whether the current cycle was started early by upstream data.
+        self.early = False
+
+    def now_ns(self) -> int:
+        """CLOCK_MONOTONIC now [ns]."""
+        return time.monotonic_ns()
+
+    def deadline_ns(self, j: int) -> int:
+        """Deadline of grid point ``j`` [ns]."""
+        return self.epoch_ns + self.phase_ns + j * self.period_ns
+
+    def start(self) -> None:
+        """Begin at the first grid point not in the past."""
+        now = time.monotonic_ns()
+        self._j = max(0, -(-(now - self.epoch_ns - self.phase_ns) // self.period_ns))
+        for i, r in enumerate(self._wake_on):
+            s = r.seq()
+            self._last_seq[i] = s - (s & 1)
+
+    def _sleep_until(self, t_ns: int, spin_ns: int) -> bool:
+        while True:
+            r = rt.sleep_until(t_ns, spin_ns)
+            if r == 0:
+                return True
+            if r == errno.EINTR and self._stop():
+                return False
+
+    def wait(self) -> bool:
+        """Block until the next cycle is due; False if a stop was requested meanwhile."""
+        D = self.deadline_ns(self._j)
+        early = False
+        if self._wake_on:
+            if self._j > 0 and not self._sleep_until(D - self.period_ns, 0):
+                return False
+            early = True
+            for i, r in enumerate(self._wake_on):
+                last = self._last_seq[i]
+                s = r.wait_newer_until(last, D - self._spin_ns)
+                while s <= last and time.monotonic_ns() < D:
+                    if self._stop():
+                        return False
+                    if time.monotonic_ns() < D - self._spin_ns:
+                        s = r.wait_newer_until(last, D - self._spin_ns)
+                    else:
+                        s = r.seq()
+                        s -= s & 1
+                if s <= last:
+                    early = False
+                    break
+            now = time.monotonic_ns()
+            if early:
+                trigger = 0
+                for r in self._wake_on:
+                    t = r.t_ns()
+                    if t > trigger:
+                        trigger = t
+                self.lateness_ns = now - trigger
+            else:
+                self.lateness_ns = now - D
+            for i, r in enumerate(self._wake_on):
+                s = r.seq()
+                self._last_seq[i] = s - (s & 1)
+        else:
+            if not self._sleep_until(D, self._spin_ns):
+                return False
+            self.lateness_ns = time.monotonic_ns() - D
+        if self._stop():
+            return False
+        self.early = early
+        self.tick = (self._j * self.period_ns + self.phase_ns) // self.base_period_ns
+        self.t_ns = D
+        return True
+
+    def finish(self, end_ns: int) -> int:
+        """Close the cycle that ended at ``end_ns``; returns the number of deadlines missed."""
+        nxt = self.deadline_ns(self._j + 1)
+        if end_ns <= nxt:
+            self._j += 1
+            return 0
+        m = -(-(end_ns - self.epoch_ns - self.phase_ns) // self.period_ns)
+        misses = m - (self._j + 1)
+        self._j = m
+        return misses
+
+    def slack_ns(self, now_ns: int) -> int:
+        """Time left until the next deadline [ns]."""
+        return self.deadline_ns(self._j) - now_ns
+
+
+class LockstepClock:
+    """The simulated arm's tick drives every node: wait for the dependencies of tick k, then run it.
+
+    ``deps`` pairs each :class:`Dependency` of the node's :class:`NodePlan` with a reader of the
+    ``stats.<node>`` record of the node it depends on. While blocked, the clock calls ``heartbeat``
+    every ``heartbeat_interval_ns`` so the supervisor can tell waiting from hanging. ``lateness_ns``
+    here is the time spent waiting for the dependencies. No deadlines, no misses.
+    """
+
+    kind = "lockstep"
+
+    def __init__(
+        self,
+        plan: NodePlan,
+        deps: Sequence[tuple[Dependency, RecordReader]],
+        base_period_ns: int,
+        start_tick: int = 0,
+        end_tick: int | None = None,
+        stop: Callable[[], bool] = lambda: False,
+        heartbeat: Callable[[], None] = lambda: None,
+        heartbeat_interval_ns: int = 100_000_000,
+    ) -> None:
+        self.plan = plan
+        self.period_ns = plan.period * base_period_ns
+        self.base_period_ns = base_period_ns
+        self._deps = list(deps)
+        self._start_tick = start_tick
+        #: First tick not to run (exclusive); None = run until stopped.
+        self.end_tick = end_tick
+        self._stop = stop
+        self._heartbeat = heartbeat
+        self._hb_ns = heartbeat_interval_ns
+        self._k = 0
+        self.tick = -1
+        self.t_ns = 0
+        self.lateness_ns = 0
+        self.early = False
+
+    def now_ns(self) -> int:
+        """Simulated time of the current tick [ns] (``tick * base period``)."""
+        return self.t_ns
+
+    def start(self) -> None:
+        """Begin at the first due tick at or after ``start_tick``."""
+        self._k = self.plan.next_due(self._start_tick)
+
+    def wait(self) -> bool:
+        """Block until every dependency of the next due tick is complete; False at the end or on stop."""
+        k = self._k
+        if self.end_tick is not None and k >= self.end_tick:
+            return False
+        t0 = time.monotonic_ns()
+        last_hb = t0
+        for dep, r in self._deps:
+            need = dep.required(k)
+            if need < 0:
+                continue
+            while r.cycle() < need:
+                if self._stop():
+                    return False
+                now = time.monotonic_ns()
+                if now - last_hb >= self._hb_ns:
+                    self._heartbeat()
+                    last_hb = now
+                r.wait_cycle_until(need, last_hb + self._hb_ns)
+        if self._stop():
+            return False
+        self.lateness_ns = time.monotonic_ns() - t0
+        self.tick = k
+        self.t_ns = k * self.base_period_ns
+        return True
+
+    def finish(self, end_ns: int) -> int:
+        """Close the cycle; lockstep has no deadlines, so no misses."""
+        self._k += self.plan.period
+        return 0
+
+    def slack_ns(self, now_ns: int) -> int:
+        """Lockstep has no deadlines: always 0."""
+        return 0

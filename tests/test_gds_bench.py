@@ -1,0 +1,35 @@
+"""The benchmark functions run and return complete reports (small sample counts; no timing asserts)."""
+
+from __future__ import annotations
+
+import pytest
+
+from nasrem.gds.bench import format_table, run_all
+from nasrem.runtime.bench import bench_sleep, format_sleep_table
+
+
+@pytest.mark.slow
+def test_bench_report_is_complete() -> None:
+    report = run_all(n_ops=2000, n_handoff=60)
+    for key in (
+        "write_ns",
+        "read_ns",
+        "gds_handoff_ns",
+        "gds_rtt_ns",
+        "pipe_rtt_ns",
+        "pipe_handoff_ns",
+        "queue_handoff_ns",
+    ):
+        s = report["results"][key]
+        assert s["n"] > 0 and 0 < s["p50"] <= s["p99"] <= s["max"], key
+    assert set(report["ratios"]) == {"pipe_handoff / gds_handoff", "queue_handoff / gds_handoff", "pipe_rtt / gds_rtt"}
+    assert all(v > 0 for v in report["ratios"].values())
+    table = format_table(report)
+    assert "gds hand-off" in table and "machine:" in table
+
+
+def test_sleep_bench_report() -> None:
+    rep = bench_sleep(n=100, period_ns=500_000)
+    assert set(rep) >= {"clock_nanosleep", "nanosleep+spin", "time.sleep+spin"}
+    assert rep["nanosleep+spin"]["p50_us"] >= 0
+    assert "nanosleep+spin" in format_sleep_table(rep)

@@ -1,0 +1,201 @@
+"""Supervisor: a real-time chain, restarts of crashed/killed/hung nodes, fatal faults, signals, kill -9."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from nasrem.errors import RuntimeFault
+from nasrem.gds import Layout, RecordSpec, clean_orphans, find_orphans
+from nasrem.gds.proc import process_alive
+from nasrem.runtime import NodeSpec, RestartPolicy, Schedule, Supervisor
+from nasrem.runtime.stats import summarize
+from nasrem.runtime.testing import VEC, chain_layout, chain_specs
+
+MS = 1_000_000
+COUNTER = "nasrem.runtime.testing:TickCounter"
+
+
+def counters(names: list[str]) -> Layout:
+    return Layout(records=[RecordSpec(f"{n}.tick", VEC, n) for n in names])
+
+
+def stats_of(sup: Supervisor, name: str) -> dict:
+    r = sup.gds.reader(f"stats.{name}")
+    v = r.new_value()
+    r.read(v)
+    return summarize(v)
+
+
+@pytest.mark.slow
+def test_realtime_chain_runs_with_wake_ups_and_stats() -> None:
+    sup = Supervisor(chain_layout(), chain_specs(period_ns=2 * MS, wake_on=True), clock="realtime", log=None)
+    lines: list[str] = []
+    try:
+        code = sup.run(duration_s=1.5, on_tick=lambda h: lines.append(h.line()))
+        assert code == 0 and sup.reason == "ran for 1.5 s"
+        name = sup.gds.name
+        for node in sup.node_names:
+            s = stats_of(sup, node)
+            assert s["state_name"] == "DONE" and s["cycles"] > 50, (node, s)
+            assert s["compute_max_us"] > 0 and not s["error"]
+        # Downstream stages start on their upstream's publish, not a period later.
+        assert stats_of(sup, "filt")["early_wakeups"] > 0.5 * stats_of(sup, "filt")["cycles"]
+        assert stats_of(sup, "ctl")["early_wakeups"] > 0.5 * stats_of(sup, "ctl")["cycles"]
+        health = sup.poll()
+        assert health.state == "stopped" and {n.name for n in health.nodes} == set(sup.node_names)
+        assert lines and "src:" in lines[-1]
+    finally:
+        sup.close()
+    assert not os.path.exists(f"/dev/shm/{name}")
+
+
+@pytest.mark.slow
+def test_crashed_killed_and_hung_nodes_are_restarted() -> None:
+    policy = RestartPolicy(max_restarts=2, backoff_s=0.05, hang_periods=10, hang_min_s=0.3)
+    specs = [
+        NodeSpec(
+            "crash", COUNTER, {"record": "crash.tick", "fault": "raise", "fault_tick": 20}, Schedule(5 * MS), policy
+        ),
+        NodeSpec(
+            "killed", COUNTER, {"record": "killed.tick", "fault": "kill", "fault_tick": 20}, Schedule(5 * MS), policy
+        ),
+        NodeSpec("hung", COUNTER, {"record": "hung.tick"}, Schedule(5 * MS), policy),
+    ]
+    messages: list[str] = []
+    sup = Supervisor(counters(["crash", "killed", "hung"]), specs, log=messages.append)
+    try:
+        sup.start()
+        first_pid = sup.pid_of("hung")
+        deadline = time.monotonic() + 20
+        stopped = False
+        while time.monotonic() < deadline:
+            h = sup.poll()
+            by = {n.name: n for n in h.nodes}
+            if not stopped and by["crash"].restarts and by["killed"].restarts:
+                sup.signal_node("hung", signal.SIGSTOP)
+                stopped = True
+            if by["hung"].restarts and by["hung"].state == "RUNNING":
+                break
+            time.sleep(0.05)
+        assert h.fault is None
+        assert {n: by[n].restarts for n in by} == {"crash": 1, "killed": 1, "hung": 1}
+        assert sup.pid_of("hung") != first_pid
+        text = "\n".join(messages)
+        assert "node crash exited with code 1 (RuntimeError in cycle at tick" in text
+        assert "node killed was killed by SIGKILL; restarting" in text
+        assert "node hung hung (no heartbeat for" in text and "(restart 1/2)" in text
+        time.sleep(0.2)
+        assert all(n.alive for n in sup.poll().nodes)
+        sup.stop("test done")
+        r = sup.gds.reader("supervisor")
+        v = r.new_value()
+        r.read(v)
+        assert int(v["restarts_total"]) == 3 and list(v["restarts"]) == [1, 1, 1]
+        assert sup.exit_code == 0
+    finally:
+        sup.close()
+
+
+@pytest.mark.slow
+def test_fatal_fault_stops_the_run_with_a_reason_and_exit_code() -> None:
+    specs = [
+        NodeSpec("ok", COUNTER, {"record": "ok.tick"}, Schedule(5 * MS)),
+        NodeSpec(
+            "bad",
+            COUNTER,
+            {"record": "bad.tick", "fault": "exit", "fault_tick": 5},
+            Schedule(5 * MS),
+            RestartPolicy(max_restarts=0),
+        ),
+    ]
+    messages: list[str] = []
+    sup = Supervisor(counters(["ok", "bad"]), specs, log=messages.append)
+    try:
+        t0 = time.monotonic()
+        code = sup.run(duration_s=30)
+        assert time.monotonic() - t0 < 15
+        assert code == 1
+        assert sup.reason == "node bad exited with code 7; no restarts allowed"
+        assert messages[-1] == f"stopped: {sup.reason}"
+        assert sup.pid_of("ok") is None, "the healthy node was stopped too"
+    finally:
+        sup.close()
+
+
+@pytest.mark.slow
+def test_configure_failure_is_reported_at_start() -> None:
+    specs = [NodeSpec("bad", COUNTER, {"record": "bad.tick", "fault": "configure"}, Schedule(5 * MS))]
+    with Supervisor(counters(["bad"]), specs, log=None) as sup:
+        with pytest.raises(RuntimeFault, match="configure fault injected"):
+            sup.start()
+        name = sup.gds.name
+    assert not os.path.exists(f"/dev/shm/{name}")
+
+
+SCRIPT = """
+import json, sys
+from nasrem.gds import Layout, RecordSpec
+from nasrem.runtime import NodeSpec, Schedule, Supervisor
+from nasrem.runtime.testing import VEC
+lay = Layout(records=[RecordSpec(n + ".tick", VEC, n) for n in "ab"])
+specs = [NodeSpec(n, "nasrem.runtime.testing:TickCounter", {"record": n + ".tick"}, Schedule(2_000_000)) for n in "ab"]
+sup = Supervisor(lay, specs)
+sup.start()
+print(json.dumps({"name": sup.gds.name, "pids": [sup.pid_of(n) for n in "ab"]}), flush=True)
+code = sup.run(duration_s=60)
+sup.close()
+sys.exit(code)
+"""
+
+
+def start_supervisor_process() -> tuple[subprocess.Popen, dict]:
+    p = subprocess.Popen([sys.executable, "-c", SCRIPT], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout is not None
+    line = p.stdout.readline()
+    if not line:
+        p.kill()
+        raise AssertionError(f"supervisor did not start: {p.stderr.read() if p.stderr else ''}")
+    return p, json.loads(line)
+
+
+def wait_gone(pids: list[int], timeout_s: float) -> float:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if not any(process_alive(pid) for pid in pids):
+            return time.monotonic() - t0
+        time.sleep(0.01)
+    raise AssertionError(f"children still alive after {timeout_s} s: {[p for p in pids if process_alive(p)]}")
+
+
+@pytest.mark.slow
+def test_sigterm_stops_in_order_and_cleans_up() -> None:
+    p, info = start_supervisor_process()
+    time.sleep(0.3)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=20)
+    assert p.returncode == 0, err
+    assert "stopped: SIGTERM received" in err
+    wait_gone(info["pids"], 5.0)
+    assert not os.path.exists(f"/dev/shm/{info['name']}")
+
+
+@pytest.mark.slow
+def test_kill9_of_supervisor_children_exit_and_next_start_cleans() -> None:
+    p, info = start_supervisor_process()
+    time.sleep(0.3)
+    assert all(process_alive(pid) for pid in info["pids"])
+    p.send_signal(signal.SIGKILL)
+    p.wait(10)
+    took = wait_gone(info["pids"], 5.0)
+    print(f"\nchildren exited {took * 1e3:.0f} ms after the supervisor's kill -9")
+    assert took < 3.0
+    assert info["name"] in [s.name for s in find_orphans()]
+    assert info["name"] in [s.name for s in clean_orphans()]
+    assert not os.path.exists(f"/dev/shm/{info['name']}")

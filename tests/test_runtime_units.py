@@ -1,0 +1,201 @@
+"""Runtime pieces without processes: schedules, lockstep plans, clocks' accounting, stats, specs."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from nasrem.errors import ConfigError
+from nasrem.gds import GlobalDataSystem, Layout, RecordSpec
+from nasrem.runtime import Input, LockstepPlan, NodeSpec, RestartPolicy, RtOptions, Schedule
+from nasrem.runtime.clock import LockstepClock, RealTimeClock
+from nasrem.runtime.lockstep import Dependency, last_due
+from nasrem.runtime.rt import RtReport, setup_process, sleep_until
+from nasrem.runtime.stats import (
+    HIST_BINS,
+    HIST_EDGES_NS,
+    CycleStats,
+    histogram_bin,
+    percentiles_from_histogram,
+    stats_record_spec,
+    summarize,
+)
+from nasrem.runtime.testing import chain_layout, chain_specs
+
+MS = 1_000_000
+
+
+def test_schedule_validation() -> None:
+    s = Schedule(MS, 0, ["a.b"], [("a.b", 1)])
+    assert s.wake_on == ("a.b",) and s.inputs == (Input("a.b", 1),)
+    assert Schedule.every(1e-3).period_ns == MS
+    with pytest.raises(ConfigError, match="phase"):
+        Schedule(MS, MS)
+    with pytest.raises(ConfigError, match="period"):
+        Schedule(0)
+    with pytest.raises(ConfigError, match="not a string"):
+        Schedule(MS, wake_on="a.b")
+    with pytest.raises(ConfigError, match="lag"):
+        Input("a.b", -1)
+
+
+def test_node_spec_validation() -> None:
+    with pytest.raises(ConfigError, match="supervisor"):
+        NodeSpec("supervisor", "m:f")
+    with pytest.raises(ConfigError, match="module:callable"):
+        NodeSpec("sp", "not a factory")
+    with pytest.raises(ConfigError, match="cannot import"):
+        NodeSpec("sp", "no_such_module_xyz:Node").resolve_factory()
+    with pytest.raises(ConfigError, match="no attribute"):
+        NodeSpec("sp", "nasrem.runtime.testing:Missing").resolve_factory()
+    with pytest.raises(ConfigError, match="priority"):
+        RtOptions(priority=120)
+    policy = RestartPolicy(hang_periods=10, hang_min_s=0.5)
+    assert policy.hang_timeout_ns(MS, lockstep=False) == 500 * MS
+    assert policy.hang_timeout_ns(100 * MS, lockstep=False) == 1000 * MS
+    assert policy.backoff_for(2) == pytest.approx(0.8)
+
+
+def test_last_due_and_dependency() -> None:
+    assert [last_due(4, 1, x) for x in range(-1, 10)] == [-1, -1, 1, 1, 1, 1, 5, 5, 5, 5, 9]
+    d = Dependency("slow", 4, 1, 0, "")
+    assert d.required(0) == -1 and d.required(6) == 5
+
+
+def test_chain_plan_has_inputs_and_back_pressure() -> None:
+    specs = chain_specs()
+    plan = LockstepPlan.build(chain_layout(), {s.name: s.schedule for s in specs}, MS)
+    plan.check()
+    src = {d.node: d for d in plan.nodes["src"].deps}
+    assert src["ctl"].offset == 1  # input with lag 1
+    assert src["filt"].offset == 1  # back-pressure from a lag-0 reader: filt done with tick k-1
+    ctl = {d.node: d for d in plan.nodes["ctl"].deps}
+    assert ctl["src"].offset == 0  # back-pressure from src's lag-1 read: src done with tick k
+    slow = plan.nodes["slow"]
+    assert (slow.period, slow.phase) == (4, 1)
+    assert [k for k in range(12) if slow.due(k)] == [1, 5, 9]
+    assert slow.next_due(6) == 9
+
+
+def test_deadlocking_plan_is_refused() -> None:
+    vec = np.dtype([("x", "<f8")])
+    lay = Layout(records=[RecordSpec("a.out", vec, "a"), RecordSpec("b.out", vec, "b")])
+    scheds = {"a": Schedule(MS, inputs=[Input("b.out", 0)]), "b": Schedule(MS, inputs=[Input("a.out", 0)])}
+    with pytest.raises(ConfigError, match="deadlocks: a at tick 0 waits for b"):
+        LockstepPlan.build(lay, scheds, MS).check()
+    with pytest.raises(ConfigError, match="multiple of the base period"):
+        LockstepPlan.build(lay, {"a": Schedule(3 * MS // 2)}, MS)
+
+
+def test_realtime_clock_counts_skipped_ticks_as_misses() -> None:
+    clock = RealTimeClock(Schedule(MS, 200_000), MS, epoch_ns=0)
+    clock._j = 5
+    assert clock.finish(5 * MS + 900_000) == 0 and clock._j == 6  # ended before deadline 6
+    assert clock.deadline_ns(6) == 6 * MS + 200_000
+    assert clock.finish(8 * MS + 500_000) == 2 and clock._j == 9  # deadlines 7 and 8 skipped
+    assert clock.finish(9 * MS + 200_000) == 0 and clock._j == 10  # exactly on the deadline is on time
+
+
+def test_realtime_clock_sleeps_to_absolute_deadlines() -> None:
+    import time
+
+    start = time.monotonic_ns()
+    clock = RealTimeClock(Schedule(2 * MS), MS, epoch_ns=start, spin_ns=20_000)
+    clock.start()
+    ticks = []
+    for _ in range(5):
+        assert clock.wait()
+        assert time.monotonic_ns() >= clock.t_ns
+        ticks.append(clock.tick)
+        clock.finish(time.monotonic_ns())
+    assert all(b - a >= 2 and (b - a) % 2 == 0 for a, b in itertools.pairwise(ticks))
+    assert sleep_until(time.monotonic_ns() - 1) == 0
+
+
+def test_lockstep_clock_waits_on_stats_cycles() -> None:
+    lay = Layout(records=[stats_record_spec("up"), stats_record_spec("me")])
+    with GlobalDataSystem.create(lay, process="up") as gds:
+        up = CycleStats(gds.writer("stats.up"))
+        plan = LockstepPlan.build(
+            Layout(records=[RecordSpec("up.x", np.dtype([("x", "<f8")]), "up")]),
+            {"up": Schedule(MS), "me": Schedule(2 * MS, inputs=[Input("up.x", 0)])},
+            MS,
+        )
+        deps = [(d, gds.reader(f"stats.{d.node}")) for d in plan.nodes["me"].deps if d.node == "up"]
+        beats = []
+        clock = LockstepClock(
+            plan.nodes["me"],
+            deps,
+            MS,
+            end_tick=5,
+            heartbeat=lambda: beats.append(1),
+            heartbeat_interval_ns=5 * MS,
+        )
+        clock.start()
+        up.publish(-1)
+        import threading
+
+        def producer() -> None:
+            for k in range(6):
+                import time
+
+                time.sleep(0.01)
+                up.publish(k)
+
+        t = threading.Thread(target=producer)
+        t.start()
+        seen = []
+        while clock.wait():
+            seen.append((clock.tick, clock.t_ns))
+            clock.finish(0)
+        t.join()
+        assert seen == [(0, 0), (2, 2 * MS), (4, 4 * MS)]
+        assert beats, "heartbeats while blocked"
+
+
+def test_histogram_bins_and_percentiles() -> None:
+    assert histogram_bin(0) == 0 and histogram_bin(999) == 0
+    assert histogram_bin(10**9) == HIST_BINS - 1
+    assert len(HIST_EDGES_NS) == HIST_BINS + 1
+    rng = np.random.default_rng(0)
+    samples = np.exp(rng.uniform(np.log(2e3), np.log(5e6), 20000)).astype(np.int64)
+    counts = np.zeros(HIST_BINS, dtype=np.int64)
+    for s in samples:
+        counts[histogram_bin(int(s))] += 1
+    est = percentiles_from_histogram(counts, (50, 99, 99.9), max_ns=float(samples.max()))
+    ratio = (HIST_EDGES_NS[1] / HIST_EDGES_NS[0]) * 1.01
+    for q in (50, 99, 99.9):
+        truth = float(np.percentile(samples, q))
+        assert truth / ratio <= est[q] <= truth * ratio, (q, est[q], truth)
+    assert all(math.isnan(v) for v in percentiles_from_histogram(np.zeros(HIST_BINS)).values())
+
+
+def test_cycle_stats_counters_and_summary() -> None:
+    lay = Layout(records=[stats_record_spec("n")])
+    with GlobalDataSystem.create(lay, process="n") as gds:
+        st = CycleStats(gds.writer("stats.n"))
+        st.record_cycle(5_000, 20_000, 0, False)
+        st.record_cycle(-3, 30_000, 2, True)  # early wake-up clipped to 0 lateness, 2 misses
+        st.record_cycle(1_000, 10_000, 1, False)
+        st.record_cycle(1_000, 10_000, 0, False)
+        st.set_error("boom")
+        st.publish(7, now_ns=123)
+        r = gds.reader("stats.n")
+        v = r.new_value()
+        assert r.read(v).cycle == 7
+        s = summarize(v)
+        assert s["cycles"] == 4 and s["misses"] == 3 and s["max_consecutive_misses"] == 3
+        assert s["consecutive_misses"] == 0 and s["early_wakeups"] == 1
+        assert s["compute_max_us"] == 30.0 and s["lateness_max_us"] == 5.0
+        assert s["heartbeat_ns"] == 123 and s["last_tick"] == 7 and s["error"] == "boom"
+        assert 9.0 <= s["compute_p50_us"] <= 25.0
+
+
+def test_setup_process_reports_instead_of_failing() -> None:
+    rep = setup_process(RtOptions(cpus=(999,), pdeathsig=0), RtReport())  # 0: leave pytest alone
+    assert rep.timer_slack_ns == 1 and rep.pdeathsig
+    assert any("affinity" in p for p in rep.problems)
+    assert "slack 1 ns" in rep.summary()
