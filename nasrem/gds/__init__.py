@@ -7,7 +7,7 @@ and :mod:`nasrem.gds.futex`.
 
 from __future__ import annotations
 
-from nasrem.gds.cleanup import clean_orphans, find_orphans, list_segments
+from nasrem.gds.cleanup import clean_orphans, find_orphans, list_segments, unlink_on_signals
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.layout import Layout, RecordSpec, RingSpec
 from nasrem.gds.record import AGE_NEVER_NS, ReadMeta, RecordReader, RecordWriter
@@ -29,4 +29,5 @@ __all__ = [
     "clean_orphans",
     "find_orphans",
     "list_segments",
+    "unlink_on_signals",
 ]

@@ -137,6 +137,10 @@ def wait_word(
         r = futex.wait_until(cb.addr + 8 * index, v, deadline_ns, ts)
         if r == errno.ETIMEDOUT or r == errno.EINTR:
             return q[index]
+        if r:  # an unexpected futex error: degrade to polling rather than spin
+            time.sleep(futex.POLL_INTERVAL_S)
+            if time.monotonic_ns() >= deadline_ns:
+                return q[index]
 
 
 class RecordWriter:

@@ -35,7 +35,8 @@ class RealTimeClock:
     clock skip to the first grid point still ahead; every skipped tick is a deadline miss.
 
     Lateness is wake time - deadline, or, for an early (data-triggered) wake-up, wake time - the
-    newest upstream write time.
+    newest ``t_ns`` among the ``wake_on`` records (the upstream's scheduled tick time if it publishes
+    with its cycle's ``t_ns``, else its write time).
     """
 
     kind = "realtime"

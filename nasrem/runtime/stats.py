@@ -3,7 +3,9 @@
 * cycles, deadline misses (a cycle that did not finish before the next deadline; every grid tick
   skipped because of it counts), consecutive misses (current and max), early wake-ups,
 * wake-up lateness (actual wake time - deadline; for a wake-up triggered by new upstream data, wake
-  time - the upstream write time) and compute time (time inside ``cycle()``), each as a fixed
+  time - the ``t_ns`` of the newest upstream record, i.e. the upstream tick's scheduled time when the
+  upstream passes its cycle's ``t_ns`` to ``publish``; in lockstep, the time spent waiting for the
+  dependencies) and compute time (time inside ``cycle()``), each as a fixed
   histogram of :data:`HIST_BINS` log-spaced bins from :data:`HIST_MIN_NS` to :data:`HIST_MAX_NS`
   plus the exact maximum, so any reader computes percentiles (:func:`percentiles_from_histogram`),
 * heartbeat (monotonic ns of the last publish), pid, state (:class:`NodeState`), restarts, the last
