@@ -27,6 +27,8 @@ FACTORIES = {
     "dynamics": "nasrem.wm.nodes.dynamics_node:DynamicsNode",
     "avoidance": "nasrem.wm.nodes.avoidance_node:AvoidanceNode",
     "executor": "nasrem.td.td_node:ServoTaskDecompositionNode",
+    "operator": "nasrem.operator.operator_node:OperatorNode",
+    "prim": "nasrem.operator.prim_node:PrimNode",
 }
 
 
@@ -57,19 +59,26 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     executor_inputs = [Input("sp.joint_state", 0), Input("wm.kinematics", 0), Input("wm.dynamics", 0)]
     if obstacles:
         executor_inputs.append(Input("wm.avoidance", 0))
+    op_ns = ticks_of(1.0 / cfg["operator"]["rate_hz"], servo, "operator.rate_hz") * servo
+    prim_ns = ticks_of(1.0 / cfg["prim"]["rate_hz"], servo, "prim.rate_hz") * servo
+    teleop = cfg["operator"]["algorithm"] != "autonomous"
+    if teleop:
+        executor_inputs.append(Input("op.setpoint", 0))
     schedules = {
+        "operator": Schedule(op_ns, 0),
+        "prim": Schedule(prim_ns, 0),
         "coordinator": Schedule(coord, 0),
         "dynamics": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 1)]),
-        "avoidance": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0)]),
+        "avoidance": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("l2.obstacles", 0)]),
         "kinematics": Schedule(servo, 0, wake_on=["sp.joint_state"], inputs=[Input("sp.joint_state", 0)]),
         "executor": Schedule(servo, 0, wake_on=["wm.kinematics"], inputs=executor_inputs),
         "sp": Schedule(servo, 0, wake_on=["hw.sensors"], inputs=[Input("hw.sensors", 0)]),
         "arm": Schedule(servo, 0, inputs=[Input("td.command", 1)]),
     }
-    names = ["coordinator", "dynamics", "kinematics", "executor", "sp", "arm"]
+    names = ["operator", "prim", "coordinator", "dynamics", "kinematics", "executor", "sp", "arm"]
     if obstacles:
         names.insert(2, "avoidance")
-    slow = {"coordinator", "dynamics", "avoidance"}
+    slow = {"operator", "prim", "coordinator", "dynamics", "avoidance"}
     return [
         NodeSpec(
             name=n,

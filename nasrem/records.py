@@ -23,16 +23,21 @@ record                 writer          content (§ of the note)
 ``td.params``          ``executor``    Servo_algorithm and C_z (TD → WM, §2.2, §2.4.3)
 ``td.setpoint``        ``executor``    planned z_d, ż_d, z̈_d and jerk (TD planning → WM, §2.4.2)
 ``td.command``         ``executor``    τ_act of the cycle (TD → WM and → the arm, §2.4.3)
-``op.params``          ``supervisor``  C_o, Op_algorithm, R_o, T_w, T_ee (operator → WM, §2.2, table 2)
-``l2.obstacles``       ``supervisor``  obstacle spheres and avoidance constants (WM L2 → WM L1, §2.3)
+``op.params``          ``operator``    C_o, Op_algorithm, R_o, T_w, T_ee (operator → WM, §2.2, table 2)
+``op.setpoint``        ``operator``    the input device's z_0, ż_0, z̈_0, f_0 in C_o (§2.4.1)
+``l2.obstacles``       ``prim``        obstacle spheres and avoidance constants (WM L2 → WM L1, §2.3)
+``op.device``          ``teleop``      key displacements from a person at ``nasrem teleop`` (the live input device)
+``cmd.request``        ``cli``         a parameter change asked for at run time (``nasrem set``)
+``td.ack`` …           the applier     the status returned for each request (§2): ``td.ack`` (executor),
+                                       ``wm.ack`` (coordinator), ``op.ack`` (operator), ``l2.ack`` (prim)
 ``fault.sensor``       ``supervisor``  sensor faults to inject at the arm's readings (soak tests)
 ``hist.hw``            ``arm``         ring: every servo sample of the plant (true state, applied torque, latency)
 ``hist.sp``            ``sp``          ring: raw and filtered readings (§1: histories of the sensor readings)
 ``hist.servo``         ``executor``    ring: every servo cycle's set point, state, torque and mode
 =====================  ==============  =======================================================================
 
-The supervisor writes ``op.params`` and ``l2.obstacles`` from the run configuration, standing in for
-the operator interface and the Prim level until those get processes of their own.
+The operator process stands in for the operator's console and the master arm (§2.2, §2.4.1), the prim
+process for the Level 2 world model (§2.3); both start from the run configuration.
 """
 
 from __future__ import annotations
@@ -48,7 +53,10 @@ MAX_OBSTACLES = 8
 HISTORY_CAPACITY = 1 << 16  # samples: 65 s at 1 kHz
 
 #: Names of the processes of the node set, in start order.
-NODE_NAMES = ("arm", "sp", "coordinator", "kinematics", "dynamics", "avoidance", "executor")
+NODE_NAMES = ("operator", "prim", "arm", "sp", "coordinator", "kinematics", "dynamics", "avoidance", "executor")
+KEY_BYTES = 96
+VALUE_BYTES = 256
+MESSAGE_BYTES = 200
 
 # wm.activation bits: the support computations of fig. 5.
 SUPPORT_KINEMATICS = 1 << 0
@@ -239,8 +247,44 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("T_w", "f8", (4, 4)),
                 ("T_ee", "f8", (4, 4)),
                 ("R_o", "f8", (6, 6)),  # selection of the C_o directions the operator commands
+                ("shared_weight", "f8"),  # shared control: the operator's weight against the planner's
             ]
         ),
+        "op.setpoint": _dt(
+            [
+                ("tick", "i8"),
+                ("kind", "i4"),  # C_o kind (CZ_KINDS)
+                ("q_0", "f8", (n,)),  # joint C_o: z_0 = θ_0
+                ("qd_0", "f8", (n,)),
+                ("qdd_0", "f8", (n,)),
+                ("T_0", "f8", (4, 4)),  # Cartesian C_o: z_0 as a pose in C_o
+                ("xd_0", "f8", (6,)),  # ż_0 [v; ω]
+                ("xdd_0", "f8", (6,)),
+                ("f_0", "f8", (6,)),  # desired wrench [f; m]
+                ("active", "u1"),  # the device is engaged (a person or the script drives it)
+            ]
+        ),
+        "op.device": _dt(
+            [
+                ("seq", "i8"),
+                ("offset", "f8", (6,)),  # key displacements from the initial pose in C_o [m, rad]
+                ("engaged", "u1"),
+            ]
+        ),
+        "cmd.request": _dt(
+            [
+                ("request_id", "i8"),
+                ("key", f"S{KEY_BYTES}"),
+                ("value", f"S{VALUE_BYTES}"),  # YAML text
+                ("pid", "i8"),
+            ]
+        ),
+        **{
+            f"{who}.ack": _dt(
+                [("request_id", "i8"), ("status", "i4"), ("message", f"S{MESSAGE_BYTES}"), ("tick", "i8")]
+            )
+            for who in ("td", "wm", "op", "l2")
+        },
         "l2.obstacles": _dt(
             [
                 ("count", "i4"),
@@ -324,8 +368,15 @@ WRITERS = {
     "td.params": "executor",
     "td.setpoint": "executor",
     "td.command": "executor",
-    "op.params": "supervisor",
-    "l2.obstacles": "supervisor",
+    "op.params": "operator",
+    "op.setpoint": "operator",
+    "l2.obstacles": "prim",
+    "op.device": "teleop",
+    "cmd.request": "cli",
+    "td.ack": "executor",
+    "wm.ack": "coordinator",
+    "op.ack": "operator",
+    "l2.ack": "prim",
     "fault.sensor": "supervisor",
     "hist.hw": "arm",
     "hist.sp": "sp",

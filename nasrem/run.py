@@ -28,10 +28,9 @@ from nasrem.config import load_config
 from nasrem.errors import ConfigError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
-from nasrem.gds.status import Status
 from nasrem.initial import coordinate_system, make_trajectory
 from nasrem.nodeset import build_node_specs, servo_period_ns
-from nasrem.records import CZ_KINDS, MAX_OBSTACLES, OP_ALGORITHMS, build_layout
+from nasrem.records import build_layout
 from nasrem.runtime.stats import stats_record_name, summarize
 from nasrem.runtime.supervisor import Health, Supervisor
 from nasrem.td.executor import HoldReason, Mode
@@ -41,29 +40,6 @@ from nasrem.wm.robot import Robot
 
 TAIL_S = 10.0
 READ_CHUNK = 4096
-
-
-def write_static_records(gds: GlobalDataSystem, cfg: dict[str, Any], robot: Robot) -> None:
-    """The operator's parameters (C_o, Op_algorithm, T_w, T_ee; §2.2) and Level 2's obstacles (§2.3)."""
-    op = gds.writer("op.params")
-    cz = coordinate_system(robot, cfg)
-    v = op.value
-    v["c_o_kind"] = CZ_KINDS[cz.kind]
-    v["op_algorithm"] = OP_ALGORITHMS["autonomous"]
-    v["T_w"][:] = cz.T_w
-    v["T_ee"][:] = cz.T_ee
-    v["R_o"][:] = np.eye(6)
-    op.publish(-1, Status.OK, 0)
-    ob = gds.writer("l2.obstacles")
-    o = ob.value
-    obstacles = cfg["obstacles"][:MAX_OBSTACLES]
-    o["count"] = len(obstacles)
-    for i, s in enumerate(obstacles):
-        o["center"][i] = s["center"]
-        o["radius"][i] = s["radius"]
-        o["eta"][i] = s["eta"]
-        o["rho0"][i] = s["rho0"]
-    ob.publish(-1, Status.OK if obstacles else Status.DISABLED, 0)
 
 
 class _Accumulator:
@@ -412,7 +388,6 @@ def run(
         clock=cfg["clock"],
         base_period_ns=servo_ns,
         max_ticks=max_ticks,
-        on_created=lambda gds: write_static_records(gds, cfg, robot),
         log=log,
     )
     mon = RunMonitor(cfg, robot)

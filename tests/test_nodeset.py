@@ -11,18 +11,16 @@ from pathlib import Path
 import pytest
 
 from nasrem.config import load_config
-from nasrem.gds.cleanup import find_orphans
 from nasrem.run import run
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 
 
-def nasrem_segments() -> set[str]:
-    """Segments whose creator is this test process or dead (other test runs may share /dev/shm)."""
-    mine = f"nasrem_{os.getpid()}_"
-    names = {n for n in os.listdir("/dev/shm") if n.startswith(mine)}
-    return names | {s.name for s in find_orphans(grace_s=0.0)}
+def nasrem_segments(pid: int | None = None) -> set[str]:
+    """Segments created by this test process (or by ``pid``): other test runs share /dev/shm."""
+    mine = f"nasrem_{pid or os.getpid()}_"
+    return {n for n in os.listdir("/dev/shm") if n.startswith(mine)}
 
 
 def lockstep(config: str, duration_s: float, overrides: list[str] | None = None) -> dict:
@@ -38,7 +36,7 @@ def test_lockstep_run_counts_every_cycle_and_cleans_up() -> None:
     assert s["exit_code"] == 0, s["stop_reason"]
     assert s["servo_cycles"] == 1001 and s["arm_samples"] == 1001
     assert s["samples_lost"] == {"hist.hw": 0, "hist.servo": 0}
-    assert set(s["nodes"]) == {"arm", "sp", "coordinator", "kinematics", "dynamics", "executor"}
+    assert set(s["nodes"]) == {"operator", "prim", "arm", "sp", "coordinator", "kinematics", "dynamics", "executor"}
     assert s["nodes"]["executor"]["cycles"] == 1001
     assert s["nodes"]["dynamics"]["cycles"] == 84  # ticks 0, 12, ..., 996
     assert s["safety"]["torque_limit_violations"] == 0
@@ -67,18 +65,18 @@ def test_two_lockstep_runs_are_bit_identical() -> None:
     ],
 )
 def test_bad_config_exits_2_with_one_line_and_leaves_nothing(override: str, fragment: str) -> None:
-    before = nasrem_segments()
-    proc = subprocess.run(
+    proc = subprocess.Popen(
         [sys.executable, "-m", "nasrem.cli", "run", str(CONFIGS / "puma.yaml"), "--set", override],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=60,
     )
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and fragment in lines[0], proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert nasrem_segments() == before
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 2, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], stderr
+    assert "Traceback" not in stderr
+    assert nasrem_segments(proc.pid) == set()
 
 
 def test_yaml_syntax_error_exits_2(tmp_path: Path) -> None:

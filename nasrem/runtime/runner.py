@@ -89,8 +89,10 @@ def run_node(spec: NodeSpec, params: ChildParams) -> None:
     code = _run(spec, params)
     sys.stdout.flush()
     sys.stderr.flush()
-    if code:
-        sys.exit(code)
+    # Skip interpreter finalisation: the segment is closed and nothing else needs flushing, and
+    # tearing down Pinocchio/MuJoCo/numpy takes seconds on a loaded machine, which would keep a
+    # node alive long after its supervisor died.
+    os._exit(code)
 
 
 def _run(spec: NodeSpec, params: ChildParams) -> int:

@@ -32,22 +32,31 @@ class AvoidanceNode(Node):
         self.activation = LatestValue(ctx.gds.reader("wm.activation"))
         self.out = ctx.gds.writer("wm.avoidance")
         self.fields: list[ObstacleAvoidance] = []
+        self._shape: tuple[tuple[float, float, float], ...] | None = None
         self.tau = np.zeros(self.robot.dof)
         self.active = SUPPORT_AVOIDANCE
 
     def _set_obstacles(self) -> None:
-        """One FIRAS field per sphere (each sphere has its own η and ρ0)."""
+        """One FIRAS field per sphere (each sphere has its own η and ρ0); when only the centres moved
+        (Level 2 moving an obstacle), the fields are kept and their spheres moved."""
         ob = self.obstacles.value
-        self.fields = [
-            ObstacleAvoidance(
-                self.robot,
-                [Sphere(tuple(ob["center"][i]), float(ob["radius"][i]))],
-                eta=float(ob["eta"][i]),
-                rho0_m=float(ob["rho0"][i]),
-                points_per_link=self.points_per_link,
-            )
-            for i in range(int(ob["count"]))
-        ]
+        n = int(ob["count"])
+        shape = tuple((float(ob["radius"][i]), float(ob["eta"][i]), float(ob["rho0"][i])) for i in range(n))
+        if shape != self._shape:
+            self._shape = shape
+            self.fields = [
+                ObstacleAvoidance(
+                    self.robot,
+                    [Sphere(tuple(ob["center"][i]), shape[i][0])],
+                    eta=shape[i][1],
+                    rho0_m=shape[i][2],
+                    points_per_link=self.points_per_link,
+                )
+                for i in range(n)
+            ]
+            return
+        for i, f in enumerate(self.fields):
+            f.set_obstacles([Sphere(tuple(ob["center"][i]), shape[i][0])])
 
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.obstacles.poll():

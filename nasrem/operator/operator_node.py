@@ -1,0 +1,153 @@
+"""The operator interface and its input device (§2.2, table 2; §2.4.1).
+
+The operator selects C_o (``joint``, ``end_effector`` with T_ee, ``world`` with T_w and T_ee) and
+Op_algorithm (``autonomous``, ``teleoperation``, ``shared``) and may give R_o, the C_o directions the
+operator commands (the rest is left to the planner and the world model's redundancy resolution). They
+are published on ``op.params``.
+
+The input device stands in for the master arm or joystick: at ``operator.rate_hz`` it produces
+z_0, ż_0, z̈_0 (and f_0) in C_o on ``op.setpoint``:
+
+- ``scripted``: a sinusoid per C_o direction around the arm's initial pose (Cartesian C_o: xyz and a
+  rotation vector; joint C_o: per joint), faded in over ``operator.script.ramp_s``;
+- ``keyboard``: a person drives it with ``nasrem teleop`` in another terminal, which writes key
+  displacements on ``op.device``; the device adds them to the initial pose.
+
+Run-time changes of ``operator.*`` (``nasrem set operator.algorithm=shared``) are answered on ``op.ack``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from nasrem.errors import ConfigError
+from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
+from nasrem.initial import initial_configuration, pose_from_config
+from nasrem.operator.requests import RequestInbox, revalidate
+from nasrem.records import CZ_KINDS, OP_ALGORITHMS
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.wm.kinematics import CoordinateSystem, CzKinematics
+from nasrem.wm.representations import so3_exp
+from nasrem.wm.robot import Robot
+
+
+def operator_coordinates(robot: Robot, cfg: dict[str, Any]) -> CoordinateSystem:
+    """C_o of the run (``operator.C_o``), with the description's base and tool unless given."""
+    co = cfg["operator"]["C_o"]
+    return CoordinateSystem.for_robot(robot, co["kind"], pose_from_config(co["T_w"]), pose_from_config(co["T_ee"]))
+
+
+class ScriptedMotion:
+    """z_0(t) = z_c + r(t) A sin(2π f t) per direction, r a smooth fade-in over ``ramp_s``."""
+
+    def __init__(self, amplitude: np.ndarray, frequency_hz: np.ndarray, ramp_s: float) -> None:
+        self.a = amplitude
+        self.w = 2 * math.pi * frequency_hz
+        self.ramp_s = ramp_s
+        self.pos = np.zeros_like(amplitude)
+        self.vel = np.zeros_like(amplitude)
+        self.acc = np.zeros_like(amplitude)
+
+    def sample(self, t: float) -> None:
+        """Offsets from the centre at time t [s] (positions, velocities, accelerations)."""
+        if self.ramp_s > 0 and t < self.ramp_s:
+            x = max(t, 0.0) / self.ramp_s  # smoothstep r = 3x² - 2x³ and its derivatives
+            r, rd, rdd = 3 * x * x - 2 * x**3, (6 * x - 6 * x * x) / self.ramp_s, (6 - 12 * x) / self.ramp_s**2
+        else:
+            r, rd, rdd = 1.0, 0.0, 0.0
+        s, c = np.sin(self.w * t), np.cos(self.w * t)
+        base, base_d, base_dd = self.a * s, self.a * self.w * c, -self.a * self.w**2 * s
+        self.pos[:] = r * base
+        self.vel[:] = rd * base + r * base_d
+        self.acc[:] = rdd * base + 2 * rd * base_d + r * base_dd
+
+
+class OperatorNode(Node):
+    name = "operator"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"
+        self.cfg = ctx.config
+        self.base_ns = ctx.clock.base_period_ns
+        self.robot = Robot.load(self.cfg["robot"])
+        self.params_out = ctx.gds.writer("op.params")
+        self.setpoint_out = ctx.gds.writer("op.setpoint")
+        self.inbox = RequestInbox(ctx.gds, "op.ack")
+        self.device = LatestValue(ctx.gds.reader("op.device"))
+        self.q0 = initial_configuration(self.cfg, self.robot)
+        self._apply(self.cfg)
+        self.params_out.publish(-1, Status.OK, ctx.clock.now_ns())
+        self._sample(0.0)
+        self.setpoint_out.publish(-1, Status.OK, ctx.clock.now_ns())
+
+    def _apply(self, cfg: dict[str, Any]) -> None:
+        """Take the operator's parameters from a validated config (at start and on ``nasrem set``)."""
+        op = cfg["operator"]
+        self.co = operator_coordinates(self.robot, cfg)
+        kin = CzKinematics(self.robot, self.co)
+        kin.update_pose(self.q0)
+        self.T_centre = kin.T.copy()
+        n = self.robot.dof if self.co.kind == "joint" else 6
+        amp = np.asarray(op["script"]["amplitude"], dtype=float)
+        freq = np.asarray(op["script"]["frequency_hz"], dtype=float)
+        for name, arr in (("amplitude", amp), ("frequency_hz", freq)):
+            if arr.size not in (1, n):
+                raise ConfigError(f"operator.script.{name}", f"expected 1 or {n} values for C_o = {self.co.kind}")
+        self.script = ScriptedMotion(
+            np.broadcast_to(amp, (n,)).copy(), np.broadcast_to(freq, (n,)).copy(), op["script"]["ramp_s"]
+        )
+        self.keyboard = op["input"] == "keyboard"
+        p = self.params_out.value
+        p["c_o_kind"] = CZ_KINDS[self.co.kind]
+        p["op_algorithm"] = OP_ALGORITHMS[op["algorithm"]]
+        p["T_w"][:] = self.co.T_w
+        p["T_ee"][:] = self.co.T_ee
+        p["R_o"][:] = np.diag(op["R_o"])
+        p["shared_weight"] = op["shared_weight"]
+
+    def _sample(self, t: float) -> None:
+        """z_0, ż_0, z̈_0 at time t [s] into ``op.setpoint``."""
+        sp = self.setpoint_out.value
+        sp["kind"] = CZ_KINDS[self.co.kind]
+        offset = np.zeros(self.script.pos.shape)
+        if self.keyboard:
+            self.device.poll()
+            if self.device.published:
+                offset[: min(6, offset.size)] = self.device.value["offset"][: min(6, offset.size)]
+        else:
+            self.script.sample(t)
+            offset[:] = self.script.pos
+        if self.co.kind == "joint":
+            sp["q_0"][:] = self.q0 + offset
+            sp["qd_0"][:] = 0.0 if self.keyboard else self.script.vel
+            sp["qdd_0"][:] = 0.0 if self.keyboard else self.script.acc
+        else:
+            T = sp["T_0"]
+            T[:] = self.T_centre
+            T[:3, 3] += offset[:3]
+            T[:3, :3] = so3_exp(offset[3:]) @ self.T_centre[:3, :3]
+            sp["xd_0"][:] = 0.0 if self.keyboard else self.script.vel
+            sp["xdd_0"][:] = 0.0 if self.keyboard else self.script.acc
+        sp["f_0"][:] = 0.0
+        sp["active"] = self.cfg["operator"]["algorithm"] != "autonomous"
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        req = self.inbox.poll()
+        if req is not None:
+            rid, key, value = req
+            try:
+                new = revalidate(self.cfg, key, value)
+                self._apply(new)
+                self.cfg = new
+                self.params_out.publish(tick, Status.OK, None if self.realtime else t_ns)
+                self.inbox.answer(rid, Status.OK, f"{key} = {value!r} applied", tick)
+            except ConfigError as exc:
+                self.inbox.answer(rid, Status.ERROR, str(exc), tick)
+        self._sample(tick * self.base_ns * 1e-9)
+        sp = self.setpoint_out.value
+        sp["tick"] = tick
+        self.setpoint_out.publish(tick, Status.OK, None if self.realtime else t_ns)

@@ -1,0 +1,90 @@
+"""Level 2 (Prim) World Modeling's stand-in (§2.3): it gives the servo level its obstacle parameters.
+
+It publishes the configured spheres with their avoidance constants η and ρ0 on ``l2.obstacles``, moves
+them when ``prim.obstacle_motion`` scripts it (a sinusoid per obstacle), and takes run-time changes
+(``nasrem set obstacles=[...]``), answering each on ``l2.ack``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from nasrem.errors import ConfigError
+from nasrem.gds.status import Status
+from nasrem.operator.requests import RequestInbox, revalidate
+from nasrem.records import MAX_OBSTACLES
+from nasrem.runtime.node import Node, NodeContext
+
+
+def write_obstacles(value: np.ndarray, obstacles: list[dict[str, Any]]) -> None:
+    """Fill an ``l2.obstacles`` value from validated config obstacles."""
+    value["count"] = min(len(obstacles), MAX_OBSTACLES)
+    for i, s in enumerate(obstacles[:MAX_OBSTACLES]):
+        value["center"][i] = s["center"]
+        value["radius"][i] = s["radius"]
+        value["eta"][i] = s["eta"]
+        value["rho0"][i] = s["rho0"]
+
+
+class PrimNode(Node):
+    name = "prim"
+
+    def configure(self, ctx: NodeContext) -> None:
+        self.realtime = ctx.clock.kind == "realtime"
+        self.cfg = ctx.config
+        self.out = ctx.gds.writer("l2.obstacles")
+        self.inbox = RequestInbox(ctx.gds, "l2.ack")
+        self.base_ns = ctx.clock.base_period_ns
+        self._set(self.cfg["obstacles"])
+        self.motion = self._motion(self.cfg["prim"]["obstacle_motion"])
+        self.out.publish(-1, Status.OK if self.obstacles else Status.DISABLED, ctx.clock.now_ns())
+
+    def _set(self, obstacles: list[dict[str, Any]]) -> None:
+        self.obstacles = obstacles
+        self.centers = np.array([o["center"] for o in obstacles], dtype=float).reshape(-1, 3)
+        write_obstacles(self.out.value, obstacles)
+
+    def _motion(self, spec: Any) -> list[tuple[int, np.ndarray, float, float]]:
+        if not isinstance(spec, list):
+            raise ConfigError("prim.obstacle_motion", "expected a list of {index, amplitude, period_s, start_s}")
+        out = []
+        for i, m in enumerate(spec):
+            key = f"prim.obstacle_motion[{i}]"
+            if not isinstance(m, dict) or "index" not in m or "amplitude" not in m:
+                raise ConfigError(key, "expected {index, amplitude: [x, y, z] m, period_s, start_s}")
+            idx = int(m["index"])
+            if not 0 <= idx < len(self.obstacles):
+                raise ConfigError(f"{key}.index", f"{idx} is not an obstacle index (0..{len(self.obstacles) - 1})")
+            amp = np.asarray(m["amplitude"], dtype=float)
+            if amp.shape != (3,):
+                raise ConfigError(f"{key}.amplitude", "expected 3 values [m]")
+            out.append((idx, amp, float(m.get("period_s", 4.0)), float(m.get("start_s", 0.0))))
+        return out
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        req = self.inbox.poll()
+        if req is not None:
+            rid, key, value = req
+            try:
+                new = revalidate(self.cfg, key, value)
+                self.cfg = new
+                self._set(new["obstacles"])
+                self.motion = self._motion(new["prim"]["obstacle_motion"])
+                self.inbox.answer(rid, Status.OK, f"{key} applied: {len(self.obstacles)} obstacle(s)", tick)
+            except ConfigError as exc:
+                self.inbox.answer(rid, Status.ERROR, str(exc), tick)
+            changed = True
+        else:
+            changed = False
+        t = tick * self.base_ns * 1e-9
+        v = self.out.value
+        for idx, amp, period, start in self.motion:
+            if t <= start:
+                continue
+            v["center"][idx] = self.centers[idx] + amp * math.sin(2 * math.pi * (t - start) / period)
+            changed = True
+        if changed:  # publish only what changed: readers rebuild their fields on every new value
+            self.out.publish(tick, Status.OK if self.obstacles else Status.DISABLED, None if self.realtime else t_ns)

@@ -1,0 +1,133 @@
+"""Run-time parameter changes through the global data system, each answered with a status (§2).
+
+``nasrem set KEY=VALUE`` writes a request (``cmd.request``: id, dotted key, YAML value); the process that
+owns the key applies it at its next cycle and answers on its own acknowledgement record with the
+request id, a :class:`~nasrem.gds.status.Status` and a one-line message:
+
+=====================================  ==============  ===========
+keys                                   applied by      answer on
+=====================================  ==============  ===========
+``td.*`` (servo algorithm, C_z, gains)  executor        ``td.ack``
+``sp.*`` (filter, comparators)          coordinator     ``wm.ack``
+``operator.*`` (Op_algorithm, C_o, …)   operator        ``op.ack``
+``obstacles``, ``prim.*``               prim            ``l2.ack``
+=====================================  ==============  ===========
+
+Values are validated against the same schema as the run configuration (:mod:`nasrem.config`), so a
+bad value is refused with the same message a bad config gets, and the running system is unchanged.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+
+from nasrem.config import apply_override, parse_override, validate
+from nasrem.errors import ConfigError
+from nasrem.gds.global_data_system import GlobalDataSystem
+from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
+from nasrem.records import MESSAGE_BYTES
+
+#: Which acknowledgement record answers a key, by its first dotted part.
+OWNER_OF_PREFIX = {"td": "td.ack", "sp": "wm.ack", "operator": "op.ack", "obstacles": "l2.ack", "prim": "l2.ack"}
+#: Keys that cannot change while the system runs (they shape processes or schedules).
+FIXED_KEYS = ("robot", "clock", "servo", "plant", "wm", "duration_s")
+
+
+def ack_record_for(key: str) -> str:
+    """The acknowledgement record that will answer a change of ``key``; ConfigError if none can."""
+    head = key.split(".", 1)[0].split("[", 1)[0]
+    if head in FIXED_KEYS:
+        raise ConfigError(key, f"cannot change while running ({head}.* fixes the processes); restart the run")
+    if head not in OWNER_OF_PREFIX:
+        raise ConfigError(key, f"no process owns this key; run-time keys start with {', '.join(OWNER_OF_PREFIX)}")
+    return OWNER_OF_PREFIX[head]
+
+
+def revalidate(cfg: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
+    """The config with ``key`` set to ``value`` and validated again (ConfigError names what is wrong)."""
+    data = copy.deepcopy(cfg)
+    dof = data.pop("dof")
+    data.pop("source", None)
+    apply_override(data, key, value)
+    new = validate(data, robot_check=lambda name: dof)
+    new["source"] = cfg.get("source")
+    return new
+
+
+class RequestInbox:
+    """A node's view of ``cmd.request``: the new requests for the keys it owns, and its answers."""
+
+    def __init__(self, gds: GlobalDataSystem, ack_record: str) -> None:
+        self.requests = LatestValue(gds.reader("cmd.request"))
+        self.ack = gds.writer(ack_record)
+        self.ack_record = ack_record
+        self.last_id = 0
+
+    def poll(self) -> tuple[int, str, Any] | None:
+        """(request id, key, parsed value) of a new request for this node, else None."""
+        if not self.requests.poll():
+            return None
+        r = self.requests.value
+        rid = int(r["request_id"])
+        if rid <= self.last_id:
+            return None
+        key = bytes(r["key"]).decode("utf-8", "replace")
+        try:
+            if ack_record_for(key) != self.ack_record:
+                return None
+        except ConfigError:
+            return None
+        self.last_id = rid
+        text = bytes(r["value"]).decode("utf-8", "replace")
+        try:
+            _, value = parse_override(f"{key}={text}")
+        except ConfigError as exc:
+            self.answer(rid, Status.ERROR, str(exc), -1)
+            return None
+        return rid, key, value
+
+    def answer(self, request_id: int, status: int, message: str, tick: int) -> None:
+        v = self.ack.value
+        v["request_id"] = request_id
+        v["status"] = status
+        v["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
+        v["tick"] = tick
+        self.ack.publish(max(tick, -1), status)
+
+
+def send_request(gds: GlobalDataSystem, key: str, value_text: str) -> int:
+    """Write a request into ``cmd.request`` (as process ``cli``); returns its id."""
+    import os
+
+    w = gds.writer("cmd.request")
+    reader = gds.reader("cmd.request")
+    current = reader.new_value()
+    meta = reader.read(current)
+    rid = (int(current["request_id"]) if meta.seq else 0) + 1
+    v = w.value
+    v["request_id"] = rid
+    v["key"] = key.encode()
+    v["value"] = value_text.encode()
+    v["pid"] = os.getpid()
+    w.publish(rid, Status.OK)
+    return rid
+
+
+def wait_for_answer(gds: GlobalDataSystem, ack_record: str, request_id: int, timeout_s: float) -> np.ndarray | None:
+    """The acknowledgement of ``request_id``, or None after ``timeout_s``."""
+    import time
+
+    reader = gds.reader(ack_record)
+    value = reader.new_value()
+    deadline = time.monotonic() + timeout_s
+    seq = 0
+    while time.monotonic() < deadline:
+        meta = reader.read(value)
+        if meta.seq and int(value["request_id"]) == request_id:
+            return value
+        seq = reader.wait_newer(meta.seq if meta.seq else seq, min(0.05, max(deadline - time.monotonic(), 0.0)))
+    return None
