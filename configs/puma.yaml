@@ -1,6 +1,9 @@
-# The demo: a PUMA 560 under joint-space computed-torque control (NIST TN 1258 §4.3) through a ~10 s
-# trajectory with joint speeds up to ~1.7 rad/s. The world model refreshes the dynamics every 12 ms
+# The demo: a PUMA 560 under joint-space computed-torque control (NIST TN 1258 §4.3) through a 10 s
+# trajectory with joint speeds up to 1.8 rad/s. The world model refreshes the dynamics every 12 ms
 # (§4.2); the kinematics runs at the 1 kHz servo rate.
+# Reference (nasrem.sim.closed_loop, seed 1): RMS joint error 0.48 mrad, max 2.0 mrad (the run summary's
+# max_i |e_i|); 0.46 mrad with the dynamics every 16 ms, 0.48 mrad every 1 ms; --set
+# td.servo_algorithm=pd: RMS 12 mrad.
 robot: puma560
 clock: realtime
 servo: {rate_hz: 1000}
@@ -12,7 +15,14 @@ wm:
 td:
   servo_algorithm: computed_torque
   C_z: {kind: joint}
-  gains: {kp: 400, kv: 40}      # [1/s²], [1/s]: critically damped at 20 rad/s
+  gains:
+    kp: 400                     # [1/s²] computed torque: critically damped at 20 rad/s
+    kv: 40                      # [1/s]
+    # The model-free laws (pd, pd_gravity, feedforward) have torque gains, per joint: about
+    # diag(A) ω² and 2 diag(A) ω at ω = 30 rad/s (the wrist's rotor inertia is 0.19 kg m²: one gain
+    # for all joints would make it chatter between its torque limits).
+    pd_kp: [4000, 4000, 1000, 200, 200, 200]   # [N m/rad]
+    pd_kv: [250, 250, 60, 12, 12, 12]          # [N m s/rad]
   trajectory:
     space: joint
     waypoints:

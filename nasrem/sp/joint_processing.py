@@ -140,7 +140,14 @@ class JointSensoryProcessing:
 
     def process(self, counts: np.ndarray, qd_meas: np.ndarray, tau_meas: np.ndarray) -> None:
         p, dt = self.params, self.dt
-        self.transmission.counts_to_joint(counts, self.cpr, out=self.q_raw)
+        if np.isfinite(counts).all():
+            self.transmission.counts_to_joint(counts, self.cpr, out=self.q_raw)
+        else:
+            # A dead channel (NaN) taints only the joints its motor drives, not every joint through
+            # the matrix product (0 · NaN = NaN).
+            dead = ~np.isfinite(counts)
+            self.transmission.counts_to_joint(np.where(dead, 0.0, counts), self.cpr, out=self.q_raw)
+            self.q_raw[(self.transmission.matrix[:, dead] != 0.0).any(axis=1)] = np.nan
         z_q, z_qd = self.q_raw, qd_meas
         if not self.initialised:
             self.q[:] = np.where(np.isfinite(z_q), z_q, 0.0)
