@@ -125,6 +125,7 @@ SCHEMA: dict[str, Any] = {
             "kp_cartesian": Field("vector", [400.0], "Cartesian position gain [1/s²] (1 or 6 values)"),
             "kv_cartesian": Field("vector", [40.0], "Cartesian velocity gain [1/s]"),
             "k_posture": _f(20.0, "null-space posture gain [1/s²]", 0.0, 1e4),
+            "k_posture_rate": _f(2.0, "resolved rate: null-space posture rate gain [1/s]", 0.0, 1e3),
             "pd_kp": Field("vector", [4000.0], "joint stiffness of the model-free pd laws [N m/rad]"),
             "pd_kv": Field("vector", [100.0], "joint damping of the model-free pd laws [N m s/rad]"),
         },

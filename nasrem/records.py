@@ -214,6 +214,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("T_w", "f8", (4, 4)),
                 ("T_ee", "f8", (4, 4)),
                 ("space", "i4"),  # 0 joint, 1 cartesian trajectory
+                ("task_rows", "u1", (6,)),  # the C_z rows [x y z rx ry rz] TD's task holds; the rest is free
             ]
         ),
         "td.setpoint": _dt(

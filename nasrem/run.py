@@ -106,8 +106,21 @@ class RunMonitor:
         self.peak_qd = np.zeros(self.dof)
         #: sha256 over every servo sample's commanded torque, in tick order (lockstep: bit-identical runs)
         self.servo_digest = hashlib.sha256()
-        # The planned trajectory, evaluated at each sample's time: the reference the errors are against.
+        # The planned trajectory, evaluated at each sample's time: the reference the errors are against
+        # when the run is autonomous; with an operator, the set point job assignment commanded.
         self.trajectory = make_trajectory(cfg)
+        self.operator_reference = cfg["operator"]["algorithm"] != "autonomous"
+        cap = 1 << 16
+        self._cap = cap
+        self._hw_tick = np.full(cap, -1, dtype=np.int64)
+        self._servo_tick = np.full(cap, -1, dtype=np.int64)
+        self._q_true = np.zeros((cap, self.dof))
+        self._q_ref = np.zeros((cap, self.dof))
+        self._x_ref = np.zeros((cap, 3))
+        self._hw_last = -1
+        self._servo_last = -1
+        self._next_eval = 0
+        self.unmatched = 0
         self._hw: RingReader | None = None
         self._servo: RingReader | None = None
         self.last_error_rad = float("nan")
@@ -131,6 +144,9 @@ class RunMonitor:
             self.lost["hist.hw"] += lost
             if m:
                 self._on_hw(self._hw_buf[:m])
+                self._hw_last = int(self._hw_buf[m - 1]["tick"])
+            if self.operator_reference:
+                self._join()
             if n < READ_CHUNK and m < READ_CHUNK:
                 return
 
@@ -138,6 +154,12 @@ class RunMonitor:
         self.servo_samples += len(s)
         self.servo_digest.update(np.ascontiguousarray(s["tau"]).tobytes())
         ticks = s["src_tick"]
+        if self.operator_reference:
+            slot = ticks % self._cap
+            self._servo_tick[slot] = ticks
+            self._q_ref[slot] = s["q_d"]
+            self._x_ref[slot] = s["x_d"]
+            self._servo_last = int(ticks[-1])
         demand = np.abs(s["tau_demand"]) > self.torque_limits
         self.saturation_cycles += int(demand.any(axis=1).sum())
         self.hold_cycles += int((s["mode"] == Mode.HOLD).sum())
@@ -168,23 +190,54 @@ class RunMonitor:
         if (lat >= 0).any():
             self.latency_ns.append(lat[lat >= 0].copy())
         np.maximum(self.peak_qd, np.abs(h["qd_true"]).max(axis=0), out=self.peak_qd)
+        if self.operator_reference:
+            slot = ticks % self._cap
+            self._hw_tick[slot] = ticks
+            self._q_true[slot] = h["q_true"]
+            return
+        self._evaluate(ticks, h["q_true"], None, None)
+
+    def _evaluate(
+        self, ticks: np.ndarray, q_true: np.ndarray, q_ref: np.ndarray | None, x_ref: np.ndarray | None
+    ) -> None:
+        """Tracking errors of the plant's true state against a reference: the planner at each sample's
+        time (autonomous), or the set point job assignment actually commanded (teleoperation, shared)."""
         traj, n = self.trajectory, len(ticks)
         err = np.empty(n)
         cart = np.empty(n)
-        q_true = h["q_true"]
+        joint = isinstance(traj, JointTrajectory)
         for i in range(n):
-            traj.sample(int(ticks[i]) / self.rate_hz)
-            self.kin_true.update_pose(q_true[i])
-            if isinstance(traj, JointTrajectory):
-                err[i] = np.abs(traj.pos - q_true[i]).max()
-                self.kin_des.update_pose(traj.pos)
-                cart[i] = np.linalg.norm(self.kin_des.T[:3, 3] - self.kin_true.T[:3, 3])
+            T_true = self.kin_true.update_pose(q_true[i])
+            if q_ref is None:
+                traj.sample(int(ticks[i]) / self.rate_hz)
+                qr = traj.pos if isinstance(traj, JointTrajectory) else None
+                xr = None if isinstance(traj, JointTrajectory) else traj.T[:3, 3]
             else:
-                cart[i] = np.linalg.norm(traj.T[:3, 3] - self.kin_true.T[:3, 3])
-        if self.joint_space:
+                qr = q_ref[i] if joint else None
+                xr = None if joint or x_ref is None else x_ref[i]
+            if qr is not None:
+                err[i] = np.abs(qr - q_true[i]).max()
+                xr = self.kin_des.update_pose(qr)[:3, 3]
+            cart[i] = np.linalg.norm(xr - T_true[:3, 3]) if xr is not None else np.nan
+        if joint:
             self.joint_err.add(ticks, err)
             self.last_error_rad = float(err[-1])
         self.cart_err.add(ticks, cart)
+
+    def _join(self) -> None:
+        """Operator modes: evaluate every tick both rings have delivered, in order."""
+        upto = min(self._hw_last, self._servo_last)
+        k0 = self._next_eval
+        if upto < k0:
+            return
+        ticks = np.arange(k0, upto + 1)
+        slot = ticks % self._cap
+        ok = (self._hw_tick[slot] == ticks) & (self._servo_tick[slot] == ticks)
+        self.unmatched += int((~ok).sum())
+        if ok.any():
+            s = slot[ok]
+            self._evaluate(ticks[ok], self._q_true[s], self._q_ref[s], self._x_ref[s])
+        self._next_eval = upto + 1
 
     def latency_percentiles_us(self) -> dict[str, float] | None:
         if not self.latency_ns:
@@ -246,6 +299,8 @@ def build_summary(
             "max_cartesian_error_m": _round(mon.cart_err.max) if mon.cart_err.count else None,
             "tail_rms_cartesian_error_m": _round(mon.cart_err.tail_rms()),
             "peak_joint_speed_rad_s": [round(float(x), 3) for x in mon.peak_qd],
+            "reference": "operator set point" if mon.operator_reference else "planned trajectory",
+            "unmatched_samples": mon.unmatched,
         },
         "nodes": nodes,
         "latency_us": {"sensor_to_torque": mon.latency_percentiles_us()},

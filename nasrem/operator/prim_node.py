@@ -14,8 +14,8 @@ import numpy as np
 
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
-from nasrem.operator.requests import RequestInbox, revalidate
 from nasrem.records import MAX_OBSTACLES
+from nasrem.requests import RequestInbox, revalidate
 from nasrem.runtime.node import Node, NodeContext
 
 

@@ -92,6 +92,7 @@ class ServoInputs:
         self.mu = np.zeros(6)
         self.p = np.zeros(6)
         self.N_T = np.zeros((n, n))
+        self.N_kin = np.zeros((n, n))  # null-space projector of the kinematics support's inverse
         self.tau_avd = np.zeros(n)
 
 
@@ -107,9 +108,18 @@ class ServoExecutor:
         hold_kv: np.ndarray,
         posture: np.ndarray,
         period_s: float,
+        blend_s: float = 0.0,
     ) -> None:
         self.dof = dof
         self.period_s = period_s
+        # Bumpless transfer: at a switch of algorithm or mode, the step between the last torque and the
+        # new law's first one fades out linearly over blend_s, so the torque is continuous.
+        self.blend_cycles = max(0, round(blend_s / period_s))
+        self._blend_offset = np.zeros(dof)
+        self._blend_left = 0
+        self._last_demand = np.zeros(dof)
+        self._last_key = (-1, -1)
+        self._have_last = False
         self.torque_limits = np.asarray(torque_limits, dtype=float)
         self.hold_kv = np.asarray(hold_kv, dtype=float)
         self.posture = np.asarray(posture, dtype=float).copy()
@@ -142,6 +152,7 @@ class ServoExecutor:
         self.kv_x = np.asarray(gains["kv_cartesian"], dtype=float)
         self.k_posture = float(gains["k_posture"])
         self.kv_posture = 2.0 * np.sqrt(self.k_posture)
+        self.k_posture_rate = float(gains.get("k_posture_rate", 0.0))
         self.pd_kp = np.asarray(gains["pd_kp"], dtype=float)
         self.pd_kv = np.asarray(gains["pd_kv"], dtype=float)
         self.q_cmd_initialised = False
@@ -163,6 +174,16 @@ class ServoExecutor:
             self.hold_reason = HoldReason.NONE
             self._control(x)
         np.add(self.tau_demand, x.tau_avd, out=self.tau_demand)
+        key = (self.algorithm_id, int(self.mode))
+        if self._have_last and key != self._last_key and self.blend_cycles:
+            np.subtract(self._last_demand, self.tau_demand, out=self._blend_offset)
+            self._blend_left = self.blend_cycles
+        self._last_key = key
+        if self._blend_left > 0:
+            self.tau_demand += self._blend_offset * (self._blend_left / self.blend_cycles)
+            self._blend_left -= 1
+        self._last_demand[:] = self.tau_demand
+        self._have_last = True
         if np.any(np.abs(self.tau_demand) > self.torque_limits):
             self.saturation_cycles += 1
         np.clip(self.tau_demand, -self.torque_limits, self.torque_limits, out=self.tau)
@@ -209,6 +230,11 @@ class ServoExecutor:
             np.multiply(self.kp_x, self.e_x, out=self.ed_x)
             self.ed_x += x.xd_d
             np.matmul(x.J_inv, self.ed_x, out=self.qd_cmd)
+            if self.k_posture_rate > 0.0:
+                # Redundancy resolution: joint rates toward the posture, in the task's null space.
+                np.subtract(self.posture, x.q, out=self._tmp)
+                self._tmp *= self.k_posture_rate
+                self.qd_cmd += x.N_kin @ self._tmp
             self.q_cmd += self.qd_cmd * self.period_s
             np.subtract(self.q_cmd, x.q, out=self.e)
             np.subtract(self.qd_cmd, x.qd, out=self.ed)

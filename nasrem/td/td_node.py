@@ -19,13 +19,17 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.initial import coordinate_system, initial_configuration, make_trajectory
-from nasrem.records import CZ_KINDS
+from nasrem.records import CZ_KINDS, OP_ALGORITHMS
+from nasrem.requests import RequestInbox, revalidate
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import ALGORITHM_IDS, HoldReason, Mode, ServoExecutor, ServoInputs
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory
+from nasrem.wm.dynamics import FrictionModel
+from nasrem.wm.representations import so3_exp, so3_log
 from nasrem.wm.robot import Robot
 
 
@@ -43,8 +47,21 @@ class ServoTaskDecompositionNode(Node):
         q0 = initial_configuration(cfg, robot)
         posture = np.array(td["posture"], dtype=float) if td["posture"] is not None else q0
         self.executor = ServoExecutor(
-            n, td["servo_algorithm"], td["gains"], robot.torque_limits, td["hold"]["kv"], posture, self.dt
+            n,
+            td["servo_algorithm"],
+            td["gains"],
+            robot.torque_limits,
+            td["hold"]["kv"],
+            posture,
+            self.dt,
+            blend_s=td["switch_blend_s"],
         )
+        self.robot = robot
+        # Friction is compensated at the *planned* velocity (J_inv ẋ_d for Cartesian set points): with
+        # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal
+        # (5x the RMS error on configs/puma.yaml, measured with nasrem.sim.closed_loop).
+        self.friction_model = FrictionModel.of(robot)
+        self._qd_friction = np.zeros(n)
         self.trajectory: JointTrajectory | CartesianTrajectory = make_trajectory(cfg)
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
         self.inputs = ServoInputs(n)
@@ -61,6 +78,13 @@ class ServoTaskDecompositionNode(Node):
         self.kin = LatestValue(g.reader("wm.kinematics"))
         self.dyn = LatestValue(g.reader("wm.dynamics"))
         self.avd = LatestValue(g.reader("wm.avoidance"))
+        self.op_params = LatestValue(g.reader("op.params"))
+        self.op_setpoint = LatestValue(g.reader("op.setpoint"))
+        self.inbox = RequestInbox(g, "td.ack")
+        self.op_algorithm = OP_ALGORITHMS[cfg["operator"]["algorithm"]]
+        self.shared_weight = cfg["operator"]["shared_weight"]
+        self.task_rows = np.ones(6, dtype=bool)
+        self._blend_R = np.eye(3)
         self.params_out = g.writer("td.params")
         self.setpoint_out = g.writer("td.setpoint")
         self.command_out = g.writer("td.command")
@@ -72,17 +96,87 @@ class ServoTaskDecompositionNode(Node):
         self._dyn = FieldViews(self.dyn.value)
         self._cmd = FieldViews(self.command_out.value)
         self._hist = FieldViews(self.sample)
-        cz = coordinate_system(robot, cfg)
-        p = self.params_out.value
-        p["algorithm"] = ALGORITHM_IDS[td["servo_algorithm"]]
-        p["cz_kind"] = CZ_KINDS[cz.kind]
-        p["T_w"][:] = cz.T_w
-        p["T_ee"][:] = cz.T_ee
-        p["space"] = 0 if self.joint_space else 1
+        self._fill_params(cfg)
         self.params_out.publish(-1, Status.OK, ctx.clock.now_ns())
         self._plan(0)
         self.setpoint_out.publish(-1, Status.OK, ctx.clock.now_ns())
         self.last_src = -2
+        self.op_rows = np.ones(6, dtype=bool)
+
+    def _fill_params(self, cfg: dict[str, Any]) -> None:
+        """``td.params`` (Servo_algorithm, C_z, the task rows the operator leaves to TD) from a config."""
+        cz = coordinate_system(self.robot, cfg)
+        self.cz = cz
+        p = self.params_out.value
+        p["algorithm"] = ALGORITHM_IDS[cfg["td"]["servo_algorithm"]]
+        p["cz_kind"] = CZ_KINDS[cz.kind]
+        p["T_w"][:] = cz.T_w
+        p["T_ee"][:] = cz.T_ee
+        p["space"] = 0 if self.joint_space else 1
+        p["task_rows"][:] = self.task_rows
+
+    # ---- job assignment (§2.4.1) ----------------------------------------------------------------
+    def _job_assignment(self) -> None:
+        """Teleoperation: the operator's set point replaces the planner's; shared: a blend of both by
+        ``operator.shared_weight`` in the C_o directions R_o selects. Autonomous: the planner's."""
+        if self.op_params.poll():
+            op = self.op_params.value
+            self.op_algorithm = int(op["op_algorithm"])
+            self.shared_weight = float(op["shared_weight"])
+            rows = np.diag(op["R_o"]) > 0.5
+            # Teleoperation: TD's task is what the operator commands; the rest is the world model's
+            # redundancy resolution (the null space of the selected rows).
+            rows_now = rows if self.op_algorithm == OP_ALGORITHMS["teleoperation"] else np.ones(6, dtype=bool)
+            if not np.array_equal(rows_now, self.task_rows):
+                self.task_rows = rows_now
+                self.params_out.value["task_rows"][:] = rows_now
+                self.params_out.publish(self.last_src, Status.OK)
+            self.op_rows = rows
+        if self.op_algorithm == OP_ALGORITHMS["autonomous"]:
+            return
+        self.op_setpoint.poll()
+        if not self.op_setpoint.published or not bool(self.op_setpoint.value["active"]):
+            return
+        o, x = self.op_setpoint.value, self.inputs
+        w = 1.0 if self.op_algorithm == OP_ALGORITHMS["teleoperation"] else self.shared_weight
+        if self.joint_space:
+            x.q_d += w * (o["q_0"] - x.q_d)
+            x.qd_d += w * (o["qd_0"] - x.qd_d)
+            x.qdd_d += w * (o["qdd_0"] - x.qdd_d)
+            return
+        sel = self.op_rows.astype(float) * w
+        x.T_d[:3, 3] += sel[:3] * (o["T_0"][:3, 3] - x.T_d[:3, 3])
+        x.xd_d += sel * (o["xd_0"] - x.xd_d)
+        x.xdd_d += sel * (o["xdd_0"] - x.xdd_d)
+        if sel[3:].any():  # orientation: the fraction of the rotation from the planner's to the operator's
+            w_rot = float(sel[3:].max())
+            R_plan, R_op = x.T_d[:3, :3], o["T_0"][:3, :3]
+            self._blend_R[:] = so3_exp(w_rot * so3_log(R_op @ R_plan.T)) @ R_plan
+            x.T_d[:3, :3] = self._blend_R
+
+    # ---- run-time changes -------------------------------------------------------------------------
+    def _serve_request(self, tick: int) -> None:
+        """``nasrem set td.*``: validate against the schema, apply, answer on ``td.ack``."""
+        req = self.inbox.poll()
+        if req is None:
+            return
+        rid, key, value = req
+        if key.startswith("td.trajectory"):
+            self.inbox.answer(rid, Status.ERROR, f"{key}: the trajectory cannot change while running", tick)
+            return
+        try:
+            new = revalidate(self.cfg, key, value)
+        except ConfigError as exc:
+            self.inbox.answer(rid, Status.ERROR, str(exc), tick)
+            return
+        td = new["td"]
+        self.executor.set_algorithm(td["servo_algorithm"], td["gains"])
+        if td["posture"] is not None:
+            self.executor.posture[:] = td["posture"]
+        self.cfg = new
+        self._fill_params(new)
+        self.params_out.publish(tick, Status.OK)
+        self.inbox.answer(rid, Status.OK, f"{key} = {value!r} applied (bumpless over {td['switch_blend_s']} s)", tick)
 
     def _plan(self, tick: int) -> None:
         """Planning: the set point at the sample's time into ``td.setpoint`` and the executor's inputs."""
@@ -136,12 +230,12 @@ class ServoTaskDecompositionNode(Node):
             x.T[:] = k.T
             x.J[:] = k.J
             x.J_inv[:] = k.J_inv
+            x.N_kin[:] = k.N
         if self.dyn.poll():  # every dynamics period: copy the terms only when they changed
             d = self._dyn
             x.A[:] = d.A
             x.C[:] = d.C
             x.g[:] = d.g
-            x.friction[:] = d.friction
             x.tau_model[:] = d.tau_model
             x.Lambda[:] = d.Lambda
             x.mu[:] = d.mu
@@ -149,7 +243,14 @@ class ServoTaskDecompositionNode(Node):
             x.N_T[:] = d.N_T
         if self.uses_avoidance and self.avd.poll():
             x.tau_avd[:] = self.avd.value["tau_avd"]
+        self._serve_request(tick)
         self._plan(src)
+        self._job_assignment()
+        if self.joint_space:
+            self.friction_model.compute(x.qd_d, x.friction)
+        else:
+            np.matmul(x.J_inv, x.xd_d, out=self._qd_friction)
+            self.friction_model.compute(self._qd_friction, x.friction)
         realtime_stamp = None if self.realtime else t_ns
         self.setpoint_out.publish(src, Status.OK, realtime_stamp)
         reason = self._hold_reason(src)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.records import (
@@ -35,6 +36,7 @@ from nasrem.records import (
     SUPPORT_OPSPACE,
     SUPPORT_TAU_MODEL,
 )
+from nasrem.requests import RequestInbox, revalidate
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import ALGORITHM_IDS, ALGORITHM_NAMES
 
@@ -92,6 +94,9 @@ class CoordinatorNode(Node):
         ]
         self.algorithm = cfg["td"]["servo_algorithm"]
         self.n_obstacles = len(cfg["obstacles"])
+        self.cfg = cfg
+        self.inbox = RequestInbox(ctx.gds, "wm.ack")
+        self.request_id = 1
         self._publish(-1, ctx.clock.now_ns())
 
     def _publish(self, tick: int, t_ns: int) -> None:
@@ -111,7 +116,26 @@ class CoordinatorNode(Node):
             tick, Status.STALE if (tick >= 0 and unhealthy) else Status.OK, None if self.realtime else t_ns
         )
 
+    def _serve_request(self, tick: int) -> None:
+        """A run-time change of SP's parameters (``nasrem set sp.filter.accel_std_rad_s2=100``): validate
+        it, send SP the new request, answer on ``wm.ack``."""
+        req = self.inbox.poll()
+        if req is None:
+            return
+        rid, key, value = req
+        try:
+            new = revalidate(self.cfg, key, value)
+        except ConfigError as exc:
+            self.inbox.answer(rid, Status.ERROR, str(exc), tick)
+            return
+        self.cfg = new
+        self.request_id += 1
+        sp_request_from_config(self.request.value, new["sp"], self.request_id)
+        self.request.publish(tick, Status.OK)
+        self.inbox.answer(rid, Status.OK, f"{key} = {value!r} sent to SP (request {self.request_id})", tick)
+
     def cycle(self, tick: int, t_ns: int) -> None:
+        self._serve_request(tick)
         if self.params.poll():
             self.algorithm = ALGORITHM_NAMES[int(self.params.value["algorithm"])]
             self.out.value["cz_kind"] = self.params.value["cz_kind"]

@@ -8,6 +8,8 @@ activated the inverse), published on ``wm.kinematics``. Status ``SINGULAR`` whil
 
 from __future__ import annotations
 
+import numpy as np
+
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.initial import coordinate_system
@@ -33,13 +35,28 @@ class KinematicsNode(Node):
         self.out = ctx.gds.writer("wm.kinematics")
         self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg))
         k = cfg["wm"]["kinematics"]
+        self.robot_kwargs = k
         self.inverse = InverseSupport(6, self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
         self.active = SUPPORT_INVERSE
         self.last_src = -2
+        self.rows = np.ones(6, dtype=bool)
+        self.J_task = np.zeros((6, self.robot.dof))
+
+    def _set_rows(self, rows: np.ndarray) -> None:
+        """The task rows TD holds (teleoperation with R_o leaving directions free): the inverse and the
+        null-space projector are those of the selected rows, so the free directions and the redundancy
+        are resolved together in the null space (§2.2, §5.2)."""
+        if not rows.any() or np.array_equal(rows, self.rows):
+            return
+        self.rows = rows.copy()
+        k = self.robot_kwargs
+        self.inverse = InverseSupport(int(rows.sum()), self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
+        self.J_task = np.zeros((int(rows.sum()), self.robot.dof))
 
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.params.poll():
             self.kin.set_coordinates(cz_from_params(self.robot, self.params.value))
+            self._set_rows(self.params.value["task_rows"].astype(bool))
         if self.activation.poll():
             self.active = int(self.activation.value["active"])
         if not self.state.poll():
@@ -65,8 +82,14 @@ class KinematicsNode(Node):
         status = Status.OK
         if self.active & SUPPORT_INVERSE:
             inv = self.inverse
-            inv.update(kin.J)
-            v["J_inv"][:] = inv.J_inv
+            if self.rows.all():
+                inv.update(kin.J)
+                v["J_inv"][:] = inv.J_inv
+            else:
+                np.compress(self.rows, kin.J, axis=0, out=self.J_task)
+                inv.update(self.J_task)
+                v["J_inv"][:] = 0.0
+                v["J_inv"][:, self.rows] = inv.J_inv
             v["N"][:] = inv.N
             v["manipulability"] = inv.w
             v["damping"] = inv.lam

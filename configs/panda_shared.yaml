@@ -1,0 +1,37 @@
+# Franka Panda under shared control (NIST TN 1258 §2.2, §2.4.1): the planner moves the tool along a
+# Cartesian path and the operator adds a scripted motion of the tool *position* only (R_o selects
+# x, y, z); job assignment blends the two set points by `operator.shared_weight`. The executor
+# resolves the rate command through the kinematics support's damped pseudoinverse and holds the
+# remaining redundancy at the null-space posture (§5.2: θ̇ = J⁺ ẋ + (I - J⁺J) φ).
+robot: panda
+duration_s: 8
+servo: {rate_hz: 1000}
+plant:
+  initial_q: [0, -0.785, 0, -2.356, 0, 1.571, 0.785]
+wm:
+  dynamics: {period_s: 0.012}
+td:
+  servo_algorithm: resolved_rate
+  C_z: {kind: world}
+  gains:
+    kp_cartesian: 20            # [1/s] task error → rate
+    pd_kp: [600, 600, 600, 600, 250, 150, 50]    # [N m/rad] joint servo of the rate command
+    pd_kv: [50, 50, 50, 50, 20, 12, 4]            # [N m s/rad]
+    k_posture_rate: 2.0         # [1/s] null-space posture
+  trajectory:
+    space: cartesian
+    waypoints:
+      - [0.45, 0.0, 0.50, 3.1416, 0.0, 0.0]
+      - [0.50, 0.15, 0.45, 3.1416, 0.0, 0.3]
+      - [0.45, 0.0, 0.50, 3.1416, 0.0, 0.0]
+    segment_s: 3.0
+    dwell_s: 0.5
+operator:
+  algorithm: shared
+  C_o: {kind: world}
+  R_o: [1, 1, 1, 0, 0, 0]       # the operator commands the tool position only
+  shared_weight: 0.5
+  script:
+    amplitude: [0.0, 0.06, 0.04, 0.0, 0.0, 0.0]
+    frequency_hz: [0.0, 0.3, 0.2, 0.0, 0.0, 0.0]
+    ramp_s: 1.0

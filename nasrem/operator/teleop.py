@@ -1,0 +1,94 @@
+"""``nasrem teleop``: a person drives the input device from the keyboard (§2.4.1).
+
+Run it in a second terminal next to a run whose ``operator.input`` is ``keyboard``. Keys move the
+commanded pose in C_o by ``--step`` per press (metres, or radians for the rotation keys); the operator
+process turns the offsets into z_0, ż_0 on ``op.setpoint``:
+
+==========  =======================
+key         C_o direction
+==========  =======================
+w / s       +x / -x
+a / d       +y / -y
+r / f       +z / -z
+i / k       +rx / -rx
+j / l       +ry / -ry
+u / o       +rz / -rz
+space       back to the start pose
+q           quit
+==========  =======================
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import termios
+import tty
+
+import numpy as np
+
+from nasrem.gds.global_data_system import GlobalDataSystem
+from nasrem.gds.status import Status
+from nasrem.operator.set_command import live_segment
+
+KEYMAP = {
+    "w": (0, 1.0), "s": (0, -1.0), "a": (1, 1.0), "d": (1, -1.0), "r": (2, 1.0), "f": (2, -1.0),
+    "i": (3, 1.0), "k": (3, -1.0), "j": (4, 1.0), "l": (4, -1.0), "u": (5, 1.0), "o": (5, -1.0),
+}  # fmt: skip
+
+
+class KeyboardDevice:
+    """Key presses → offsets in C_o, published on ``op.device`` (as process ``teleop``)."""
+
+    def __init__(self, gds: GlobalDataSystem, step: float) -> None:
+        self.out = gds.writer("op.device")
+        self.step = step
+        self.offset = np.zeros(6)
+        self.presses = 0
+
+    def press(self, key: str) -> bool:
+        """Apply one key; False for quit."""
+        if key == "q":
+            return False
+        if key == " ":
+            self.offset[:] = 0.0
+        elif key in KEYMAP:
+            axis, sign = KEYMAP[key]
+            self.offset[axis] += sign * self.step
+        else:
+            return True
+        self.presses += 1
+        v = self.out.value
+        v["seq"] = self.presses
+        v["offset"][:] = self.offset
+        v["engaged"] = True
+        self.out.publish(self.presses, Status.OK)
+        return True
+
+
+def cmd_teleop(args: argparse.Namespace) -> int:
+    gds = GlobalDataSystem.attach_any(live_segment(args.segment), process="teleop")
+    device = KeyboardDevice(gds, args.step)
+    print(__doc__.split("\n\n", 2)[2].strip() if __doc__ else "", file=sys.stderr)
+    fd = sys.stdin.fileno()
+    old = termios.tcgetattr(fd)
+    try:
+        tty.setcbreak(fd)
+        while device.press(sys.stdin.read(1)):
+            o = device.offset
+            sys.stderr.write(
+                f"\roffset xyz {o[0]:+.3f} {o[1]:+.3f} {o[2]:+.3f} m  rpy {o[3]:+.3f} {o[4]:+.3f} {o[5]:+.3f}"
+            )
+            sys.stderr.flush()
+    finally:
+        termios.tcsetattr(fd, termios.TCSADRAIN, old)
+        gds.close()
+        sys.stderr.write("\n")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("teleop", help="drive the operator's input device from the keyboard")
+    p.add_argument("--segment", help="the run's segment (default: the only live one)")
+    p.add_argument("--step", type=float, default=0.01, metavar="M", help="displacement per key press [m or rad]")
+    p.set_defaults(func=cmd_teleop)

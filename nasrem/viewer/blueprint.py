@@ -1,0 +1,176 @@
+"""The default layout of the nasrem view (a Rerun blueprint) and the entity paths it shows.
+
+::
+
+    ┌──────────────────────────┬────────────────────────────────────────────────────┐
+    │ 3D: arm, tool paths,     │ tabs: joint position | velocity | tracking error |  │
+    │ wrench, obstacles, C_z   │       torque | sensors | (Cartesian error)          │
+    │ frames                   │  one plot per joint                                 │
+    ├──────────────────────────┼─────────────────────────┬──────────────────────────┤
+    │ state: servo mode, WM    │ WM service: age, w, λ,  │ runtime: lateness,        │
+    │ support computations     │ avoidance distance      │ compute, misses, latency  │
+    ├──────────────────────────┤                         │                           │
+    │ events (TextLog)         │                         │                           │
+    └──────────────────────────┴─────────────────────────┴──────────────────────────┘
+
+The time panel starts on the ``servo_cycle`` timeline; ``sim_time`` and ``wall_time`` are one click
+away. The tool paths show their whole history up to the time cursor, everything else its latest value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import rerun.blueprint as rrb
+
+#: The three timelines every sample is logged on.
+TIMELINES = ("servo_cycle", "sim_time", "wall_time")
+
+# Entity paths (also used by the recorder, so the two cannot drift apart).
+WORLD = "world"
+ARM_LINKS = "world/arm/links"
+ARM_JOINTS = "world/arm/joints"
+ARM_DESIRED = "world/arm/desired"
+TOOL = "world/arm/tool"
+BASE = "world/base"
+CZ_FRAME = "world/cz"
+PATH_ACTUAL = "world/tool_path/actual"
+PATH_DESIRED = "world/tool_path/desired"
+WRENCH_FORCE = "world/wrench/force"
+WRENCH_MOMENT = "world/wrench/moment"
+OBSTACLES = "world/obstacles"
+INFLUENCE = "world/obstacles/influence"
+AVOIDANCE_FORCE = "world/avoidance/force"
+EVENTS = "events"
+STATE = "state"
+SERVO_MODE = "state/servo_mode"
+WRIST_FORCE = "sensors/wrist/force"
+WRIST_MOMENT = "sensors/wrist/moment"
+CART_ERR_POS = "cartesian/error/position"
+CART_ERR_ROT = "cartesian/error/orientation"
+WM_AGE = "wm/age_ms"
+WM_MANIP = "wm/manipulability"
+WM_DAMPING = "wm/damping"
+WM_AVD_DIST = "wm/avoidance_distance_m"
+RT_LATENESS = "runtime/lateness_p99_us"
+RT_COMPUTE = "runtime/compute_p99_us"
+RT_MISSES = "runtime/misses"
+RT_LATENCY = "runtime/sensor_to_torque_us"
+
+
+def joint(i: int) -> str:
+    """Entity prefix of joint ``i`` (0-based) under ``joints/``: ``joints/j1`` ..."""
+    return f"joints/j{i + 1}"
+
+
+def sensor(i: int) -> str:
+    """Entity prefix of joint ``i``'s sensor readings: ``sensors/j1`` ..."""
+    return f"sensors/j{i + 1}"
+
+
+def support_path(name: str) -> str:
+    """State-timeline entity of one WM support computation."""
+    return f"{STATE}/supports/{name}"
+
+
+def _history_ranges() -> rrb.VisibleTimeRanges:
+    """Everything from the start up to the time cursor, on every timeline."""
+    return rrb.VisibleTimeRanges(
+        [
+            rrb.VisibleTimeRange(t, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative())
+            for t in TIMELINES
+        ]
+    )
+
+
+def _joint_grid(name: str, dof: int, leaf: str, title: str) -> rrb.Grid:
+    views = [
+        rrb.TimeSeriesView(name=f"j{i + 1} {title}", origin=f"/{joint(i)}/{leaf}", plot_legend=rrb.Corner2D.LeftTop)
+        for i in range(dof)
+    ]
+    return rrb.Grid(*views, grid_columns=3 if dof > 4 else 2, name=name)
+
+
+def _sensor_grid(dof: int) -> rrb.Grid:
+    views: list[rrb.View] = []
+    for i in range(dof):
+        views.append(rrb.TimeSeriesView(name=f"j{i + 1} θ raw / filtered [rad]", origin=f"/{sensor(i)}/position"))
+        views.append(rrb.TimeSeriesView(name=f"j{i + 1} θ̇ raw / filtered [rad/s]", origin=f"/{sensor(i)}/velocity"))
+    views.append(rrb.TimeSeriesView(name="wrist force [N] (tool frame)", origin=f"/{WRIST_FORCE}"))
+    views.append(rrb.TimeSeriesView(name="wrist moment [N m] (tool frame)", origin=f"/{WRIST_MOMENT}"))
+    return rrb.Grid(*views, grid_columns=4, name="Sensors (SP)")
+
+
+def default_blueprint(dof: int, cartesian: bool = False, obstacles: bool = False) -> rrb.Blueprint:
+    """The default layout for an arm with ``dof`` joints (see the module docstring).
+
+    Args:
+        dof: number of joints (one plot per joint in each joint tab).
+        cartesian: add the Cartesian error tab (C_z is Cartesian) and make it the first tab.
+        obstacles: show the avoidance distance plot.
+    """
+    path_ranges = _history_ranges()
+    scene = rrb.Spatial3DView(
+        name="Arm, tool paths, wrench, obstacles (world frame)",
+        origin=f"/{WORLD}",
+        overrides={f"/{PATH_ACTUAL}": path_ranges, f"/{PATH_DESIRED}": path_ranges},
+        eye_controls=rrb.EyeControls3D(position=(1.25, -1.25, 1.0), look_target=(0.1, 0.0, 0.4), eye_up=(0, 0, 1)),
+    )
+    joint_tabs: list[rrb.Container] = [
+        _joint_grid("Position", dof, "position", "θ desired / measured [rad]"),
+        _joint_grid("Velocity", dof, "velocity", "θ̇ desired / measured [rad/s]"),
+        _joint_grid("Tracking error", dof, "error", "θ_d − θ [rad]"),
+        _joint_grid("Torque", dof, "torque", "τ vs limit [N m]"),
+        _sensor_grid(dof),
+    ]
+    if cartesian:
+        joint_tabs.insert(
+            0,
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="tool position error in C_z [m]", origin=f"/{CART_ERR_POS}"),
+                rrb.TimeSeriesView(name="tool orientation error in C_z [rad]", origin=f"/{CART_ERR_ROT}"),
+                name="Cartesian error",
+            ),
+        )
+    wm_views: list[rrb.View] = [
+        rrb.TimeSeriesView(name="age of the dynamics / kinematics terms [ms]", origin=f"/{WM_AGE}"),
+        rrb.TimeSeriesView(name="manipulability √det(J Jᵀ)", origin=f"/{WM_MANIP}"),
+        rrb.TimeSeriesView(name="λ of the damped inverse", origin=f"/{WM_DAMPING}"),
+    ]
+    if obstacles:
+        wm_views.append(rrb.TimeSeriesView(name="distance to the nearest obstacle [m]", origin=f"/{WM_AVD_DIST}"))
+    runtime_views = [
+        rrb.TimeSeriesView(name="wake-up lateness p99 per node [µs]", origin=f"/{RT_LATENESS}"),
+        rrb.TimeSeriesView(name="compute (cycle) time p99 per node [µs]", origin=f"/{RT_COMPUTE}"),
+        rrb.TimeSeriesView(name="deadline misses per node (total)", origin=f"/{RT_MISSES}"),
+        rrb.TimeSeriesView(name="sensor-to-torque latency [µs]", origin=f"/{RT_LATENCY}"),
+    ]
+    layout = rrb.Horizontal(
+        rrb.Vertical(
+            scene,
+            rrb.StateTimelineView(name="servo mode and WM support computations", origin=f"/{STATE}"),
+            rrb.TextLogView(name="safety and runtime events", origin=f"/{EVENTS}"),
+            row_shares=[5, 2, 2],
+        ),
+        rrb.Vertical(
+            rrb.Tabs(*joint_tabs, active_tab=0, name="Joints"),
+            rrb.Horizontal(
+                rrb.Tabs(*wm_views, name="World model service"),
+                rrb.Tabs(*runtime_views, name="Runtime"),
+            ),
+            row_shares=[3, 2],
+        ),
+        column_shares=[2, 3],
+    )
+    return rrb.Blueprint(
+        layout,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline="servo_cycle", state="collapsed", play_state="following"),
+        auto_views=False,
+    )
+
+
+def node_series_names(node_names: Sequence[str]) -> list[str]:
+    """Series names of the per-node runtime plots (one series per node, in start order)."""
+    return list(node_names)
