@@ -3,7 +3,8 @@
 # (§4.2); the kinematics runs at the 1 kHz servo rate.
 # Reference (nasrem.sim.closed_loop, seed 1): RMS joint error 0.48 mrad, max 2.0 mrad (the run summary's
 # max_i |e_i|); 0.46 mrad with the dynamics every 16 ms, 0.48 mrad every 1 ms; --set
-# td.servo_algorithm=pd: RMS 12 mrad.
+# td.servo_algorithm=pd: RMS 12 mrad. (The reference compensates friction at the planned velocity;
+# at the measured one the RMS is 2.5 mrad: see nasrem/sim/closed_loop.py.)
 robot: puma560
 clock: realtime
 servo: {rate_hz: 1000}

@@ -75,14 +75,14 @@ class RequestInbox:
         rid = int(r["request_id"])
         if rid <= self.last_id:
             return None
-        key = bytes(r["key"]).decode("utf-8", "replace")
+        key = r["key"].item().decode("utf-8", "replace")
         try:
             if ack_record_for(key) != self.ack_record:
                 return None
         except ConfigError:
             return None
         self.last_id = rid
-        text = bytes(r["value"]).decode("utf-8", "replace")
+        text = r["value"].item().decode("utf-8", "replace")
         try:
             _, value = parse_override(f"{key}={text}")
         except ConfigError as exc:
@@ -97,6 +97,14 @@ class RequestInbox:
         v["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
         v["tick"] = tick
         self.ack.publish(max(tick, -1), status)
+
+
+def attach_as(segment: str, process: str) -> GlobalDataSystem:
+    """Attach to a running segment for writing as ``process``, with the layout stored in the segment."""
+    probe = GlobalDataSystem.attach_any(segment, process=process)
+    layout = probe.layout
+    probe.close()
+    return GlobalDataSystem.attach(segment, layout, process=process)
 
 
 def send_request(gds: GlobalDataSystem, key: str, value_text: str) -> int:

@@ -103,10 +103,14 @@ TRACKING_FLOOR_RAD = 0.005
 TRACKING_FLOOR_M = 0.002
 #: Span after a sensor fault whose commanded torque is compared with the torque before it [s].
 TORQUE_AFTER_S = 0.05
-#: Torque bound: the natural drift over an equal span just before the fault plus this fraction of
-#: the joint's torque limit (a reading error that reaches the control law moves the torque by
-#: K_p · A · error: for the PUMA, 0.5 rad is hundreds of N m, i.e. the limit).
-TORQUE_MARGIN_FRACTION = 0.02
+#: Torque bound around a sensor fault: the torque may leave the trend of the cycles before the fault
+#: by their noise plus this fraction of the joint's torque limit. A reading error that reached the
+#: control law would move it by about K_p · A · error (PUMA, K_p = 400/s², 0.5 rad: hundreds of
+#: N m, i.e. to the limit); a 10 ms NaN that SP bridges with its prediction moves it by up to ~8 %
+#: (lockstep, measured) when the readings return.
+TORQUE_BOUND_FRACTION = 0.10
+#: Cycles before a sensor fault that give the torque's trend.
+TORQUE_TREND_TICKS = 50
 #: A heartbeat older than this is stale for the fault report [s] (every node beats at >= 10 Hz;
 #: the supervisor's own hang timeout, which triggers a restart, is longer: 1 s by default).
 HEARTBEAT_STALE_S = 0.1
@@ -653,7 +657,7 @@ def _r(x: float | None, digits: int = 4) -> float | None:
 def torque_check(
     ticks: np.ndarray,
     tau: np.ndarray,
-    running: np.ndarray,
+    include: np.ndarray,
     start: int,
     end: int,
     torque_limits: np.ndarray,
@@ -661,40 +665,41 @@ def torque_check(
 ) -> dict[str, Any]:
     """Compare the commanded torque around a sensor fault with the torque just before it.
 
-    ``deviation`` is max over ticks ``start..end + after_ticks`` of |τ(k) - τ(start - 1)| per joint
-    [N m]; the bound per joint is the natural drift over an equal span just before the fault
-    (max |τ(k) - τ(start - 1 - L)| over the L ticks before ``start``) plus
-    :data:`TORQUE_MARGIN_FRACTION` of the joint's torque limit. Cycles in which the executor held for
-    a reason unrelated to the readings (a stale support record: scheduling jitter) are left out of
-    both and counted in ``excluded_hold_cycles``.
+    The reference is the torque's trend over the :data:`TORQUE_TREND_TICKS` cycles before ``start``
+    (a least-squares line per joint, extrapolated: the trajectory moves the torque steadily), and
+    ``deviation`` is max over ticks ``start..end + after_ticks`` of |τ(k) - trend(k)| per joint [N m].
+    The bound per joint is the largest residual of the trend before the fault (the cycle-to-cycle
+    noise) plus :data:`TORQUE_BOUND_FRACTION` of the joint's torque limit. Only cycles marked in
+    ``include`` count (the soak leaves out holds for a stale support record, a scheduling matter,
+    and counts them in ``excluded_cycles``).
     """
-    L = end + after_ticks - start + 1
-    idx = {int(t): i for i, t in enumerate(ticks)}
-    ref_i = idx.get(start - 1)
-    base_i = idx.get(start - 1 - L)
-    if ref_i is None or base_i is None:
-        return {"checked": False, "note": "no servo samples just before the fault"}
+    pre = (ticks >= start - TORQUE_TREND_TICKS) & (ticks <= start - 1) & include
     win = (ticks >= start) & (ticks <= end + after_ticks)
-    pre = (ticks >= start - L) & (ticks <= start - 1)
-    excluded = int((win & ~running).sum())
-    win &= running
-    pre &= running
-    if not win.any():
-        return {"checked": False, "note": "no RUNNING servo cycle in the window", "excluded_hold_cycles": excluded}
-    dev = np.abs(tau[win] - tau[ref_i]).max(axis=0)
-    drift = np.abs(tau[pre] - tau[base_i]).max(axis=0) if pre.any() else np.zeros_like(dev)
-    bound = drift + TORQUE_MARGIN_FRACTION * torque_limits
-    worst = int(np.argmax(dev - bound))
+    excluded = int((win & ~include).sum())
+    win &= include
+    if pre.sum() < TORQUE_TREND_TICKS // 2 or not win.any():
+        return {"checked": False, "note": "too few RUNNING servo cycles around the fault", "excluded_cycles": excluded}
+    x = (ticks[pre] - start).astype(float)
+    A = np.vstack([np.ones_like(x), x]).T
+    coef, *_ = np.linalg.lstsq(A, tau[pre], rcond=None)
+    noise = np.abs(tau[pre] - A @ coef).max(axis=0)
+    xw = (ticks[win] - start).astype(float)
+    trend = coef[0] + np.outer(xw, coef[1])
+    dev = np.abs(tau[win] - trend).max(axis=0)
+    bound = noise + TORQUE_BOUND_FRACTION * torque_limits
     return {
         "checked": True,
         "window_ticks": [int(start), int(end + after_ticks)],
-        "max_deviation_nm": [round(float(x), 3) for x in dev],
-        "bound_nm": [round(float(x), 3) for x in bound],
-        "natural_drift_nm": [round(float(x), 3) for x in drift],
+        "max_deviation_nm": [round(float(v), 3) for v in dev],
+        "bound_nm": [round(float(v), 3) for v in bound],
+        "max_deviation_of_limit": round(float((dev / torque_limits).max()), 4),
         "within_bound": bool((dev <= bound).all()),
-        "worst_joint": worst + 1,
-        "excluded_hold_cycles": excluded,
-        "bound_rule": f"drift over the {L} ticks before + {TORQUE_MARGIN_FRACTION:.0%} of the torque limit",
+        "worst_joint": int(np.argmax(dev / torque_limits)) + 1,
+        "excluded_cycles": excluded,
+        "bound_rule": (
+            f"|tau - trend of the {TORQUE_TREND_TICKS} cycles before| <= their noise + "
+            f"{TORQUE_BOUND_FRACTION:.0%} of the torque limit"
+        ),
     }
 
 

@@ -13,9 +13,8 @@ import sys
 
 from nasrem.errors import ConfigError, GdsError
 from nasrem.gds.cleanup import list_segments
-from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
-from nasrem.requests import ack_record_for, send_request, wait_for_answer
+from nasrem.requests import ack_record_for, attach_as, send_request, wait_for_answer
 
 
 def live_segment(name: str | None) -> str:
@@ -33,13 +32,13 @@ def live_segment(name: str | None) -> str:
 def set_parameter(segment: str, key: str, value_text: str, timeout_s: float = 2.0) -> tuple[int, str]:
     """Send one change and wait for its answer: (Status code, message); NO_DATA on a timeout."""
     ack = ack_record_for(key)
-    gds = GlobalDataSystem.attach_any(segment, process="cli")
+    gds = attach_as(segment, "cli")
     try:
         rid = send_request(gds, key, value_text)
         answer = wait_for_answer(gds, ack, rid, timeout_s)
         if answer is None:
             return Status.NO_DATA, f"no answer from the owner of {key} within {timeout_s:g} s"
-        return int(answer["status"]), bytes(answer["message"]).decode("utf-8", "replace")
+        return int(answer["status"]), answer["message"].item().decode("utf-8", "replace")
     finally:
         gds.close()
 

@@ -30,6 +30,7 @@ import numpy as np
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.operator.set_command import live_segment
+from nasrem.requests import attach_as
 
 KEYMAP = {
     "w": (0, 1.0), "s": (0, -1.0), "a": (1, 1.0), "d": (1, -1.0), "r": (2, 1.0), "f": (2, -1.0),
@@ -67,7 +68,7 @@ class KeyboardDevice:
 
 
 def cmd_teleop(args: argparse.Namespace) -> int:
-    gds = GlobalDataSystem.attach_any(live_segment(args.segment), process="teleop")
+    gds = attach_as(live_segment(args.segment), "teleop")
     device = KeyboardDevice(gds, args.step)
     print(__doc__.split("\n\n", 2)[2].strip() if __doc__ else "", file=sys.stderr)
     fd = sys.stdin.fileno()

@@ -83,21 +83,26 @@ def _history_ranges() -> rrb.VisibleTimeRanges:
     )
 
 
+def _plot(name: str, origin: str) -> rrb.TimeSeriesView:
+    """A time series view of ``origin`` showing its whole history up to the time cursor."""
+    whole = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative())
+    return rrb.TimeSeriesView(
+        name=name, origin=origin, axis_x=rrb.TimeAxis(view_range=whole), plot_legend=rrb.Corner2D.LeftTop
+    )
+
+
 def _joint_grid(name: str, dof: int, leaf: str, title: str) -> rrb.Grid:
-    views = [
-        rrb.TimeSeriesView(name=f"j{i + 1} {title}", origin=f"/{joint(i)}/{leaf}", plot_legend=rrb.Corner2D.LeftTop)
-        for i in range(dof)
-    ]
+    views = [_plot(f"j{i + 1} {title}", f"/{joint(i)}/{leaf}") for i in range(dof)]
     return rrb.Grid(*views, grid_columns=3 if dof > 4 else 2, name=name)
 
 
 def _sensor_grid(dof: int) -> rrb.Grid:
-    views: list[rrb.View] = []
+    views: list[rrb.TimeSeriesView] = []
     for i in range(dof):
-        views.append(rrb.TimeSeriesView(name=f"j{i + 1} θ raw / filtered [rad]", origin=f"/{sensor(i)}/position"))
-        views.append(rrb.TimeSeriesView(name=f"j{i + 1} θ̇ raw / filtered [rad/s]", origin=f"/{sensor(i)}/velocity"))
-    views.append(rrb.TimeSeriesView(name="wrist force [N] (tool frame)", origin=f"/{WRIST_FORCE}"))
-    views.append(rrb.TimeSeriesView(name="wrist moment [N m] (tool frame)", origin=f"/{WRIST_MOMENT}"))
+        views.append(_plot(f"j{i + 1} θ raw / filtered [rad]", f"/{sensor(i)}/position"))
+        views.append(_plot(f"j{i + 1} θ̇ raw / filtered [rad/s]", f"/{sensor(i)}/velocity"))
+    views.append(_plot("wrist force [N] (tool frame)", f"/{WRIST_FORCE}"))
+    views.append(_plot("wrist moment [N m] (tool frame)", f"/{WRIST_MOMENT}"))
     return rrb.Grid(*views, grid_columns=4, name="Sensors (SP)")
 
 
@@ -127,23 +132,23 @@ def default_blueprint(dof: int, cartesian: bool = False, obstacles: bool = False
         joint_tabs.insert(
             0,
             rrb.Vertical(
-                rrb.TimeSeriesView(name="tool position error in C_z [m]", origin=f"/{CART_ERR_POS}"),
-                rrb.TimeSeriesView(name="tool orientation error in C_z [rad]", origin=f"/{CART_ERR_ROT}"),
+                _plot("tool position error in C_z [m]", f"/{CART_ERR_POS}"),
+                _plot("tool orientation error in C_z [rad]", f"/{CART_ERR_ROT}"),
                 name="Cartesian error",
             ),
         )
-    wm_views: list[rrb.View] = [
-        rrb.TimeSeriesView(name="age of the dynamics / kinematics terms [ms]", origin=f"/{WM_AGE}"),
-        rrb.TimeSeriesView(name="manipulability √det(J Jᵀ)", origin=f"/{WM_MANIP}"),
-        rrb.TimeSeriesView(name="λ of the damped inverse", origin=f"/{WM_DAMPING}"),
+    wm_views: list[rrb.TimeSeriesView] = [
+        _plot("age of the dynamics / kinematics terms [ms]", f"/{WM_AGE}"),
+        _plot("manipulability √det(J Jᵀ)", f"/{WM_MANIP}"),
+        _plot("λ of the damped inverse", f"/{WM_DAMPING}"),
     ]
     if obstacles:
-        wm_views.append(rrb.TimeSeriesView(name="distance to the nearest obstacle [m]", origin=f"/{WM_AVD_DIST}"))
+        wm_views.append(_plot("distance to the nearest obstacle [m]", f"/{WM_AVD_DIST}"))
     runtime_views = [
-        rrb.TimeSeriesView(name="wake-up lateness p99 per node [µs]", origin=f"/{RT_LATENESS}"),
-        rrb.TimeSeriesView(name="compute (cycle) time p99 per node [µs]", origin=f"/{RT_COMPUTE}"),
-        rrb.TimeSeriesView(name="deadline misses per node (total)", origin=f"/{RT_MISSES}"),
-        rrb.TimeSeriesView(name="sensor-to-torque latency [µs]", origin=f"/{RT_LATENCY}"),
+        _plot("wake-up lateness p99 per node [µs]", f"/{RT_LATENESS}"),
+        _plot("compute (cycle) time p99 per node [µs]", f"/{RT_COMPUTE}"),
+        _plot("deadline misses per node (total)", f"/{RT_MISSES}"),
+        _plot("sensor-to-torque latency [µs]", f"/{RT_LATENCY}"),
     ]
     layout = rrb.Horizontal(
         rrb.Vertical(

@@ -61,7 +61,7 @@ C_LIMIT = [214, 39, 40]
 C_DEMAND = [148, 103, 189]
 C_AVOID = [140, 86, 75]
 C_XYZ = [[214, 39, 40], [44, 160, 44], [31, 119, 180]]
-C_ARM = [200, 200, 210]
+C_ARM = [70, 80, 100]
 C_ARM_DESIRED = [255, 153, 0, 110]
 C_FORCE = [255, 60, 60]
 C_MOMENT = [60, 200, 255]
@@ -358,8 +358,10 @@ class Recorder:
         palette = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189], [140, 86, 75],
                    [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207]]  # fmt: skip
         colors = [palette[k % len(palette)] for k in range(len(self.node_names))]
+        # The viewer's own series start hidden (its slow period dwarfs the chain's numbers); click the legend.
+        shown = [name != "viewer" for name in self.node_names]
         for path in (bp.RT_LATENESS, bp.RT_COMPUTE, bp.RT_MISSES):
-            self._series(path, self.node_names, colors)
+            self.rec.log(path, rr.SeriesLines(names=self.node_names, colors=colors, visible_series=shown), static=True)
 
     # -- C_z ---------------------------------------------------------------------------------------
     def _log_cz_transform(self) -> None:
@@ -707,9 +709,13 @@ class Recorder:
         rho = np.array(obs["rho0"][:count], dtype=float)
         half = np.repeat(r[:, None], 3, axis=1)
         shell = np.repeat((r + rho)[:, None], 3, axis=1)
-        cols = rr.Ellipsoids3D.columns(centers=c, half_sizes=half, colors=[C_OBSTACLE] * count)
+        cols = rr.Ellipsoids3D.columns(
+            centers=c, half_sizes=half, colors=[C_OBSTACLE] * count, fill_mode=["solid"] * count
+        )
         self.rec.send_columns(bp.OBSTACLES, times, cols.partition([count]))
-        cols = rr.Ellipsoids3D.columns(centers=c, half_sizes=shell, colors=[C_INFLUENCE] * count)
+        cols = rr.Ellipsoids3D.columns(
+            centers=c, half_sizes=shell, colors=[C_INFLUENCE] * count, fill_mode=["majorwireframe"] * count
+        )
         self.rec.send_columns(bp.INFLUENCE, times, cols.partition([count]))
         self._event(tick, f"L2 obstacles: {count} sphere(s), radii {', '.join(f'{x:.3g}' for x in r)} m")
 

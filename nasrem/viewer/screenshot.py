@@ -3,11 +3,12 @@
     python -m nasrem.viewer.screenshot --url http://localhost:9090/?url=... docs/viewer.png   # a live run (serve)
     python -m nasrem.viewer.screenshot --rrd runs/<run-id>.rrd docs/viewer.png               # after a run
 
-With ``--rrd`` the recording is served by the ``rerun`` CLI (``--serve-web``) on free ports for as long
-as the picture takes. Chromium is Debian's (``apt-get install chromium``), driven by the Python
-``playwright`` package (a documentation/test-only dependency; ``playwright install`` is not needed and
-does not work on these machines). On GPU-less machines the page renders through SwiftShader; the wasm
-viewer needs about 20 s to load before the picture (``--wait``).
+With ``--rrd`` the recording is first compacted (``rerun rrd optimize``: the viewer logs small
+chunks, one per entity and drain, which the wasm viewer ingests slowly), then served by the ``rerun``
+CLI (``--serve-web``) on free ports for as long as the picture takes. Chromium is Debian's
+(``apt-get install chromium``), driven by the Python ``playwright`` package (a documentation/test-only
+dependency; ``playwright install`` is not needed and does not work on these machines). On GPU-less
+machines the page renders through SwiftShader; the wasm viewer needs about 20 s to load (``--wait``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -55,14 +57,34 @@ def _wait_port(port: int, timeout_s: float) -> None:
     raise NasremError(f"nothing listens on port {port} after {timeout_s:g} s")
 
 
+def optimize_recording(rrd: Path, out: Path) -> Path:
+    """Compact the chunks of ``rrd`` into ``out`` with ``rerun rrd optimize`` (same data, fewer chunks)."""
+    exe = _rerun_executable()
+    if exe is None:
+        raise NasremError("no 'rerun' executable found (pip install rerun-sdk)")
+    r = subprocess.run([exe, "rrd", "optimize", str(rrd), "-o", str(out)], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise NasremError(f"rerun rrd optimize {rrd} failed: {r.stderr.strip()[-300:]}")
+    return out
+
+
 @contextlib.contextmanager
-def serve_recording(rrd: Path) -> Iterator[str]:
+def serve_recording(rrd: Path, optimize: bool = True) -> Iterator[str]:
     """Serve ``rrd`` to the web viewer with the ``rerun`` CLI; yields the viewer's URL."""
     if not rrd.is_file():
         raise NasremError(f"no recording at {rrd}")
     exe = _rerun_executable()
     if exe is None:
         raise NasremError("no 'rerun' executable found (pip install rerun-sdk)")
+    with contextlib.ExitStack() as stack:
+        if optimize:
+            tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="nasrem_shot_")))
+            rrd = optimize_recording(rrd, tmp / rrd.name)
+        yield stack.enter_context(_serve(exe, rrd))
+
+
+@contextlib.contextmanager
+def _serve(exe: str, rrd: Path) -> Iterator[str]:
     web, grpc = free_port(), free_port()
     cmd = [exe, "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc), str(rrd)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -108,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--rrd", type=Path, help="a recording to serve and show")
     p.add_argument("out", type=Path, help="the PNG to write")
     p.add_argument("--wait", type=float, default=20.0, help="seconds to let the viewer load [s]")
+    p.add_argument("--no-optimize", action="store_true", help="serve the .rrd as it is (no chunk compaction)")
     p.add_argument("--size", default="1600x1000", help="viewport WIDTHxHEIGHT [px]")
     args = p.parse_args(argv)
     try:
@@ -116,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--size {args.size!r} is not WIDTHxHEIGHT")
     try:
         if args.rrd is not None:
-            with serve_recording(args.rrd) as url:
+            with serve_recording(args.rrd, optimize=not args.no_optimize) as url:
                 capture(url, args.out, args.wait, w, h)
         else:
             capture(args.url, args.out, args.wait, w, h)

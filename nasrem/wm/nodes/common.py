@@ -24,4 +24,12 @@ def robot_for_cz(cfg: dict[str, Any], cz: CoordinateSystem) -> Robot:
     if path.suffix == ".urdf":
         return Robot.from_urdf(path)
     desc = RobotDescription.load(path)
-    return Robot.from_description(dataclasses.replace(desc, T_world_base=cz.T_w, T_flange_tool=cz.T_ee))
+    # The new world is the C_z reference frame: gravity, given in the description's world, turns with it
+    # (R_ref_world = R_w · R_world_base⁻¹).
+    R_ref_world = cz.T_w[:3, :3] @ desc.T_world_base[:3, :3].T
+    g = R_ref_world @ np.asarray(desc.gravity)
+    return Robot.from_description(
+        dataclasses.replace(
+            desc, T_world_base=cz.T_w, T_flange_tool=cz.T_ee, gravity=(float(g[0]), float(g[1]), float(g[2]))
+        )
+    )

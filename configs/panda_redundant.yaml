@@ -1,0 +1,31 @@
+# Franka Panda (7 DOF) under operational-space control (Khatib 1987; NIST TN 1258 §4.1.2, §4.3) of a
+# tool-down Cartesian path in C_z = world, with a null-space posture: the one redundant degree of
+# freedom is pulled toward the initial configuration through Nᵀ = (I - J̄ J)ᵀ.
+# The second waypoint is at the edge of the workspace: the arm passes within reach of the elbow's
+# stretch singularity (manipulability w = 0.0076 < wm.kinematics.w0, smallest eigenvalue of J A⁻¹ Jᵀ
+# 0.98e-3, at the damping threshold of Λ), and the damped Λ keeps the motion smooth.
+# Reference (nasrem.sim.closed_loop, seed 1): tool position error RMS 0.22 mm, max 0.84 mm (at the
+# singularity); orientation RMS 1.0 mrad; peak joint speed 1.26 rad/s; no torque saturation.
+robot: panda
+servo: {rate_hz: 1000}
+plant:
+  initial_q: [0, -0.785, 0, -2.356, 0, 1.571, 0.785]   # the Panda's "ready" pose: the IK seed
+wm:
+  dynamics: {period_s: 0.012}
+td:
+  servo_algorithm: operational_space
+  C_z: {kind: world}            # the description's base and tool (0.103 m beyond the flange)
+  gains:
+    kp_cartesian: 400           # [1/s²]
+    kv_cartesian: 40            # [1/s]
+    k_posture: 20               # [1/s²] null-space posture (damping 2√k)
+  trajectory:
+    space: cartesian
+    # xyz [m] + rpy [rad] of the tool in the world frame
+    waypoints:
+      - [0.45, 0.0, 0.50, 3.1416, 0.0, 0.0]
+      - [0.70, 0.0, 0.50, 3.1416, 0.0, 0.0]
+      - [0.50, 0.25, 0.40, 3.1416, 0.0, 0.5]
+      - [0.45, 0.0, 0.50, 3.1416, 0.0, 0.0]
+    segment_s: 2.0
+    dwell_s: 0.5

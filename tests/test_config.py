@@ -1,0 +1,247 @@
+"""Run configuration: validation names the key and what is allowed; --set overrides; shipped configs."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from nasrem.config import SCHEMA, apply_override, load_config, parse_override, validate
+from nasrem.errors import ConfigError, RobotNotFound
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted((ROOT / "configs").glob("*.yaml"))
+
+
+def minimal(**extra: Any) -> dict[str, Any]:
+    """The smallest valid PUMA config (one joint waypoint), plus ``extra`` top-level entries."""
+    cfg: dict[str, Any] = {"robot": "puma560", "td": {"trajectory": {"waypoints": [[0.0] * 6]}}}
+    cfg.update(extra)
+    return cfg
+
+
+def with_key(key: str, value: Any) -> dict[str, Any]:
+    cfg = minimal()
+    apply_override(cfg, key, value)
+    return cfg
+
+
+def rejects(cfg: Any, key: str, *fragments: str) -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        validate(cfg)
+    err = info.value
+    assert err.key == key, str(err)
+    assert str(err).startswith(f"{key}: ") if key else True
+    for f in fragments:
+        assert f in str(err), str(err)
+    return err
+
+
+# ---- the shipped configs -----------------------------------------------------------------------------
+def test_the_four_configs_of_the_issue_are_shipped():
+    names = {p.name for p in SHIPPED}
+    assert {"puma.yaml", "puma_cartesian.yaml", "panda_redundant.yaml", "puma_avoid.yaml"} <= names
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_shipped_configs_validate_without_warnings(path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cfg = load_config(path)
+    assert cfg["source"] == str(path)
+    n = cfg["dof"]
+    for g in ("kp", "kv", "pd_kp", "pd_kv"):
+        assert len(cfg["td"]["gains"][g]) == n  # per-joint gains expanded to the robot
+    assert len(cfg["td"]["gains"]["kp_cartesian"]) == 6
+
+
+def test_defaults_are_filled_in():
+    cfg = validate(minimal())
+    assert cfg["servo"]["rate_hz"] == 1000.0
+    assert cfg["wm"]["dynamics"]["period_s"] == 0.012
+    assert cfg["td"]["servo_algorithm"] == "computed_torque"
+    assert cfg["td"]["gains"]["kp"] == [400.0] * 6
+    assert cfg["td"]["trajectory"]["segment_s"] == [2.0]
+    assert cfg["dof"] == 6
+
+
+# ---- unknown keys, types, ranges ---------------------------------------------------------------------
+def test_unknown_top_level_key_lists_the_allowed_ones():
+    rejects(minimal(bogus=1), "bogus", "unknown key", "robot", "servo", "td")
+
+
+def test_unknown_nested_key_names_the_dotted_path():
+    rejects(with_key("td.gains.kpp", 1), "td.gains.kpp", "unknown key", "under td.gains", "kp", "kv")
+
+
+def test_missing_robot_and_waypoints():
+    rejects({"td": {"trajectory": {"waypoints": [[0.0] * 6]}}}, "robot", "missing")
+    rejects({"robot": "puma560"}, "td.trajectory.waypoints", "missing")
+
+
+def test_unknown_robot_lists_the_shipped_ones():
+    err = rejects(minimal(robot="r2d2"), "robot", "unknown robot", "puma560", "panda")
+    assert isinstance(err, RobotNotFound)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "fragment"),
+    [
+        ("servo.rate_hz", "fast", "expected a number"),
+        ("servo.rate_hz", True, "expected a number"),  # a bool is not a number
+        ("plant.seed", 1.5, "expected a whole number"),
+        ("plant.friction_scale", float("nan"), "expected a finite number"),
+        ("td.servo_algorithm", "magic", "one of pd, pd_gravity, computed_torque"),
+        ("sp.filter.kind", 3, "one of kalman, none"),
+        ("td.gains.kp", "high", "expected a list of numbers"),
+        ("td.C_z.T_w", {"xyz": [0, 0, 0], "rot": [0, 0, 0]}, "expected {xyz"),
+        ("td", 5, "expected a mapping"),
+    ],
+)
+def test_wrong_types_are_rejected_naming_the_key(key, value, fragment):
+    rejects(with_key(key, value), key, fragment)
+
+
+def test_wrong_type_inside_a_list_names_the_element():
+    rejects(with_key("td.gains.kv", [40, "x", 40]), "td.gains.kv[1]", "expected a number")
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("servo.rate_hz", 10.0),
+        ("servo.rate_hz", 1e5),
+        ("wm.dynamics.period_s", 0.0),
+        ("plant.payload_mass_kg", -1.0),
+        ("sp.comparator.fault_after_cycles", 0),
+        ("td.gains.k_posture", -5.0),
+    ],
+)
+def test_out_of_range_values_state_the_range(key, value):
+    rejects(with_key(key, value), key, "out of range [")
+
+
+def test_above_the_recommended_dynamics_period_is_a_warning_not_an_error():
+    with pytest.warns(UserWarning, match=r"wm.dynamics.period_s = 0.02 is above the recommended 0.016"):
+        cfg = validate(with_key("wm.dynamics.period_s", 0.02))
+    assert cfg["wm"]["dynamics"]["period_s"] == 0.02
+
+
+# ---- per-joint and per-waypoint sizes ---------------------------------------------------------------
+@pytest.mark.parametrize("key", ["td.gains.kp", "td.gains.kv", "td.gains.pd_kp", "td.gains.pd_kv", "td.hold.kv"])
+def test_per_joint_gains_take_one_or_n_values(key):
+    cfg = validate(with_key(key, [1, 2, 3, 4, 5, 6]))
+    node = cfg
+    for part in key.split("."):
+        node = node[part]
+    assert node == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    rejects(with_key(key, [1, 2, 3]), key, "expected 1 or 6 values, got 3")
+
+
+def test_cartesian_gains_take_one_or_six_values():
+    assert validate(with_key("td.gains.kp_cartesian", 100))["td"]["gains"]["kp_cartesian"] == [100.0] * 6
+    rejects(with_key("td.gains.kv_cartesian", [1, 2]), "td.gains.kv_cartesian", "expected 1 or 6 values")
+
+
+def test_vector_sizes_against_the_robot():
+    rejects(with_key("plant.initial_q", [0.0] * 7), "plant.initial_q", "expected 6 values, got 7")
+    rejects(with_key("td.posture", [0.0] * 5), "td.posture", "expected 6 values, got 5")
+    rejects(with_key("plant.payload_com_m", [0.0, 0.0]), "plant.payload_com_m", "expected 3 values, got 2")
+    cfg = minimal()
+    cfg["td"]["trajectory"]["waypoints"] = [[0.0] * 6, [0.0] * 5]
+    rejects(cfg, "td.trajectory.waypoints[1]", "expected 6 joint values, got 5")
+
+
+def test_segment_durations_match_the_waypoints():
+    cfg = minimal()
+    cfg["td"]["trajectory"].update(waypoints=[[0.0] * 6] * 3, segment_s=[1.0, 2.0, 3.0])
+    rejects(cfg, "td.trajectory.segment_s", "expected 1 or 2 values, got 3")
+    cfg["td"]["trajectory"]["segment_s"] = [1.0, -2.0]
+    rejects(cfg, "td.trajectory.segment_s[1]", "must be > 0 [s]")
+
+
+def test_cartesian_waypoints_are_six_values_in_world():
+    cfg = minimal()
+    cfg["td"].update(servo_algorithm="operational_space", C_z={"kind": "world"})
+    cfg["td"]["trajectory"].update(space="cartesian", waypoints=[[0.4, 0, 0.5, 3.14, 0, 0], [0.4, 0, 0.5]])
+    rejects(cfg, "td.trajectory.waypoints[1]", "6 values (xyz [m] + rpy [rad])")
+
+
+def test_cartesian_algorithms_need_a_cartesian_c_z_and_path():
+    rejects(with_key("td.servo_algorithm", "operational_space"), "td.C_z.kind", "needs a Cartesian C_z")
+    cfg = with_key("td.servo_algorithm", "resolved_rate")
+    cfg["td"]["C_z"] = {"kind": "world"}
+    rejects(cfg, "td.trajectory.space", "tracks a Cartesian trajectory")
+
+
+def test_obstacles_are_checked_entry_by_entry():
+    bad_key = minimal(obstacles=[{"center": [0, 0, 1], "radius": 0.1, "colour": "red"}])
+    rejects(bad_key, "obstacles[0].colour", "unknown key", "center, radius, eta, rho0")
+    rejects(minimal(obstacles=[{"center": [0, 0], "radius": 0.1}]), "obstacles[0].center", "expected 3 values")
+    rejects(minimal(obstacles=[{"center": [0, 0, 1], "radius": -0.1}]), "obstacles[0].radius", "out of range")
+    ok = validate(minimal(obstacles=[{"center": [0, 0, 1], "radius": 0.1}]))
+    assert ok["obstacles"][0]["eta"] > 0 and ok["obstacles"][0]["rho0"] > 0  # defaults
+
+
+# ---- --set overrides and files -------------------------------------------------------------------------
+def test_parse_override_reads_yaml_values_and_checks_the_key():
+    assert parse_override("wm.dynamics.period_s=0.016") == ("wm.dynamics.period_s", 0.016)
+    assert parse_override("td.gains.kp=[1, 2, 3, 4, 5, 6]") == ("td.gains.kp", [1, 2, 3, 4, 5, 6])
+    assert parse_override("td.servo_algorithm=pd") == ("td.servo_algorithm", "pd")
+    with pytest.raises(ConfigError, match=r"^--set: expected KEY=VALUE, got 'td.servo_algorithm'"):
+        parse_override("td.servo_algorithm")
+    with pytest.raises(ConfigError) as info:
+        parse_override("wm.dynamics.periods=0.016")
+    assert info.value.key == "wm.dynamics.periods"
+    assert "allowed under wm.dynamics: period_s" in str(info.value)
+
+
+def test_set_overrides_apply_with_dotted_keys(tmp_path):
+    path = ROOT / "configs" / "puma.yaml"
+    cfg = load_config(path, ["wm.dynamics.period_s=0.016", "td.servo_algorithm=pd", "plant.payload_mass_kg=1.5"])
+    assert cfg["wm"]["dynamics"]["period_s"] == 0.016
+    assert cfg["td"]["servo_algorithm"] == "pd"
+    assert cfg["plant"]["payload_mass_kg"] == 1.5
+    assert cfg["td"]["trajectory"]["waypoints"] == load_config(path)["td"]["trajectory"]["waypoints"]
+    # A section the file does not have is created.
+    p = tmp_path / "c.yaml"
+    p.write_text("robot: puma560\ntd:\n  trajectory:\n    waypoints: [[0, 0, 0, 0, 0, 0]]\n")
+    assert load_config(p, ["sp.comparator.max_jump_rad=0.1"])["sp"]["comparator"]["max_jump_rad"] == 0.1
+
+
+def test_set_overrides_are_validated_like_the_file():
+    path = ROOT / "configs" / "puma.yaml"
+    with pytest.raises(ConfigError) as info:
+        load_config(path, ["servo.rate_hz=5"])
+    assert info.value.key == "servo.rate_hz"
+    assert str(info.value).startswith(f"{path}: servo.rate_hz: 5.0 is out of range")
+    with pytest.raises(ConfigError, match="is not one of pd, pd_gravity"):
+        load_config(path, ["td.servo_algorithm=fast"])
+
+
+def test_file_errors_are_one_line_naming_the_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such config file"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robot: puma560\ntd: [unclosed\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(bad)
+    assert "YAML syntax error at line" in str(info.value) and "\n" not in str(info.value)
+    listy = tmp_path / "list.yaml"
+    listy.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="must be a mapping"):
+        load_config(listy)
+
+
+def test_every_schema_leaf_is_documented():
+    def leaves(node: dict[str, Any], prefix: str = ""):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                yield from leaves(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}", v
+
+    for key, field in leaves(SCHEMA):
+        assert field.doc, f"{key} has no doc string"
