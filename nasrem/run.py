@@ -35,6 +35,7 @@ from nasrem.runtime.stats import stats_record_name, summarize
 from nasrem.runtime.supervisor import Health, Supervisor
 from nasrem.td.executor import HoldReason, Mode
 from nasrem.td.planner import JointTrajectory
+from nasrem.wm.avoidance import ObstacleAvoidance, Sphere
 from nasrem.wm.kinematics import CzKinematics
 from nasrem.wm.robot import Robot
 
@@ -121,6 +122,12 @@ class RunMonitor:
         self._servo_last = -1
         self._next_eval = 0
         self.unmatched = 0
+        # Clearance of the true links to the configured spheres (the avoidance quality bar).
+        self.clearance = [
+            ObstacleAvoidance(robot, [Sphere(tuple(o["center"]), o["radius"])], eta=o["eta"], rho0_m=o["rho0"])
+            for o in cfg["obstacles"]
+        ]
+        self.min_clearance_m = math.inf
         self._hw: RingReader | None = None
         self._servo: RingReader | None = None
         self.last_error_rad = float("nan")
@@ -190,6 +197,9 @@ class RunMonitor:
         if (lat >= 0).any():
             self.latency_ns.append(lat[lat >= 0].copy())
         np.maximum(self.peak_qd, np.abs(h["qd_true"]).max(axis=0), out=self.peak_qd)
+        for c in self.clearance:
+            for q in h["q_true"][::5]:  # every 5th sample: ρ changes by < 1 mm in 5 ms here
+                self.min_clearance_m = min(self.min_clearance_m, c.distance(q))
         if self.operator_reference:
             slot = ticks % self._cap
             self._hw_tick[slot] = ticks
@@ -310,6 +320,10 @@ def build_summary(
             "torque_limit_violations": mon.torque_limit_violations,
             "saturation_cycles": mon.saturation_cycles,
             "hold_cycles": mon.hold_cycles,
+        },
+        "obstacles": {
+            "count": len(cfg["obstacles"]),
+            "min_clearance_m": _round(mon.min_clearance_m) if mon.clearance else None,
         },
         "samples_lost": mon.lost,
         "servo_digest": mon.servo_digest.hexdigest(),

@@ -226,6 +226,14 @@ class ObstacleAvoidance:
             self.active_points += 1
         return self.tau
 
+    def distance(self, q: np.ndarray) -> float:
+        """The smallest distance ρ of the sample points to the spheres' surfaces at θ [m] (no forces)."""
+        if self.radii.size == 0 or self.point_joint.size == 0:
+            return math.inf
+        self._update_points(check_joint_vector("q", q, self.dof))
+        rho, _ = self._distances()
+        return float(rho.min())
+
     def potential(self, q: np.ndarray) -> float:
         """Σ U over all points and spheres at θ (ρ floored as in :meth:`compute`) [J per unit mass or J]."""
         q = check_joint_vector("q", q, self.dof)
