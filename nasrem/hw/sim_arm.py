@@ -120,7 +120,7 @@ class SimulatedArm:
         self.tool_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
         # Preallocated outputs.
         self.tau_applied = np.zeros(self.dof)
-        self.counts = np.zeros(self.dof, dtype=np.int64)
+        self.counts = np.zeros(self.dof, dtype=np.int64)  # whole counts
         self.qd_meas = np.zeros(self.dof)
         self.tau_meas = np.zeros(self.dof)
         self.gauges = np.zeros(N_GAUGES)
@@ -135,7 +135,21 @@ class SimulatedArm:
             dtype=np.uint32,
         )
         self._cpr = float(options.encoder_counts_per_rev)
-        self._noise = np.zeros(max(self.dof, N_GAUGES))
+        gear = np.array([lk.motor.gear_ratio for lk in desc.links], dtype=float)
+        self._counts_per_rad = gear * self._cpr / (2 * math.pi)
+        self._counts_f = np.zeros(self.dof)
+        self._noisy = options.velocity_noise_std > 0 or options.torque_noise_std > 0 or options.gauge_noise_std > 0
+        self._noise_block = np.zeros((1024, 2 * self.dof + N_GAUGES))
+        self._noise_i = len(self._noise_block)
+        # Views of MjData made once (each attribute access builds a new array object).
+        d = self.data
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._qfrc_applied, self._actuator_force = d.qfrc_applied, d.actuator_force
+        self._force = d.sensordata[self._adr_force : self._adr_force + 3]
+        self._torque = d.sensordata[self._adr_torque : self._adr_torque + 3]
+        self._neg_limits = -self.torque_limits
+        self._neg_bias = -self.coulomb_bias
+        self._inv_smoothing = 1.0 / options.coulomb_smoothing_rad_s
         if q0 is not None:
             self.reset(q0)
         mujoco.mj_forward(self.model, self.data)
@@ -170,40 +184,58 @@ class SimulatedArm:
 
     def step(self, tau_cmd: np.ndarray) -> None:
         """Apply τ_cmd [N m] (clipped to the torque limits) for one period and integrate."""
-        np.clip(tau_cmd, -self.torque_limits, self.torque_limits, out=self.tau_applied)
-        np.greater(np.abs(tau_cmd), self.torque_limits, out=self.saturated)
-        if self.saturated.any():
-            self.saturation_count += 1
-        if not np.all(np.isfinite(self.tau_applied)):
-            self.tau_applied[:] = 0.0  # a real amplifier would trip; never integrate NaN
-        self.data.ctrl[:] = self.tau_applied
+        lim, applied = self.torque_limits, self.tau_applied
+        np.minimum(tau_cmd, lim, out=applied)
+        np.maximum(applied, self._neg_limits, out=applied)
+        if applied[0] != tau_cmd[0] or not np.array_equal(applied, tau_cmd):
+            np.greater(np.abs(tau_cmd), lim, out=self.saturated)
+            if self.saturated.any():
+                self.saturation_count += 1
+            if not np.isfinite(applied).all():
+                applied[:] = 0.0  # a real amplifier would trip; never integrate NaN
+        else:
+            self.saturated[:] = False
+        self._ctrl[:] = applied
         # Asymmetric Coulomb remainder: a constant torque -bias while moving, whichever the direction
         # (T_c(sign θ̇) = sym·sign θ̇ + bias), faded in through zero speed: -bias |tanh(θ̇ / smoothing)|.
-        np.multiply(self.data.qvel, 1.0 / self.opt.coulomb_smoothing_rad_s, out=self.data.qfrc_applied)
-        np.tanh(self.data.qfrc_applied, out=self.data.qfrc_applied)
-        np.abs(self.data.qfrc_applied, out=self.data.qfrc_applied)
-        self.data.qfrc_applied *= -self.coulomb_bias
+        f = self._qfrc_applied
+        np.multiply(self._qvel, self._inv_smoothing, out=f)
+        np.tanh(f, out=f)
+        np.abs(f, out=f)
+        f *= self._neg_bias
         mujoco.mj_step(self.model, self.data)
+
+    def _next_noise(self) -> np.ndarray:
+        """One sample's standard-normal noise for every noisy channel (drawn in blocks: one RNG call per
+        thousand samples instead of three per sample; the sequence is still fixed by the seed)."""
+        if self._noise_i >= len(self._noise_block):
+            self.rng.standard_normal(out=self._noise_block)
+            self._noise_i = 0
+        row = self._noise_block[self._noise_i]
+        self._noise_i += 1
+        return row
 
     def sense(self) -> None:
         """Fill ``counts``, ``qd_meas``, ``tau_meas``, ``gauges`` (and ``wrench_true``) from the plant."""
-        d, n = self.data, self.dof
-        self.transmission.joint_to_counts(d.qpos, self._cpr, out=self.counts)
-        noise = self._noise
-        s = self.opt.velocity_noise_std
-        self.qd_meas[:] = d.qvel
-        if s > 0:
-            self.qd_meas += s * self.rng.standard_normal(n)
-        self.tau_meas[:] = d.actuator_force
-        if self.opt.torque_noise_std > 0:
-            self.tau_meas += self.opt.torque_noise_std * self.rng.standard_normal(n)
+        n = self.dof
+        # Encoders: the motor angle quantised to whole counts, counts = round(G θ cpr / 2π).
+        c = self._counts_f
+        np.multiply(self._qpos, self._counts_per_rad, out=c)
+        np.rint(c, out=c)
+        self.counts[:] = c
+        noise = self._next_noise() if self._noisy else None
+        self.qd_meas[:] = self._qvel
+        self.tau_meas[:] = self._actuator_force
+        if noise is not None:
+            o = self.opt
+            self.qd_meas += o.velocity_noise_std * noise[:n]
+            self.tau_meas += o.torque_noise_std * noise[n : 2 * n]
         # MuJoCo's force/torque sensors: what the last link exerts on the tool body, in the tool frame.
-        self.wrench_true[:3] = d.sensordata[self._adr_force : self._adr_force + 3]
-        self.wrench_true[3:] = d.sensordata[self._adr_torque : self._adr_torque + 3]
+        self.wrench_true[:3] = self._force
+        self.wrench_true[3:] = self._torque
         self.wrist.gauges_from_wrench(self.wrench_true, out=self.gauges)
-        if self.opt.gauge_noise_std > 0:
-            noise[:N_GAUGES] = self.rng.standard_normal(N_GAUGES)
-            self.gauges += self.opt.gauge_noise_std * noise[:N_GAUGES]
+        if noise is not None and self.opt.gauge_noise_std > 0:
+            self.gauges += self.opt.gauge_noise_std * noise[2 * n :]
 
     def joint_resolution(self) -> np.ndarray:
         """Joint-side quantisation step of the encoders [rad]."""

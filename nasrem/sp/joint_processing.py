@@ -128,6 +128,8 @@ class JointSensoryProcessing:
     def set_parameters(self, params: FilterParameters) -> None:
         """Apply a new WM request (outside the cycle's hot path: it designs the gain)."""
         self.params = params
+        self._lo_m = self.lower - params.limit_margin_rad
+        self._hi_m = self.upper + params.limit_margin_rad
         # Per-joint gains: the encoder resolution differs per joint (gear ratios).
         self.K = np.zeros((4, self.n))
         for i in range(self.n):
@@ -157,7 +159,11 @@ class JointSensoryProcessing:
         np.multiply(self.qd, dt, out=self._q_pred)
         self._q_pred += self.q
         self._qd_pred[:] = self.qd
-        # Comparators.
+        np.subtract(z_q, self._q_pred, out=self._innov_q)
+        if self._all_good(z_q, z_qd, p):
+            self._update_good(z_qd, tau_meas)
+            return
+        # Comparators (slow path: some reading is suspect; flag each one).
         flags = self.reject_flags
         flags[:] = 0
         bad = self._bad
@@ -167,7 +173,6 @@ class JointSensoryProcessing:
         flags[self._bad_v] |= REJECT_NAN
         with np.errstate(invalid="ignore"):
             flags[(z_q < self.lower - p.limit_margin_rad) | (z_q > self.upper + p.limit_margin_rad)] |= REJECT_RANGE
-            np.subtract(z_q, self._q_pred, out=self._innov_q)
             flags[np.abs(self._innov_q) > p.max_jump_rad] |= REJECT_JUMP
             flags[np.abs(z_qd) > p.max_velocity_rad_s] |= REJECT_VELOCITY
         np.not_equal(flags, 0, out=bad)
@@ -199,6 +204,41 @@ class JointSensoryProcessing:
             reinit = (self.rejected_in_row >= p.fault_after_cycles) & (flags == REJECT_JUMP)
             self.q[reinit] = z_q[reinit]
             self.qd[reinit] = z_qd[reinit]
+
+    def _all_good(self, z_q: np.ndarray, z_qd: np.ndarray, p: FilterParameters) -> bool:
+        """The common case in one pass: every reading finite, in range, believable (NaN fails every <=)."""
+        t = self._tmp
+        np.abs(self._innov_q, out=t)
+        if not (t <= p.max_jump_rad).all():
+            return False
+        np.abs(z_qd, out=t)
+        if not (t <= p.max_velocity_rad_s).all():
+            return False
+        return bool((z_q >= self._lo_m).all() and (z_q <= self._hi_m).all())
+
+    def _update_good(self, z_qd: np.ndarray, tau_meas: np.ndarray) -> None:
+        """Filter update with every reading accepted."""
+        self.reject_flags[:] = 0
+        self.valid[:] = True
+        np.subtract(z_qd, self._qd_pred, out=self._innov_qd)
+        K00, K01, K10, K11 = self.K
+        t = self._tmp
+        np.multiply(self._innov_q, K00, out=t)
+        np.add(self._q_pred, t, out=self.q)
+        np.multiply(self._innov_qd, K01, out=t)
+        self.q += t
+        np.multiply(self._innov_q, K10, out=t)
+        np.add(self._qd_pred, t, out=self.qd)
+        np.multiply(self._innov_qd, K11, out=t)
+        self.qd += t
+        if np.isfinite(tau_meas).all():
+            self.tau[:] = tau_meas
+        else:
+            finite = np.isfinite(tau_meas)
+            self.tau[finite] = tau_meas[finite]
+        if self.fault or self.rejected_in_row.any():
+            self.rejected_in_row[:] = 0
+            self.fault = False
 
 
 class WristSensoryProcessing:
