@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import rerun as rr
 from rerun.chunk import RrdReader
 
 from nasrem.config import load_config
@@ -406,3 +407,40 @@ def test_lockstep_run_recording_matches_the_summary(tmp_path: Path, monkeypatch:
     assert f"/{bp.BASE}" in static
     assert summary["nodes"]["viewer"]["state"] == "DONE"
     assert recordings[0].recording_id != "" and recordings[0].application_id == "nasrem"
+
+
+# -- sinks -----------------------------------------------------------------------------------------
+def test_each_run_gets_its_own_recording_id(tmp_path: Path) -> None:
+    """Two runs from one long-lived process (a benchmark) must not merge into one recording."""
+    from nasrem.viewer import open_recording_stream
+
+    ids = []
+    for run_id in ("run_a", "run_b"):
+        rec, message = open_recording_stream(parse_rerun_option(f"save:{tmp_path}/"), run_id)
+        rec.send_columns("x", [rr.TimeColumn("servo_cycle", sequence=[0])], rr.Scalars.columns(scalars=[1.0]))
+        rec.flush()
+        rec.disconnect()
+        assert str(tmp_path / f"{run_id}.rrd") in message
+        ids.append([r.recording_id for r in RrdReader(tmp_path / f"{run_id}.rrd").recordings()])
+    assert ids == [["run_a"], ["run_b"]]
+
+
+def test_serve_starts_the_web_viewer_on_localhost() -> None:
+    import socket
+    import urllib.request
+
+    from nasrem.viewer import open_recording_stream
+
+    ports = []
+    for _ in range(2):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            ports.append(s.getsockname()[1])
+    mode = RerunMode("serve", web_port=ports[0], grpc_port=ports[1])
+    rec, message = open_recording_stream(mode, f"serve_{uuid.uuid4().hex[:6]}")
+    try:
+        assert mode.web_url() in message
+        with urllib.request.urlopen(f"http://127.0.0.1:{ports[0]}/", timeout=10) as r:
+            assert r.status == 200 and b"rerun" in r.read().lower()
+    finally:
+        rec.disconnect()

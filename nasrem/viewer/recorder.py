@@ -314,7 +314,9 @@ class Recorder:
 
     # -- static ------------------------------------------------------------------------------------
     def _series(self, path: str, names: list[str], colors: list[list[int]], widths: list[float] | None = None) -> None:
-        self.rec.log(path, rr.SeriesLines(names=names, colors=colors, widths=widths), static=True)
+        # Min/max aggregation when zoomed out: peaks (errors, torque, ages) stay visible, not averaged away.
+        lines = rr.SeriesLines(names=names, colors=colors, widths=widths, aggregation_policy="minmax")
+        self.rec.log(path, lines, static=True)
 
     def log_static(self) -> None:
         """Series names and colours, the world and base frames, the scene's fixed styling."""
