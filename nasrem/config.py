@@ -109,6 +109,10 @@ SCHEMA: dict[str, Any] = {
             "points_per_link": Field("int", 4, "sample points per link for the obstacle distance", 1, 64),
         },
         "stale_after_periods": _f(3.0, "a support record older than this many of its periods is stale", 1.0, 1000.0),
+        "payload": {
+            "estimate": Field("bool", False, "estimate the tool payload online from τ_act (§2.4.3, adaptive control)"),
+            "forgetting": _f(0.995, "recursive least squares forgetting factor per dynamics period", 0.5, 1.0),
+        },
     },
     "td": {
         "servo_algorithm": Field("choice", "computed_torque", "the executor's control law", choices=SERVO_ALGORITHMS),
@@ -146,30 +150,51 @@ SCHEMA: dict[str, Any] = {
         "hold": {
             "kv": Field("vector", [20.0], "damping of the safe hold [N m s/rad] (1 or N values)"),
         },
-        "switch_blend_s": _f(0.05, "bumpless switching: the torque step at a switch fades out over this time [s]",
-                             0.0, 5.0),
+        "switch_blend_s": _f(
+            0.05, "bumpless switching: the torque step at a switch fades out over this time [s]", 0.0, 5.0
+        ),
     },
     "obstacles": Field("any", [], "spheres for local avoidance: [{center: [m], radius: m, eta, rho0: m}]"),
     "operator": {
-        "algorithm": Field("choice", "autonomous", "Op_algorithm (§2.2): who gives the set points",
-                           choices=("autonomous", "teleoperation", "shared")),
+        "algorithm": Field(
+            "choice",
+            "autonomous",
+            "Op_algorithm (§2.2): who gives the set points",
+            choices=("autonomous", "teleoperation", "shared"),
+        ),
         "C_o": {
-            "kind": Field("choice", "world", "the operator's coordinate system (table 2)",
-                          choices=("joint", "end_effector", "world")),
+            "kind": Field(
+                "choice",
+                "world",
+                "the operator's coordinate system (table 2)",
+                choices=("joint", "end_effector", "world"),
+            ),
             "T_w": POSE,
             "T_ee": POSE,
         },
-        "R_o": Field("vector", [1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
-                     "which C_o directions [x y z rx ry rz] the operator commands (1) or leaves free (0)", size=6),
+        "R_o": Field(
+            "vector",
+            [1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+            "which C_o directions [x y z rx ry rz] the operator commands (1) or leaves free (0)",
+            size=6,
+        ),
         "shared_weight": _f(0.5, "shared control: weight of the operator's set point against the planner's", 0.0, 1.0),
         "rate_hz": _f(100.0, "input device rate [Hz]", 1.0, 1000.0),
-        "input": Field("choice", "scripted", "input device: scripted motion, or keyboard (a person drives it)",
-                       choices=("scripted", "keyboard")),
+        "input": Field(
+            "choice",
+            "scripted",
+            "input device: scripted motion, or keyboard (a person drives it)",
+            choices=("scripted", "keyboard"),
+        ),
         "script": {
-            "amplitude": Field("vector", [0.05, 0.05, 0.0, 0.0, 0.0, 0.0],
-                               "scripted master motion: amplitude per C_o direction [m, rad] (1 or 6 / N values)"),
-            "frequency_hz": Field("vector", [0.2, 0.3, 0.0, 0.0, 0.0, 0.0],
-                                  "scripted master motion: frequency per direction [Hz]"),
+            "amplitude": Field(
+                "vector",
+                [0.05, 0.05, 0.0, 0.0, 0.0, 0.0],
+                "scripted master motion: amplitude per C_o direction [m, rad] (1 or 6 / N values)",
+            ),
+            "frequency_hz": Field(
+                "vector", [0.2, 0.3, 0.0, 0.0, 0.0, 0.0], "scripted master motion: frequency per direction [Hz]"
+            ),
             "ramp_s": _f(1.0, "the scripted motion fades in over this time [s]", 0.0, 60.0),
         },
         "keyboard_step": _f(0.01, "keyboard: displacement per key press [m or rad]", 1e-5, 1.0),

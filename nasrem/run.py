@@ -285,6 +285,20 @@ def _round(x: float | None, digits: int = 6) -> float | None:
     return None if x is None or math.isnan(x) else float(f"{x:.{digits}g}")
 
 
+def _payload_summary(gds: GlobalDataSystem, cfg: dict[str, Any]) -> dict[str, Any] | None:
+    if not cfg["wm"]["payload"]["estimate"]:
+        return None
+    r = gds.reader("wm.dynamics")
+    v = r.new_value()
+    r.read(v)
+    return {
+        "estimated_mass_kg": round(float(v["payload_mass_kg"]), 4),
+        "estimated_com_m": [round(float(x), 4) for x in v["payload_com_m"]],
+        "plant_mass_kg": cfg["plant"]["payload_mass_kg"],
+        "plant_com_m": cfg["plant"]["payload_com_m"],
+    }
+
+
 def build_summary(
     cfg: dict[str, Any], mon: RunMonitor, sup: Supervisor, wall_s: float, exit_code: int
 ) -> dict[str, Any]:
@@ -325,6 +339,7 @@ def build_summary(
             "count": len(cfg["obstacles"]),
             "min_clearance_m": _round(mon.min_clearance_m) if mon.clearance else None,
         },
+        "payload": _payload_summary(sup.gds, cfg),
         "samples_lost": mon.lost,
         "servo_digest": mon.servo_digest.hexdigest(),
         "exit_code": exit_code,

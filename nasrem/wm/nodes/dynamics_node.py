@@ -8,15 +8,19 @@ null-space torque projector in C_z when operational-space control is active. Pub
 
 from __future__ import annotations
 
+from typing import Any
+
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.initial import coordinate_system
 from nasrem.records import SUPPORT_OPSPACE, SUPPORT_TAU_MODEL
 from nasrem.runtime.node import Node, NodeContext
+from nasrem.td.executor import Mode
 from nasrem.wm.dynamics import DynamicsSupport
 from nasrem.wm.kinematics import CoordinateSystem
 from nasrem.wm.nodes.common import cz_from_params, robot_for_cz
 from nasrem.wm.opspace import OperationalSpaceSupport
+from nasrem.wm.payload import PayloadEstimator
 from nasrem.wm.robot import Robot
 
 
@@ -35,6 +39,16 @@ class DynamicsNode(Node):
         self.activation = LatestValue(ctx.gds.reader("wm.activation"))
         self.out = ctx.gds.writer("wm.dynamics")
         self.active = 0
+        # Adaptive-control support (§2.4.3): τ_act and the state of every servo cycle since the last
+        # period, from the executor's history, feed a recursive least-squares payload estimate.
+        self.payload: PayloadEstimator | None = None
+        if cfg["wm"]["payload"]["estimate"]:
+            self.payload = PayloadEstimator(
+                self.robot, forgetting=cfg["wm"]["payload"]["forgetting"], estimate_inertia=False
+            )
+            self.servo_hist = ctx.gds.ring_reader("hist.servo", start="now")
+            self.servo_buf = self.servo_hist.new_buffer(256)
+            self.servo_dt = 1.0 / cfg["servo"]["rate_hz"]
         self.opspace: OperationalSpaceSupport | None = None
         self._build_opspace(coordinate_system(self.robot, cfg))
 
@@ -45,6 +59,22 @@ class DynamicsNode(Node):
             return
         reference = "world" if cz.kind == "world" else "end_effector"
         self.opspace = OperationalSpaceSupport(robot_for_cz(self.cfg, cz), frame="tool", reference=reference)
+
+    def _estimate_payload(self, v: Any) -> None:
+        """One RLS step per dynamics period from the servo cycles since the last one: the mean state and
+        torque over the window, θ̈ from the change of θ̇ across it (a single-sample θ̈ is all noise)."""
+        n, _lost = self.servo_hist.read_new(self.servo_buf)
+        if n < 3 or self.payload is None:
+            return
+        w = self.servo_buf[:n]
+        ok = w["mode"] == Mode.RUNNING
+        if not ok.all():
+            return  # holds and switches are not the motion the model explains
+        qd = w["qd"]
+        qdd = (qd[-1] - qd[0]) / ((n - 1) * self.servo_dt)
+        self.payload.update(w["q"].mean(axis=0), qd.mean(axis=0), qdd, w["tau"].mean(axis=0))
+        v["payload_mass_kg"] = self.payload.mass_kg
+        v["payload_com_m"][:] = self.payload.com_m
 
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.params.poll():
@@ -84,4 +114,6 @@ class DynamicsNode(Node):
                 status = Status.SINGULAR
         else:
             v["opspace_valid"] = False
+        if self.payload is not None:
+            self._estimate_payload(v)
         self.out.publish(int(s["src_tick"]), status, None if self.realtime else t_ns)
