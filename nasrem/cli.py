@@ -103,11 +103,25 @@ def _register_inspect(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_inspect)
 
 
+def _register_set(sub: argparse._SubParsersAction) -> None:
+    from nasrem.operator.set_command import register
+
+    register(sub)
+
+
+def _register_teleop(sub: argparse._SubParsersAction) -> None:
+    from nasrem.operator.teleop import register
+
+    register(sub)
+
+
 #: Sub-command registrations contributed by other modules (run, clean, inspect, ...).
 _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_run,
     _register_clean,
     _register_inspect,
+    _register_set,
+    _register_teleop,
 ]
 
 

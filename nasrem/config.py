@@ -369,6 +369,12 @@ def validate(data: Any, source: str | None = None, robot_check: Callable[[str], 
         for g in ("kp_cartesian", "kv_cartesian"):
             td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], 6)
         td["hold"]["kv"] = _expand("td.hold.kv", td["hold"]["kv"], dof)
+        for g, values in [*td["gains"].items(), ("hold.kv", td["hold"]["kv"])]:
+            for i, x in enumerate(values if isinstance(values, list) else [values]):
+                if x < 0:
+                    raise ConfigError(
+                        f"td.gains.{g}" if g != "hold.kv" else "td.hold.kv", f"gains must be >= 0, got {x} at index {i}"
+                    )
         traj = td["trajectory"]
         if traj["waypoints"] is None:
             raise ConfigError("td.trajectory.waypoints", "missing (required): a list of waypoints")

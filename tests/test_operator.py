@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import nasrem
+from nasrem.cli import main
 from nasrem.config import load_config
 from nasrem.gds.status import Status
 from nasrem.initial import initial_configuration
@@ -63,6 +64,8 @@ def test_switching_the_servo_algorithm_at_run_time_is_bumpless() -> None:
             r.read(v)
             seen["ack_tick"] = int(v["tick"])
             answers.append(set_parameter(sup.gds.name, "td.servo_algorithm", "magic", timeout_s=20))
+            # The command line says the same, with exit code 2 for a refused value.
+            seen["cli_exit"] = main(["set", "--segment", sup.gds.name, "--timeout", "20", "td.gains.kp=-1"])
 
     def on_end(sup: Supervisor, mon: RunMonitor, summary: dict) -> None:
         seen["servo"] = read_history(sup, "hist.servo")
@@ -73,6 +76,7 @@ def test_switching_the_servo_algorithm_at_run_time_is_bumpless() -> None:
     (ok_status, ok_msg), (bad_status, bad_msg) = answers
     assert ok_status == Status.OK and "applied" in ok_msg, ok_msg
     assert bad_status == Status.ERROR and "'magic' is not one of" in bad_msg
+    assert seen["cli_exit"] == 2
     servo = seen["servo"]
     ticks = servo["tick"]
     tau = servo["tau"]
