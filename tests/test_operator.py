@@ -154,3 +154,48 @@ def test_an_obstacle_moved_by_level_2_changes_the_avoidance_torque_within_one_dy
     dynamics_ticks = round(cfg["wm"]["dynamics"]["period_s"] * cfg["servo"]["rate_hz"])
     assert after[0] - moved <= dynamics_ticks + 1, (moved, after[0])
     assert not active[ticks >= after[0]].any()
+
+
+def test_keyboard_input_device_publishes_key_displacements() -> None:
+    """`nasrem teleop`: key presses move the commanded pose in C_o by the step, on op.device."""
+    from nasrem.gds.global_data_system import GlobalDataSystem
+    from nasrem.operator.teleop import KeyboardDevice
+    from nasrem.records import build_layout
+
+    layout = build_layout(6)
+    owner = GlobalDataSystem.create(layout)
+    try:
+        dev_gds = GlobalDataSystem.attach(owner.name, layout, process="teleop")
+        device = KeyboardDevice(dev_gds, step=0.01)
+        for key in "wwdrx":  # x is not a key: ignored
+            assert device.press(key)
+        r = owner.reader("op.device")
+        v = r.new_value()
+        r.read(v)
+        np.testing.assert_allclose(v["offset"], [0.02, -0.01, 0.01, 0, 0, 0])
+        assert int(v["seq"]) == 4 and bool(v["engaged"])
+        device.press(" ")
+        r.read(v)
+        np.testing.assert_allclose(v["offset"], 0.0)
+        assert not device.press("q")
+        dev_gds.close()
+    finally:
+        owner.close()
+
+
+def test_scripted_master_motion_is_smooth_and_consistent() -> None:
+    """The input device's z_0, ż_0, z̈_0 agree with each other (finite differences) through the fade-in."""
+    from nasrem.operator.operator_node import ScriptedMotion
+
+    m = ScriptedMotion(np.array([0.05, 0.02]), np.array([0.3, 0.5]), ramp_s=1.0)
+    h = 1e-5
+    for t in (0.2, 0.7, 1.5, 3.3):
+        m.sample(t + h)
+        p1, v1 = m.pos.copy(), m.vel.copy()
+        m.sample(t - h)
+        p0, v0 = m.pos.copy(), m.vel.copy()
+        m.sample(t)
+        np.testing.assert_allclose(m.vel, (p1 - p0) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(m.acc, (v1 - v0) / (2 * h), atol=1e-4)
+    m.sample(0.0)
+    np.testing.assert_allclose([m.pos, m.vel], 0.0)
