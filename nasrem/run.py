@@ -35,6 +35,7 @@ from nasrem.runtime.stats import stats_record_name, summarize
 from nasrem.runtime.supervisor import Health, Supervisor
 from nasrem.td.executor import HoldReason, Mode
 from nasrem.td.planner import JointTrajectory
+from nasrem.viewer.rerun_mode import RerunMode, parse_rerun_option
 from nasrem.wm.avoidance import ObstacleAvoidance, Sphere
 from nasrem.wm.kinematics import CzKinematics
 from nasrem.wm.robot import Robot
@@ -448,18 +449,24 @@ def run(
     quiet: bool = False,
     on_poll: Callable[[Supervisor, RunMonitor, Health], None] | None = None,
     on_end: Callable[[Supervisor, RunMonitor, dict[str, Any]], None] | None = None,
+    rerun: RerunMode | None = None,
 ) -> dict[str, Any]:
     """Run the node set of ``cfg`` for ``duration_s`` (0: until stopped) and return the summary.
 
     ``on_poll(supervisor, monitor, health)`` is called at every supervisor poll (about every 50 ms)
     after the monitor has read the rings: fault injection and extra measurements hook in here.
     ``on_end(supervisor, monitor, summary)`` may add to the summary before the segment is closed.
+    ``rerun``: where the live view goes (:func:`nasrem.viewer.parse_rerun_option`); None or off: no viewer.
     """
     robot = Robot.load(cfg["robot"])
     layout = build_layout(robot.dof)
     specs = build_node_specs(cfg)
     lockstep = cfg["clock"] == "lockstep"
     servo_ns = servo_period_ns(cfg)
+    if rerun is not None and rerun.enabled:
+        from nasrem.viewer.viewer_node import viewer_node_spec
+
+        specs.insert(0, viewer_node_spec(cfg, rerun, servo_ns))  # first: started first, stopped last
     max_ticks = None
     if lockstep:
         if duration_s <= 0:
@@ -496,6 +503,15 @@ def run(
         if status is not None:
             status.finish()
         summary = build_summary(cfg, mon, sup, time.monotonic() - t0, code)
+        if rerun is not None and rerun.enabled:
+            run_id = sup.gds.run_id
+            path = rerun.recording_path(run_id)
+            summary["viewer"] = {
+                "mode": rerun.kind,
+                "recording": str(path) if path else None,
+                "url": rerun.web_url() if rerun.kind == "serve" else None,
+                "how_to_open": rerun.describe(run_id),
+            }
         if on_end is not None:
             on_end(sup, mon, summary)
     finally:
@@ -512,6 +528,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lockstep", action="store_true", help="the simulated arm's time drives every node")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (dotted)")
     p.add_argument("--summary", metavar="PATH", help="write the run summary as JSON here")
+    p.add_argument(
+        "--rerun",
+        metavar="MODE",
+        help="live view: off | spawn | save[:PATH.rrd|DIR/] | serve[:WEB[:GRPC]] "
+        "(default: spawn with a display, else save:runs/<run-id>.rrd)",
+    )
     p.add_argument("--quiet", action="store_true", help="no status line")
 
 
@@ -522,8 +544,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration < 0:
         raise ConfigError("--duration", f"must be >= 0 [s], got {args.duration}")
     duration = run_duration_s(cfg, args.duration)
-    summary = run(cfg, duration, quiet=args.quiet)
+    mode = parse_rerun_option(args.rerun)
+    summary = run(cfg, duration, quiet=args.quiet, rerun=mode)
     print_summary_table(summary)
+    if "viewer" in summary:
+        print(f"viewer: {summary['viewer']['how_to_open']}")
     if args.summary:
         Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
         print(f"summary written to {args.summary}")

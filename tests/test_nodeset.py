@@ -101,6 +101,8 @@ def test_realtime_run_writes_the_summary(tmp_path: Path) -> None:
             "--summary",
             str(out),
             "--quiet",
+            "--rerun",
+            "off",
         ],
         capture_output=True,
         text=True,

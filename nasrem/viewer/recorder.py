@@ -387,7 +387,7 @@ class Recorder:
 
     # -- rings -------------------------------------------------------------------------------------
     def log_hw(self, b: np.ndarray, lost: int = 0) -> None:
-        """A block of ``hist.hw`` samples: raw velocity and torque readings, latency, saturation."""
+        """A block of ``hist.hw`` samples: torque readings, latency, saturation (raw θ̇ is joined into SP's rows)."""
         self._lost("hist.hw", lost, b)
         n = len(b)
         if n == 0:

@@ -178,7 +178,19 @@ def parse_rerun_option(text: str | None, env: Mapping[str, str] | None = None) -
 
 
 def _rerun_executable() -> str | None:
-    """The ``rerun`` viewer binary next to this interpreter (the venv's), else on PATH."""
+    """The ``rerun`` viewer binary of the installed rerun-sdk (``rerun_cli/rerun``), else on PATH.
+
+    The binary itself, not the ``bin/rerun`` Python wrapper: a process started through the wrapper
+    outlives a ``terminate()`` of the wrapper.
+    """
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.submodule_search_locations:
+        for folder in spec.submodule_search_locations:
+            binary = Path(folder) / "rerun"
+            if binary.is_file() and os.access(binary, os.X_OK):
+                return str(binary)
     here = Path(sys.executable).parent / "rerun"
     if here.is_file() and os.access(here, os.X_OK):
         return str(here)
@@ -202,8 +214,7 @@ def open_recording_stream(
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=run_id, send_properties=True)
     try:
         if mode.kind == "save":
-            path = mode.recording_path(run_id)
-            assert path is not None
+            path = mode.recording_path(run_id) or Path(RUNS_DIR) / f"{run_id}.rrd"
             if restarts:
                 path = path.with_name(f"{path.stem}.restart{restarts}{path.suffix}")
             path.parent.mkdir(parents=True, exist_ok=True)

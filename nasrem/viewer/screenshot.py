@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -87,17 +88,20 @@ def serve_recording(rrd: Path, optimize: bool = True) -> Iterator[str]:
 def _serve(exe: str, rrd: Path) -> Iterator[str]:
     web, grpc = free_port(), free_port()
     cmd = [exe, "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc), str(rrd)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # Own process group, so stopping it also stops anything it started.
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         _wait_port(web, 30.0)
         grpc_url = f"rerun+http://127.0.0.1:{grpc}/proxy"
         yield f"http://localhost:{web}/?url={quote(grpc_url, safe='')}"
     finally:
-        proc.terminate()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
         try:
             proc.wait(5)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(5)
 
 
