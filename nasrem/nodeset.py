@@ -64,10 +64,14 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     teleop = cfg["operator"]["algorithm"] != "autonomous"
     if teleop:
         executor_inputs.append(Input("op.setpoint", 0))
+    coordinator_inputs = [Input("wm.kinematics", 0), Input("wm.dynamics", 0)]
+    if obstacles:
+        coordinator_inputs.append(Input("wm.avoidance", 0))
     schedules = {
         "operator": Schedule(op_ns, 0),
         "prim": Schedule(prim_ns, 0),
-        "coordinator": Schedule(coord, 0),
+        # The coordinator monitors the supports: in lockstep it sees them at its own tick, not ahead.
+        "coordinator": Schedule(coord, 0, inputs=coordinator_inputs),
         "dynamics": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 1)]),
         "avoidance": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("l2.obstacles", 0)]),
         "kinematics": Schedule(servo, 0, wake_on=["sp.joint_state"], inputs=[Input("sp.joint_state", 0)]),

@@ -85,12 +85,16 @@ class CoordinatorNode(Node):
         self.request = ctx.gds.writer("wm.sp_request")
         sp_request_from_config(self.request.value, cfg["sp"], 1)
         self.request.publish(-1, Status.OK)
-        servo_ns = round(1e9 / cfg["servo"]["rate_hz"])
         stale = cfg["wm"]["stale_after_periods"]
+        # Ages in base ticks (every record carries its producer's tick): the same test in real time and
+        # in lockstep, where wall-clock ages mean nothing.
+        servo_s = 1.0 / cfg["servo"]["rate_hz"]
+        stale = cfg["wm"]["stale_after_periods"]
+        dyn_ticks = cfg["wm"]["dynamics"]["period_s"] / servo_s
         self.watch = [
-            (SUPPORT_KINEMATICS, ctx.gds.reader("wm.kinematics"), stale * servo_ns),
-            (SUPPORT_DYNAMICS, ctx.gds.reader("wm.dynamics"), stale * cfg["wm"]["dynamics"]["period_s"] * 1e9),
-            (SUPPORT_AVOIDANCE, ctx.gds.reader("wm.avoidance"), stale * cfg["wm"]["dynamics"]["period_s"] * 1e9),
+            (SUPPORT_KINEMATICS, ctx.gds.reader("wm.kinematics"), stale + self.period_ticks(ctx)),
+            (SUPPORT_DYNAMICS, ctx.gds.reader("wm.dynamics"), stale * dyn_ticks + self.period_ticks(ctx)),
+            (SUPPORT_AVOIDANCE, ctx.gds.reader("wm.avoidance"), stale * dyn_ticks + self.period_ticks(ctx)),
         ]
         self.algorithm = cfg["td"]["servo_algorithm"]
         self.n_obstacles = len(cfg["obstacles"])
@@ -99,13 +103,18 @@ class CoordinatorNode(Node):
         self.request_id = 1
         self._publish(-1, ctx.clock.now_ns())
 
+    @staticmethod
+    def period_ticks(ctx: NodeContext) -> int:
+        """The coordinator's own period in base ticks (a support may have published just after it ran)."""
+        return max(1, ctx.schedule.period_ns // ctx.clock.base_period_ns)
+
     def _publish(self, tick: int, t_ns: int) -> None:
         v = self.out.value
         active = supports_for(self.algorithm, self.n_obstacles)
         healthy = 0
         if tick >= 0:
-            for bit, reader, max_age_ns in self.watch:
-                if reader.seq() and reader.age_ns(t_ns) <= max_age_ns:
+            for bit, reader, max_age_ticks in self.watch:
+                if reader.seq() and tick - reader.cycle() <= max_age_ticks:
                     healthy |= bit
         v["algorithm"] = ALGORITHM_IDS[self.algorithm]
         v["active"] = active
