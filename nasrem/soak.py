@@ -109,8 +109,10 @@ TORQUE_AFTER_S = 0.05
 #: N m, i.e. to the limit); a 10 ms NaN that SP bridges with its prediction moves it by up to ~8 %
 #: (lockstep, measured) when the readings return.
 TORQUE_BOUND_FRACTION = 0.10
+#: Cycles after SP skipped a sample that the torque check leaves out (its velocity estimate rings).
+SP_GAP_TICKS = 25
 #: Cycles before a sensor fault that give the torque's trend.
-TORQUE_TREND_TICKS = 50
+TORQUE_TREND_TICKS = 100
 #: A heartbeat older than this is stale for the fault report [s] (every node beats at >= 10 Hz;
 #: the supervisor's own hang timeout, which triggers a restart, is longer: 1 s by default).
 HEARTBEAT_STALE_S = 0.1
@@ -118,8 +120,8 @@ HEARTBEAT_STALE_S = 0.1
 READ_CHUNK = 4096
 
 _SERVO_FIELDS = ["src_tick", "mode", "hold_reason", "tau", "tau_demand", "kinematics_age_ticks", "dynamics_age_ticks"]
-_SP_FIELDS = ["tick", "valid", "wrist_valid"]
-_HW_FIELDS = ["tick", "q_true", "tau_applied"]
+_SP_FIELDS = ["tick", "q", "valid", "wrist_valid"]
+_HW_FIELDS = ["tick", "q_true", "qd_true", "tau_applied", "cmd_tick"]
 
 
 # -- fault specifications ------------------------------------------------------------------------------
@@ -255,6 +257,7 @@ class SoakOptions:
     recovery_timeout_s: float = 10.0
     repeat: bool = True
     rerun: str = "off"
+    lockstep: bool = False
 
     def warmup(self) -> float:
         """The warm-up after which the first resident-memory sample is taken [s]."""
@@ -408,6 +411,7 @@ class SoakController:
         self.cfg = cfg
         self.options = options
         self.rate_hz = float(cfg["servo"]["rate_hz"])
+        self.lockstep = cfg["clock"] == "lockstep"
         self.log = log or (lambda message: None)
         post = options.recovery_timeout_s
         self.injections: list[_Injection] = []
@@ -450,8 +454,10 @@ class SoakController:
         if self._sensor_queue:
             self._fault_writer = gds.writer("fault.sensor")
 
-    def now_s(self) -> float:
-        """Seconds since the run's epoch (the first servo tick)."""
+    def now_s(self, mon: RunMonitor | None = None) -> float:
+        """Seconds since the run's epoch (the first servo tick); in lockstep, the arm's time."""
+        if self.lockstep:
+            return (max(mon.last_tick, 0) if mon is not None else 0) / self.rate_hz
         assert self._epoch_ns is not None
         return (time.monotonic_ns() - self._epoch_ns) / 1e9
 
@@ -460,7 +466,7 @@ class SoakController:
         """Called at every supervisor poll: inject what is due, record health and memory, read rings."""
         if self._epoch_ns is None:
             self._attach(sup)
-        t = self.now_s()
+        t = self.now_s(mon)
         self.last_t_s = t
         self._inject_due(sup, t)
         self._record_health(sup, health, t)
@@ -650,6 +656,17 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
+def _after_sp_gap(sp_ticks: np.ndarray, ticks: np.ndarray, span: int) -> np.ndarray:
+    """Mask of ``ticks`` within ``span`` ticks after SP skipped a sample (a gap in ``sp_ticks``)."""
+    out = np.zeros(len(ticks), dtype=bool)
+    if len(sp_ticks) < 2:
+        return out
+    gaps = sp_ticks[1:][np.diff(sp_ticks) > 1]
+    for g in gaps:
+        out |= (ticks >= g) & (ticks <= g + span)
+    return out
+
+
 def _r(x: float | None, digits: int = 4) -> float | None:
     return None if x is None or (isinstance(x, float) and math.isnan(x)) else round(float(x), digits)
 
@@ -662,6 +679,7 @@ def torque_check(
     end: int,
     torque_limits: np.ndarray,
     after_ticks: int,
+    skip_joints: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Compare the commanded torque around a sensor fault with the torque just before it.
 
@@ -671,13 +689,15 @@ def torque_check(
     The bound per joint is the largest residual of the trend before the fault (the cycle-to-cycle
     noise) plus :data:`TORQUE_BOUND_FRACTION` of the joint's torque limit. Only cycles marked in
     ``include`` count (the soak leaves out holds for a stale support record, a scheduling matter,
-    and counts them in ``excluded_cycles``).
+    and counts them in ``excluded_cycles``). Joints in ``skip_joints`` (boolean mask) are reported
+    but not judged: the soak skips joints whose planned velocity reverses around the fault, where the
+    friction compensation steps by twice the Coulomb friction whatever the readings.
     """
     pre = (ticks >= start - TORQUE_TREND_TICKS) & (ticks <= start - 1) & include
     win = (ticks >= start) & (ticks <= end + after_ticks)
     excluded = int((win & ~include).sum())
     win &= include
-    if pre.sum() < TORQUE_TREND_TICKS // 2 or not win.any():
+    if pre.sum() < TORQUE_TREND_TICKS // 5 or not win.any():
         return {"checked": False, "note": "too few RUNNING servo cycles around the fault", "excluded_cycles": excluded}
     x = (ticks[pre] - start).astype(float)
     A = np.vstack([np.ones_like(x), x]).T
@@ -687,14 +707,19 @@ def torque_check(
     trend = coef[0] + np.outer(xw, coef[1])
     dev = np.abs(tau[win] - trend).max(axis=0)
     bound = noise + TORQUE_BOUND_FRACTION * torque_limits
+    judged = np.ones(len(dev), dtype=bool) if skip_joints is None else ~np.asarray(skip_joints, dtype=bool)
+    if not judged.any():
+        return {"checked": False, "note": "every joint reverses around the fault", "excluded_cycles": excluded}
+    rel = np.where(judged, dev / torque_limits, 0.0)
     return {
         "checked": True,
         "window_ticks": [int(start), int(end + after_ticks)],
         "max_deviation_nm": [round(float(v), 3) for v in dev],
         "bound_nm": [round(float(v), 3) for v in bound],
-        "max_deviation_of_limit": round(float((dev / torque_limits).max()), 4),
-        "within_bound": bool((dev <= bound).all()),
-        "worst_joint": int(np.argmax(dev / torque_limits)) + 1,
+        "max_deviation_of_limit": round(float(rel.max()), 4),
+        "within_bound": bool((dev[judged] <= bound[judged]).all()),
+        "worst_joint": int(np.argmax(rel)) + 1,
+        "skipped_joints": [int(j) + 1 for j in np.flatnonzero(~judged)],
         "excluded_cycles": excluded,
         "bound_rule": (
             f"|tau - trend of the {TORQUE_TREND_TICKS} cycles before| <= their noise + "
@@ -735,6 +760,18 @@ class FaultAnalyser:
                 self.kin.update_pose(q_true[i])
                 err[i] = float(np.linalg.norm(traj.T[:3, 3] - self.kin.T[:3, 3]))
         return err
+
+    def reversing_joints(self, lo_tick: int, hi_tick: int) -> np.ndarray | None:
+        """Joints whose planned velocity changes sign between two ticks (None: Cartesian plan)."""
+        traj = self.trajectory
+        if not isinstance(traj, JointTrajectory):
+            return None
+        vel = []
+        for k in range(lo_tick, hi_tick + 1, 2):
+            traj.sample(k / self.rate_hz)
+            vel.append(traj.vel.copy())
+        v = np.array(vel)
+        return ((v.max(axis=0) > 0) & (v.min(axis=0) < 0)) | (np.abs(v).min(axis=0) == 0)
 
     def analyse(self, inj: _Injection, nxt: _Injection | None) -> dict[str, Any]:
         return analyse_fault(self, inj, nxt)
@@ -786,7 +823,7 @@ def analyse_fault(an: FaultAnalyser, inj: _Injection, nxt: _Injection | None) ->
         clear_tick = _process_part(an, inj, out, actions, criteria, servo, hw, horizon)
     else:
         clear_tick = int(inj.end_tick if inj.end_tick is not None else t0)
-        _sensor_part(an, inj, out, actions, criteria, servo, sp, horizon)
+        _sensor_part(an, inj, out, actions, criteria, servo, sp, hw, horizon)
 
     # --- the executor ---
     ex = _executor_part(an, f, servo, t0, clear_tick, horizon, actions)
@@ -805,7 +842,17 @@ def analyse_fault(an: FaultAnalyser, inj: _Injection, nxt: _Injection | None) ->
     if f.kind in ("sensor-nan", "sensor-spike") and len(servo):
         running = servo["mode"] == Mode.RUNNING
         related = running | (servo["hold_reason"] == HoldReason.SENSOR_FAULT)
-        out["torque"] = torque_check(servo["src_tick"], servo["tau"], related, t0, clear_tick, limits, after)
+        # Cycles just after SP skipped samples (it was late) are left out too: SP's filter predicts
+        # one period ahead whatever the gap, so a skipped sample kicks its velocity estimate (see
+        # the soak tests), a matter of scheduling, not of the injected readings.
+        after_gap = _after_sp_gap(sp["tick"] if len(sp) else np.zeros(0, np.int64), servo["src_tick"], SP_GAP_TICKS)
+        n_after_gap = int((after_gap & (servo["src_tick"] >= t0) & (servo["src_tick"] <= clear_tick + after)).sum())
+        related &= ~after_gap
+        skip = an.reversing_joints(t0 - TORQUE_TREND_TICKS, clear_tick + after)
+        out["torque"] = torque_check(
+            servo["src_tick"], servo["tau"], related, t0, clear_tick, limits, after, skip_joints=skip
+        )
+        out["torque"]["excluded_after_sp_gap"] = n_after_gap
     else:
         out["torque"] = {"checked": False}
     if len(hw):
@@ -901,6 +948,7 @@ def _process_part(
             sup["data_stale_after_s"] = _r((first_stale - t0) / rate, 4)
             sup["data_fresh_again_after_s"] = _r(fresh_after, 4)
             sup["max_data_age_ticks"] = int(age[after].max())
+            sup["running_on_stale_data_cycles"] = int((stale_mask & (servo["mode"] == Mode.RUNNING)).sum())
             criteria["fresh_data"] = fresh_after
             if fresh_after is not None:
                 actions.append(
@@ -938,9 +986,12 @@ def _sensor_part(
     criteria: dict[str, float | None],
     servo: np.ndarray,
     sp: np.ndarray,
+    hw: np.ndarray,
     horizon: int,
 ) -> None:
-    """SP's side of a sensor fault: rejected readings, validity, the wrist record."""
+    """SP's side of a sensor fault: rejected readings, validity, the wrist record, and how far SP's
+    filtered positions strayed from the plant's true ones (a reading error that got through would
+    show here first: a 0.5 rad spike moves them by ~0.5 rad)."""
     f = inj.spec
     rate = an.rate_hz
     start, end = int(inj.start_tick or 0), int(inj.end_tick or 0)
@@ -955,6 +1006,11 @@ def _sensor_part(
     after = ticks > end
     res["fault_samples"] = end - start + 1
     res["samples_seen"] = int(during.sum())
+    span = (ticks >= start) & (ticks <= end + round(TORQUE_AFTER_S * rate))
+    common, i_sp, i_hw = np.intersect1d(ticks[span], hw["tick"], return_indices=True)
+    if common.size:
+        dq = np.abs(sp["q"][span][i_sp] - hw["q_true"][i_hw])
+        res["max_position_error_rad"] = _r(float(dq.max()), 6)
     if f.kind == "sensor-dropout":
         wv = sp["wrist_valid"].astype(bool)
         inv = (ticks >= start) & ~wv
@@ -986,8 +1042,9 @@ def _sensor_part(
         res["other_joints_invalid_samples"] = int((~np.delete(sp["valid"][during], j, axis=1).astype(bool)).sum())
         criteria["sp_valid"] = valid_again
         actions.append(
-            f"SP comparators rejected {res['rejected_readings']} of {res['fault_samples']} readings of joint {j + 1}; "
-            f"valid again after {res['valid_again_after_s']} s"
+            f"SP comparators rejected {res['rejected_readings']} of the {res['samples_seen']} corrupted readings of "
+            f"joint {j + 1} it processed ({res['fault_samples']} corrupted); valid again after "
+            f"{res['valid_again_after_s']} s"
         )
     if len(servo):
         sf = (servo["src_tick"] >= start) & (servo["hold_reason"] == HoldReason.SENSOR_FAULT)
@@ -995,10 +1052,26 @@ def _sensor_part(
     out["sp"] = res
 
 
+def _expected_reasons(f: FaultSpec) -> set[int] | None:
+    """The hold reasons a fault can cause (None: any reason counts)."""
+    if f.kind in SENSOR_FAULTS:
+        return {int(HoldReason.SENSOR_FAULT)}
+    return {
+        "kinematics": {int(HoldReason.STALE_KINEMATICS)},
+        "dynamics": {int(HoldReason.STALE_DYNAMICS)},
+    }.get(f.target)
+
+
 def _executor_part(
     an: FaultAnalyser, f: FaultSpec, servo: np.ndarray, t0: int, clear_tick: int, horizon: int, actions: list[str]
 ) -> dict[str, Any]:
-    """The executor's holds caused by the fault (those starting before it cleared) and its resume."""
+    """The executor's holds caused by the fault and its resume.
+
+    A hold belongs to the fault when it starts after the injection and before the fault cleared
+    (plus 50 ms), and has a reason the fault can cause (:func:`_expected_reasons`): the short holds a
+    loaded machine causes by delaying the kinematics support by more than its stale limit are
+    reported as ``other_holds``, by reason.
+    """
     rate = an.rate_hz
     if not len(servo):
         return {"held": False, "note": "no servo samples in the window"}
@@ -1007,36 +1080,42 @@ def _executor_part(
     s = servo[after]
     st = ticks[after]
     hold = s["mode"] == Mode.HOLD
+    reasons_all = s["hold_reason"]
     grace = max(1, round(0.05 * rate))
+    expected = _expected_reasons(f)
     related: list[tuple[int, int]] = []
-    unrelated = 0
+    other: dict[str, int] = {}
     for a, b in _segments(hold):
-        if st[a] <= clear_tick + grace:
+        seg = {int(r) for r in reasons_all[a : b + 1]}
+        if st[a] <= clear_tick + grace and (expected is None or seg & expected):
             related.append((a, b))
         else:
-            unrelated += 1
-    ex: dict[str, Any] = {"held": bool(related), "unrelated_holds": unrelated}
+            for r in seg:
+                name = HoldReason(r).name.lower()
+                other[name] = other.get(name, 0) + 1
+    ex: dict[str, Any] = {"held": bool(related), "other_holds": other}
     if related:
-        reasons = sorted({HoldReason(int(r)).name.lower() for a, b in related for r in s["hold_reason"][a : b + 1]})
+        reasons = sorted({HoldReason(int(r)).name.lower() for a, b in related for r in reasons_all[a : b + 1]})
         first = int(st[related[0][0]])
         last = int(st[related[-1][1]])
         ex["hold_reasons"] = reasons
         ex["first_hold_after_s"] = _r((first - t0) / rate, 4)
         ex["hold_cycles"] = int(sum(b - a + 1 for a, b in related))
-        resumed = last < int(st[-1])
+        resumed = related[-1][1] + 1 < len(st)
         ex["resumed_after_s"] = _r((last + 1 - t0) / rate, 4) if resumed else None
         actions.append(
             f"executor held ({', '.join(reasons)}) after {ex['first_hold_after_s']} s for {ex['hold_cycles']} cycles, "
             + (f"RUNNING again after {ex['resumed_after_s']} s" if resumed else "still holding at the horizon")
         )
-    elif not f.is_process or f.target in ("kinematics", "dynamics"):
+    elif expected is not None:
         actions.append("executor did not hold")
     return ex
 
 
 def _tracking_part(an: FaultAnalyser, hw: np.ndarray, t0: int, clear_tick: int) -> dict[str, Any]:
-    """Tracking error before and after the fault; back within bound = the first time after the fault
-    cleared from which the error stays within the bound for :data:`SETTLE_S`."""
+    """Tracking error before, during (until :data:`SETTLE_S` after the fault cleared) and after the
+    fault; back within bound = the first time after the fault cleared from which the error stays
+    within the bound for :data:`SETTLE_S`."""
     rate = an.rate_hz
     if not len(hw):
         return {"note": "no arm samples in the window"}
@@ -1048,13 +1127,29 @@ def _tracking_part(an: FaultAnalyser, hw: np.ndarray, t0: int, clear_tick: int) 
     floor = TRACKING_FLOOR_RAD if an.joint_space else TRACKING_FLOOR_M
     pre_max = float(err[pre].max()) if pre.any() else 0.0
     bound = max(2.0 * pre_max, floor)
+    during = post & (ticks <= clear_tick + round(SETTLE_S * rate))
     res: dict[str, Any] = {
         "unit": unit,
         "before_max": _r(pre_max, 6),
         "bound": _r(bound, 6),
         "max": _r(float(err[post].max()), 6) if post.any() else None,
+        "max_during": _r(float(err[during].max()), 6) if during.any() else None,
         "left_bound": bool((err[post] > bound).any()),
     }
+    # How fast the arm moved after the fault cleared, next to the plan's own speed (a hold that lets
+    # the arm fall behind is followed by a catch-up).
+    late = ticks >= clear_tick
+    if late.any():
+        traj = an.trajectory
+        planned = np.zeros(an.robot.dof)
+        if isinstance(traj, JointTrajectory):
+            for k in ticks[late][:: max(1, round(rate / 200))]:
+                traj.sample(int(k) / rate)
+                np.maximum(planned, np.abs(traj.vel), out=planned)
+            res["planned_peak_speed_rad_s"] = [round(float(x), 3) for x in planned]
+        res["peak_speed_rad_s"] = [round(float(x), 3) for x in np.abs(hw["qd_true"][late]).max(axis=0)]
+    cmd_age = ticks - hw["cmd_tick"]
+    res["max_command_age_ticks"] = int(cmd_age[post].max()) if post.any() else None
     if not res["left_bound"]:
         res["back_within_bound_after_s"] = 0.0
         return res
@@ -1083,9 +1178,18 @@ def _rerun_passthrough(text: str) -> Any:
 
 
 def run_soak(cfg: dict[str, Any], options: SoakOptions, quiet: bool = False) -> dict[str, Any]:
-    """Run a soak of ``cfg`` (forced to real time) and return the summary (see the module docstring)."""
+    """Run a soak of ``cfg`` and return the summary (see the module docstring).
+
+    The soak runs in real time; with ``options.lockstep`` under the lockstep clock instead
+    (deterministic, as fast as the machine allows; sensor faults only), which isolates what a fault
+    does from what the machine's load does.
+    """
     cfg = copy.deepcopy(cfg)
-    cfg["clock"] = "realtime"
+    cfg["clock"] = "lockstep" if options.lockstep else "realtime"
+    if options.lockstep:
+        procs = [f.text for f in options.faults if f.is_process]
+        if procs:
+            raise ConfigError("--fault", f"a lockstep soak takes sensor faults only, not {', '.join(procs)}")
     if options.cores:
         cfg["servo"]["cores"] = [float(c) for c in options.cores]
     repeated = options.repeat and repeat_trajectory(cfg, options.duration_s)
@@ -1242,6 +1346,9 @@ def add_soak_arguments(p: argparse.ArgumentParser) -> None:
         "--recovery-timeout", type=float, default=10.0, metavar="S", help="time a fault has to recover [s] (default 10)"
     )
     p.add_argument("--no-repeat", action="store_true", help="do not repeat the trajectory to fill the soak")
+    p.add_argument(
+        "--lockstep", action="store_true", help="deterministic: the lockstep clock instead of real time (sensor faults)"
+    )
     p.add_argument("--quiet", action="store_true", help="no status line or fault log")
 
 
@@ -1261,6 +1368,7 @@ def options_from_args(args: argparse.Namespace) -> SoakOptions:
         recovery_timeout_s=float(args.recovery_timeout),
         repeat=not args.no_repeat,
         rerun=args.rerun,
+        lockstep=args.lockstep,
     )
 
 

@@ -74,8 +74,8 @@ def test_kill_9_of_nasrem_run_children_exit_and_clean_removes_the_segment(capsys
         exit_s = time.monotonic() - t0
         assert not any(_alive(c) for c in children), "orphaned node processes kept running"
         # The parent-death signal reaches every node at once; exiting takes well under a second on an
-        # idle machine, longer when other test runs load both cores (bound kept loose for CI).
-        assert exit_s < 5.0, f"children took {exit_s:.2f} s to exit after the supervisor died"
+        # idle machine (0.23 s measured), seconds when other sessions load both cores.
+        assert exit_s < 2.0, f"children took {exit_s:.2f} s to exit after the supervisor died"
         assert segment in {s.name for s in find_orphans(grace_s=0.0)}
         assert main(["clean"]) == 0
         assert f"removed {segment}" in capsys.readouterr().out
