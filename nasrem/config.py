@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from nasrem.errors import ConfigError
+from nasrem.yaml_file import read_yaml
 
 SERVO_ALGORITHMS = ("pd", "pd_gravity", "computed_torque", "feedforward", "operational_space", "resolved_rate")
 CARTESIAN_ALGORITHMS = ("operational_space", "resolved_rate")
@@ -426,12 +427,7 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[st
     p = Path(path)
     if not p.is_file():
         raise ConfigError("", f"no such config file: {p}")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError("", f"YAML syntax error{where}: {getattr(exc, 'problem', exc)}", str(p)) from None
+    data = read_yaml(p)
     if data is None:
         data = {}
     if not isinstance(data, dict):

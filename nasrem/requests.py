@@ -20,6 +20,7 @@ bad value is refused with the same message a bad config gets, and the running sy
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -89,6 +90,23 @@ class RequestInbox:
             self.answer(rid, Status.ERROR, str(exc), -1)
             return None
         return rid, key, value
+
+    def serve(self, cfg: dict[str, Any], tick: int, apply: Callable[[dict[str, Any], str, Any], str]) -> dict[str, Any]:
+        """Handle one new request, if any: validate it against ``cfg``, call ``apply(new_cfg, key, value)``
+        (which returns the success message, or raises ConfigError to refuse), answer, and return the
+        config now in force (``cfg`` itself when nothing changed)."""
+        req = self.poll()
+        if req is None:
+            return cfg
+        rid, key, value = req
+        try:
+            new = revalidate(cfg, key, value)
+            message = apply(new, key, value)
+        except ConfigError as exc:
+            self.answer(rid, Status.ERROR, str(exc), tick)
+            return cfg
+        self.answer(rid, Status.OK, message, tick)
+        return new
 
     def answer(self, request_id: int, status: int, message: str, tick: int) -> None:
         v = self.ack.value

@@ -45,9 +45,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from nasrem.errors import ConfigError, RobotNotFound
+from nasrem.yaml_file import read_yaml
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 CONVENTIONS = ("standard", "modified")
@@ -125,13 +125,7 @@ class RobotDescription:
     def load(cls, name_or_path: str | Path) -> RobotDescription:
         """Load a shipped robot by name (``robots/<name>/<name>.yaml``) or a description by path."""
         path = resolve_robot_path(name_or_path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f" at line {mark.line + 1}" if mark is not None else ""
-            raise ConfigError("", f"YAML syntax error{where}: {getattr(exc, 'problem', exc)}", str(path)) from None
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(read_yaml(path), source=str(path))
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<memory>") -> RobotDescription:

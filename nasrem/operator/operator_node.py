@@ -28,7 +28,7 @@ from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.initial import initial_configuration, pose_from_config
 from nasrem.records import CZ_KINDS, OP_ALGORITHMS
-from nasrem.requests import RequestInbox, revalidate
+from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics
 from nasrem.wm.representations import so3_exp
@@ -136,17 +136,12 @@ class OperatorNode(Node):
         sp["active"] = self.cfg["operator"]["algorithm"] != "autonomous"
 
     def cycle(self, tick: int, t_ns: int) -> None:
-        req = self.inbox.poll()
-        if req is not None:
-            rid, key, value = req
-            try:
-                new = revalidate(self.cfg, key, value)
-                self._apply(new)
-                self.cfg = new
-                self.params_out.publish(tick, Status.OK, None if self.realtime else t_ns)
-                self.inbox.answer(rid, Status.OK, f"{key} = {value!r} applied", tick)
-            except ConfigError as exc:
-                self.inbox.answer(rid, Status.ERROR, str(exc), tick)
+        def apply(new: dict[str, Any], key: str, value: Any) -> str:
+            self._apply(new)
+            self.params_out.publish(tick, Status.OK, None if self.realtime else t_ns)
+            return f"{key} = {value!r} applied"
+
+        self.cfg = self.inbox.serve(self.cfg, tick, apply)
         self._sample(tick * self.base_ns * 1e-9)
         sp = self.setpoint_out.value
         sp["tick"] = tick

@@ -15,7 +15,7 @@ import numpy as np
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.records import MAX_OBSTACLES
-from nasrem.requests import RequestInbox, revalidate
+from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 
 
@@ -39,7 +39,7 @@ class PrimNode(Node):
         self.inbox = RequestInbox(ctx.gds, "l2.ack")
         self.base_ns = ctx.clock.base_period_ns
         self._set(self.cfg["obstacles"])
-        self.motion = self._motion(self.cfg["prim"]["obstacle_motion"])
+        self.motion = self._motion_of(self.cfg)
         self.out.publish(-1, Status.OK if self.obstacles else Status.DISABLED, ctx.clock.now_ns())
 
     def _set(self, obstacles: list[dict[str, Any]]) -> None:
@@ -47,7 +47,9 @@ class PrimNode(Node):
         self.centers = np.array([o["center"] for o in obstacles], dtype=float).reshape(-1, 3)
         write_obstacles(self.out.value, obstacles)
 
-    def _motion(self, spec: Any) -> list[tuple[int, np.ndarray, float, float]]:
+    def _motion_of(self, cfg: dict[str, Any]) -> list[tuple[int, np.ndarray, float, float]]:
+        """The scripted obstacle motion of ``prim.obstacle_motion``, checked against ``obstacles``."""
+        spec, n_obstacles = cfg["prim"]["obstacle_motion"], len(cfg["obstacles"])
         if not isinstance(spec, list):
             raise ConfigError("prim.obstacle_motion", "expected a list of {index, amplitude, period_s, start_s}")
         out = []
@@ -56,8 +58,8 @@ class PrimNode(Node):
             if not isinstance(m, dict) or "index" not in m or "amplitude" not in m:
                 raise ConfigError(key, "expected {index, amplitude: [x, y, z] m, period_s, start_s}")
             idx = int(m["index"])
-            if not 0 <= idx < len(self.obstacles):
-                raise ConfigError(f"{key}.index", f"{idx} is not an obstacle index (0..{len(self.obstacles) - 1})")
+            if not 0 <= idx < n_obstacles:
+                raise ConfigError(f"{key}.index", f"{idx} is not an obstacle index (0..{n_obstacles - 1})")
             amp = np.asarray(m["amplitude"], dtype=float)
             if amp.shape != (3,):
                 raise ConfigError(f"{key}.amplitude", "expected 3 values [m]")
@@ -65,20 +67,17 @@ class PrimNode(Node):
         return out
 
     def cycle(self, tick: int, t_ns: int) -> None:
-        req = self.inbox.poll()
-        if req is not None:
-            rid, key, value = req
-            try:
-                new = revalidate(self.cfg, key, value)
-                self.cfg = new
-                self._set(new["obstacles"])
-                self.motion = self._motion(new["prim"]["obstacle_motion"])
-                self.inbox.answer(rid, Status.OK, f"{key} applied: {len(self.obstacles)} obstacle(s)", tick)
-            except ConfigError as exc:
-                self.inbox.answer(rid, Status.ERROR, str(exc), tick)
+        changed = False
+
+        def apply(new: dict[str, Any], key: str, value: Any) -> str:
+            nonlocal changed
+            motion = self._motion_of(new)  # validated before anything changes
+            self._set(new["obstacles"])
+            self.motion = motion
             changed = True
-        else:
-            changed = False
+            return f"{key} applied: {len(self.obstacles)} obstacle(s)"
+
+        self.cfg = self.inbox.serve(self.cfg, tick, apply)
         t = tick * self.base_ns * 1e-9
         v = self.out.value
         for idx, amp, period, start in self.motion:

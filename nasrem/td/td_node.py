@@ -24,7 +24,7 @@ from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.initial import coordinate_system, initial_configuration, make_trajectory
 from nasrem.records import CZ_KINDS, OP_ALGORITHMS
-from nasrem.requests import RequestInbox, revalidate
+from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import ALGORITHM_IDS, HoldReason, Mode, ServoExecutor, ServoInputs
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory
@@ -157,26 +157,19 @@ class ServoTaskDecompositionNode(Node):
     # ---- run-time changes -------------------------------------------------------------------------
     def _serve_request(self, tick: int) -> None:
         """``nasrem set td.*``: validate against the schema, apply, answer on ``td.ack``."""
-        req = self.inbox.poll()
-        if req is None:
-            return
-        rid, key, value = req
-        if key.startswith("td.trajectory"):
-            self.inbox.answer(rid, Status.ERROR, f"{key}: the trajectory cannot change while running", tick)
-            return
-        try:
-            new = revalidate(self.cfg, key, value)
-        except ConfigError as exc:
-            self.inbox.answer(rid, Status.ERROR, str(exc), tick)
-            return
-        td = new["td"]
-        self.executor.set_algorithm(td["servo_algorithm"], td["gains"])
-        if td["posture"] is not None:
-            self.executor.posture[:] = td["posture"]
-        self.cfg = new
-        self._fill_params(new)
-        self.params_out.publish(tick, Status.OK)
-        self.inbox.answer(rid, Status.OK, f"{key} = {value!r} applied (bumpless over {td['switch_blend_s']} s)", tick)
+
+        def apply(new: dict[str, Any], key: str, value: Any) -> str:
+            if key.startswith("td.trajectory"):
+                raise ConfigError(key, "the trajectory cannot change while running")
+            td = new["td"]
+            self.executor.set_algorithm(td["servo_algorithm"], td["gains"])
+            if td["posture"] is not None:
+                self.executor.posture[:] = td["posture"]
+            self._fill_params(new)
+            self.params_out.publish(tick, Status.OK)
+            return f"{key} = {value!r} applied (bumpless over {td['switch_blend_s']} s)"
+
+        self.cfg = self.inbox.serve(self.cfg, tick, apply)
 
     def _plan(self, tick: int) -> None:
         """Planning: the set point at the sample's time into ``td.setpoint`` and the executor's inputs."""

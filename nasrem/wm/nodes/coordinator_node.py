@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.records import (
@@ -36,7 +35,7 @@ from nasrem.records import (
     SUPPORT_OPSPACE,
     SUPPORT_TAU_MODEL,
 )
-from nasrem.requests import RequestInbox, revalidate
+from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import ALGORITHM_IDS, ALGORITHM_NAMES
 
@@ -128,20 +127,14 @@ class CoordinatorNode(Node):
     def _serve_request(self, tick: int) -> None:
         """A run-time change of SP's parameters (``nasrem set sp.filter.accel_std_rad_s2=100``): validate
         it, send SP the new request, answer on ``wm.ack``."""
-        req = self.inbox.poll()
-        if req is None:
-            return
-        rid, key, value = req
-        try:
-            new = revalidate(self.cfg, key, value)
-        except ConfigError as exc:
-            self.inbox.answer(rid, Status.ERROR, str(exc), tick)
-            return
-        self.cfg = new
-        self.request_id += 1
-        sp_request_from_config(self.request.value, new["sp"], self.request_id)
-        self.request.publish(tick, Status.OK)
-        self.inbox.answer(rid, Status.OK, f"{key} = {value!r} sent to SP (request {self.request_id})", tick)
+
+        def apply(new: dict[str, Any], key: str, value: Any) -> str:
+            self.request_id += 1
+            sp_request_from_config(self.request.value, new["sp"], self.request_id)
+            self.request.publish(tick, Status.OK)
+            return f"{key} = {value!r} sent to SP (request {self.request_id})"
+
+        self.cfg = self.inbox.serve(self.cfg, tick, apply)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self._serve_request(tick)
