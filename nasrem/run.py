@@ -400,9 +400,25 @@ class StatusLine:
         self.stream = stream
         self.tty = stream.isatty()
         self.next_t = 0.0
+        self.events_shown = 0
+
+    def _say_events(self) -> None:
+        """The executor's safety events, one line each as they happen (holds are said, not hidden);
+        at most 5 per status interval so a flapping input cannot flood the terminal."""
+        events = self.mon.events
+        new = events[self.events_shown : self.events_shown + 5]
+        for e in new:
+            what = f"HOLD ({e['reason']})" if e["event"] == "hold" else "resumed"
+            self.stream.write(("\n" if self.tty else "") + f"t {e['t_s']:.3f} s  executor {what}\n")
+        self.events_shown += len(new)
+        if len(events) > self.events_shown and len(new) == 5:
+            skipped = len(events) - self.events_shown
+            self.stream.write(f"  ... {skipped} more safety events (see the summary)\n")
+            self.events_shown = len(events)
 
     def __call__(self, health: Health) -> None:
         self.mon.drain()
+        self._say_events()
         now = time.monotonic()
         if now < self.next_t:
             return

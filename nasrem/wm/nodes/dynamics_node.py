@@ -10,15 +10,18 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
-from nasrem.initial import coordinate_system
+from nasrem.initial import coordinate_system, initial_configuration
 from nasrem.records import SUPPORT_OPSPACE, SUPPORT_TAU_MODEL
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import Mode
 from nasrem.wm.dynamics import DynamicsSupport
 from nasrem.wm.kinematics import CoordinateSystem
 from nasrem.wm.nodes.common import cz_from_params, robot_for_cz
+from nasrem.wm.nodes.coordinator_node import supports_for
 from nasrem.wm.opspace import OperationalSpaceSupport
 from nasrem.wm.payload import PayloadEstimator
 from nasrem.wm.robot import Robot
@@ -51,6 +54,11 @@ class DynamicsNode(Node):
             self.servo_dt = 1.0 / cfg["servo"]["rate_hz"]
         self.opspace: OperationalSpaceSupport | None = None
         self._build_opspace(coordinate_system(self.robot, cfg))
+        # The terms at the initial configuration, before the first cycle: the executor has a g(θ) to
+        # hold the arm with from its first cycle on, instead of holding with g = 0 until we run.
+        self.active = supports_for(cfg["td"]["servo_algorithm"], len(cfg["obstacles"]))
+        q0 = initial_configuration(cfg, self.robot)
+        self._compute(q0, np.zeros_like(q0), -1, ctx.clock.now_ns())
 
     def _build_opspace(self, cz: CoordinateSystem) -> None:
         """Operational space in C_z: a model whose world is the C_z reference and whose tool is T_ee."""
@@ -85,11 +93,14 @@ class DynamicsNode(Node):
         if not self.state.published:
             return
         s = self.state.value
-        q, qd = s["q"], s["qd"]
+        self._compute(s["q"], s["qd"], int(s["src_tick"]), None if self.realtime else t_ns)
+
+    def _compute(self, q: np.ndarray, qd: np.ndarray, src_tick: int, t_ns: int | None) -> None:
+        """Every term the active algorithm needs at (θ, θ̇), published for sample ``src_tick``."""
         dyn = self.dyn
         dyn.update(q, qd)
         v = self.out.value
-        v["src_tick"] = s["src_tick"]
+        v["src_tick"] = src_tick
         v["q"][:] = q
         v["A"][:] = dyn.A
         v["C"][:] = dyn.C
@@ -114,6 +125,6 @@ class DynamicsNode(Node):
                 status = Status.SINGULAR
         else:
             v["opspace_valid"] = False
-        if self.payload is not None:
+        if self.payload is not None and src_tick >= 0:
             self._estimate_payload(v)
-        self.out.publish(int(s["src_tick"]), status, None if self.realtime else t_ns)
+        self.out.publish(src_tick, status, t_ns)

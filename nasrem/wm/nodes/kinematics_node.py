@@ -12,7 +12,7 @@ import numpy as np
 
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
-from nasrem.initial import coordinate_system
+from nasrem.initial import coordinate_system, initial_configuration
 from nasrem.records import CZ_KINDS, SUPPORT_INVERSE
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.wm.inverses import InverseSupport
@@ -41,6 +41,9 @@ class KinematicsNode(Node):
         self.last_src = -2
         self.rows = np.ones(6, dtype=bool)
         self.J_task = np.zeros((6, self.robot.dof))
+        # The terms at the initial configuration, before the first cycle (the executor starts with them).
+        q0 = initial_configuration(cfg, self.robot)
+        self._compute(q0, np.zeros_like(q0), None, -1, ctx.clock.now_ns())
 
     def _set_rows(self, rows: np.ndarray) -> None:
         """The task rows TD holds (teleoperation with R_o leaving directions free): the inverse and the
@@ -67,14 +70,19 @@ class KinematicsNode(Node):
             return
         self.last_src = src
         self.wrist.poll()
-        kin = self.kin
         w = self.wrist.value
         wrench_ok = self.wrist.published and bool(w["valid"])
-        kin.update(s["q"], s["qd"], w["wrench"] if wrench_ok else None)
+        self._compute(s["q"], s["qd"], w["wrench"] if wrench_ok else None, src, None if self.realtime else t_ns)
+
+    def _compute(self, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None, src: int, t_ns: int | None) -> None:
+        """z, ż, J, the inverse and the wrench at (θ, θ̇), published for sample ``src``."""
+        wrench_ok = wrench is not None
+        kin = self.kin
+        kin.update(q, qd, wrench)
         v = self.out.value
         v["src_tick"] = src
         v["cz_kind"] = CZ_KINDS[kin.cz.kind]
-        v["q"][:] = s["q"]
+        v["q"][:] = q
         v["T"][:] = kin.T
         n6 = min(6, kin.z_dot.shape[0])
         v["z_dot"][:n6] = kin.z_dot[:n6]
@@ -97,4 +105,4 @@ class KinematicsNode(Node):
                 status = Status.SINGULAR
         v["wrench"][:] = kin.wrench if wrench_ok else 0.0
         v["wrench_valid"] = wrench_ok
-        self.out.publish(src, status, None if self.realtime else t_ns)
+        self.out.publish(src, status, t_ns)
