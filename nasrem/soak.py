@@ -963,7 +963,7 @@ def _process_part(
             gaps = np.flatnonzero(np.diff(ticks) > 1)
             gaps = gaps[ticks[gaps] >= t0 - 1]
             if gaps.size:
-                g = gaps[0]
+                g = gaps[np.argmax(np.diff(ticks)[gaps])]  # the outage, not a late cycle
                 sup["samples_missing_ticks"] = int(ticks[g + 1] - ticks[g] - 1)
                 fresh = (int(ticks[g + 1]) - t0) / rate
                 sup["data_fresh_again_after_s"] = _r(fresh, 4)
@@ -1193,10 +1193,12 @@ def run_soak(cfg: dict[str, Any], options: SoakOptions, quiet: bool = False) -> 
     if options.cores:
         cfg["servo"]["cores"] = [float(c) for c in options.cores]
     repeated = options.repeat and repeat_trajectory(cfg, options.duration_s)
+    mode = _rerun_passthrough(options.rerun)
     names = [s.name for s in build_node_specs(cfg)]
+    if mode is not None and getattr(mode, "enabled", False):
+        names.insert(0, "viewer")
     faults = check_faults(options.faults, names, cfg["dof"], cfg["servo"]["rate_hz"], options.duration_s)
     options = SoakOptions(**{**asdict(options), "faults": faults})
-    mode = _rerun_passthrough(options.rerun)
     kwargs: dict[str, Any] = {}
     if mode is not None and getattr(mode, "enabled", False):
         if "rerun" not in inspect.signature(run).parameters:

@@ -42,8 +42,7 @@ def _alive(pid: int) -> bool:
 @pytest.mark.slow
 def test_kill_9_of_nasrem_run_children_exit_and_clean_removes_the_segment(capsys) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "nasrem.cli", "run", str(ROOT / "configs" / "puma.yaml"), "--duration", "0",
-         "--quiet"],
+        [sys.executable, "-m", "nasrem.cli", "run", str(ROOT / "configs" / "puma.yaml"), "--duration", "0", "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
