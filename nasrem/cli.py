@@ -115,6 +115,18 @@ def _register_teleop(sub: argparse._SubParsersAction) -> None:
     register(sub)
 
 
+def _register_soak(sub: argparse._SubParsersAction) -> None:
+    from nasrem.soak import register
+
+    register(sub)
+
+
+def _register_bench(sub: argparse._SubParsersAction) -> None:
+    from nasrem.bench import register
+
+    register(sub)
+
+
 #: Sub-command registrations contributed by other modules (run, clean, inspect, ...).
 _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_run,
@@ -122,6 +134,8 @@ _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_inspect,
     _register_set,
     _register_teleop,
+    _register_soak,
+    _register_bench,
 ]
 
 

@@ -108,10 +108,11 @@ class RunMonitor:
         self.peak_qd = np.zeros(self.dof)
         #: sha256 over every servo sample's commanded torque, in tick order (lockstep: bit-identical runs)
         self.servo_digest = hashlib.sha256()
-        # The planned trajectory, evaluated at each sample's time: the reference the errors are against
-        # when the run is autonomous; with an operator, the set point job assignment commanded.
+        # The reference the errors are against: the set point job assignment commanded for each sample
+        # (the planner's, paused while the executor holds, or the operator's), joined by tick with the
+        # plant's true state.
         self.trajectory = make_trajectory(cfg)
-        self.operator_reference = cfg["operator"]["algorithm"] != "autonomous"
+        self.operator_reference = True
         cap = 1 << 16
         self._cap = cap
         self._hw_tick = np.full(cap, -1, dtype=np.int64)
@@ -324,7 +325,7 @@ def build_summary(
             "max_cartesian_error_m": _round(mon.cart_err.max) if mon.cart_err.count else None,
             "tail_rms_cartesian_error_m": _round(mon.cart_err.tail_rms()),
             "peak_joint_speed_rad_s": [round(float(x), 3) for x in mon.peak_qd],
-            "reference": "operator set point" if mon.operator_reference else "planned trajectory",
+            "reference": "commanded set point",
             "unmatched_samples": mon.unmatched,
         },
         "nodes": nodes,

@@ -119,7 +119,18 @@ HEARTBEAT_STALE_S = 0.1
 #: Ring reads per drain [samples].
 READ_CHUNK = 4096
 
-_SERVO_FIELDS = ["src_tick", "mode", "hold_reason", "tau", "tau_demand", "kinematics_age_ticks", "dynamics_age_ticks"]
+_SERVO_FIELDS = [
+    "src_tick",
+    "mode",
+    "hold_reason",
+    "q_d",
+    "qd_d",
+    "x_d",
+    "tau",
+    "tau_demand",
+    "kinematics_age_ticks",
+    "dynamics_age_ticks",
+]
 _SP_FIELDS = ["tick", "q", "valid", "wrist_valid"]
 _HW_FIELDS = ["tick", "q_true", "qd_true", "tau_applied", "cmd_tick"]
 
@@ -434,6 +445,8 @@ class SoakController:
         self.supervisor_rss: list[dict[str, int] | None] = [None, None]
         self._next_rss_s = 0.0
         self.last_t_s = 0.0
+        self._verdicts: dict[int, dict[str, Any]] = {}
+        self._analyser: FaultAnalyser | None = None
 
     # -- time ------------------------------------------------------------------------------------
     def _attach(self, sup: Supervisor) -> None:
@@ -471,18 +484,43 @@ class SoakController:
         self._inject_due(sup, t)
         self._record_health(sup, health, t)
         self._sample_rss(sup, t)
-        windows = [i.window for i in self.injections]
+        windows = [i.window for k, i in enumerate(self.injections) if k not in self._verdicts]
         for tap in self._taps:
             tap.drain(windows)
+        self._analyse_closed(final=False)
 
     def on_end(self, sup: Supervisor, mon: RunMonitor, summary: dict[str, Any]) -> None:
         """Read the rest of the rings and add the soak's results to the run summary."""
         if self._epoch_ns is None:
             return
-        windows = [i.window for i in self.injections]
+        windows = [i.window for k, i in enumerate(self.injections) if k not in self._verdicts]
         for tap in self._taps:
             tap.drain(windows)
+        self._analyse_closed(final=True)
         summary.update(self.results(sup, summary))
+
+    def _analyse_closed(self, final: bool) -> None:
+        """Judge every fault whose window has closed and drop its samples (a long soak keeps only the
+        windows still open: about 1 MB per fault)."""
+        seen = min((tap.last_tick for tap in self._taps), default=-1)
+        for k, inj in enumerate(self.injections):
+            if k in self._verdicts:
+                continue
+            nxt = self.injections[k + 1] if k + 1 < len(self.injections) else None
+            if not final:
+                if not inj.injected and inj.note is None:
+                    break  # not due yet (and nor are the later ones)
+                horizon = inj.window.hi
+                if nxt is not None and nxt.start_tick is not None:
+                    horizon = min(horizon, nxt.start_tick - 1)
+                if seen <= horizon:
+                    continue
+            if self._analyser is None:
+                self._analyser = FaultAnalyser(self.cfg, Robot.load(self.cfg["robot"]), self._taps)
+            self._analyser.last_tick = {tap.key: tap.last_tick for tap in self._taps}
+            self._verdicts[k] = self._analyser.analyse(inj, nxt)
+            inj.window.parts = {"servo": [], "sp": [], "hw": []}
+            inj.window.health = []
 
     # -- injection -------------------------------------------------------------------------------
     def _inject_due(self, sup: Supervisor, t: float) -> None:
@@ -604,12 +642,8 @@ class SoakController:
     # -- results ---------------------------------------------------------------------------------
     def results(self, sup: Supervisor, summary: dict[str, Any]) -> dict[str, Any]:
         """The soak's additions to the run summary."""
-        robot = Robot.load(self.cfg["robot"])
-        analyser = FaultAnalyser(self.cfg, robot, self._taps)
-        faults = []
-        for k, inj in enumerate(self.injections):
-            nxt = self.injections[k + 1] if k + 1 < len(self.injections) else None
-            faults.append(analyser.analyse(inj, nxt))
+        self._analyse_closed(final=True)
+        faults = [self._verdicts[k] for k in range(len(self.injections))]
         rss = self._rss_report()
         return {
             "faults": faults,
@@ -740,7 +774,6 @@ class FaultAnalyser:
         self.trajectory = make_trajectory(cfg)
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
         self.kin = CzKinematics(robot, coordinate_system(robot, cfg))
-        self.kin_des = CzKinematics(robot, coordinate_system(robot, cfg))
         stale = cfg["wm"]["stale_after_periods"]
         dt = 1.0 / self.rate_hz
         self.stale_ticks = {
@@ -748,29 +781,31 @@ class FaultAnalyser:
             "dynamics": math.ceil(stale * max(1, round(cfg["wm"]["dynamics"]["period_s"] / dt))),
         }
 
-    def tracking_error(self, ticks: np.ndarray, q_true: np.ndarray) -> np.ndarray:
-        """Per-sample tracking error: max |θ_d - θ| [rad] (joint space) or |x_d - x| [m] (Cartesian)."""
-        traj = self.trajectory
+    def tracking_error(self, hw: np.ndarray, servo: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-sample tracking error against the set point the executor commanded for that sample
+        (the planner's, paused while it holds, or the operator's), joined by tick with the plant's
+        true state: max |θ_d - θ| [rad] (joint space) or |x_d - x| [m] (Cartesian, tool position in
+        C_z). Returns (ticks, error, index into ``hw``) of the ticks both rings hold."""
+        ticks, i_hw, i_sv = np.intersect1d(hw["tick"], servo["src_tick"], return_indices=True)
+        q_true = hw["q_true"][i_hw]
         err = np.empty(len(ticks))
-        for i in range(len(ticks)):
-            traj.sample(int(ticks[i]) / self.rate_hz)
-            if isinstance(traj, JointTrajectory):
-                err[i] = np.abs(traj.pos - q_true[i]).max()
-            else:
+        if self.joint_space:
+            err[:] = np.abs(servo["q_d"][i_sv] - q_true).max(axis=1) if len(ticks) else 0.0
+        else:
+            x_d = servo["x_d"][i_sv]
+            for i in range(len(ticks)):
                 self.kin.update_pose(q_true[i])
-                err[i] = float(np.linalg.norm(traj.T[:3, 3] - self.kin.T[:3, 3]))
-        return err
+                err[i] = float(np.linalg.norm(x_d[i] - self.kin.T[:3, 3]))
+        return ticks, err, i_hw
 
-    def reversing_joints(self, lo_tick: int, hi_tick: int) -> np.ndarray | None:
-        """Joints whose planned velocity changes sign between two ticks (None: Cartesian plan)."""
-        traj = self.trajectory
-        if not isinstance(traj, JointTrajectory):
+    def reversing_joints(self, servo: np.ndarray, lo_tick: int, hi_tick: int) -> np.ndarray | None:
+        """Joints whose commanded velocity changes sign (or rests) between two ticks (None: Cartesian)."""
+        if not self.joint_space:
             return None
-        vel = []
-        for k in range(lo_tick, hi_tick + 1, 2):
-            traj.sample(k / self.rate_hz)
-            vel.append(traj.vel.copy())
-        v = np.array(vel)
+        m = (servo["src_tick"] >= lo_tick) & (servo["src_tick"] <= hi_tick)
+        if not m.any():
+            return None
+        v = servo["qd_d"][m]
         return ((v.max(axis=0) > 0) & (v.min(axis=0) < 0)) | (np.abs(v).min(axis=0) == 0)
 
     def analyse(self, inj: _Injection, nxt: _Injection | None) -> dict[str, Any]:
@@ -832,7 +867,7 @@ def analyse_fault(an: FaultAnalyser, inj: _Injection, nxt: _Injection | None) ->
         criteria["executor_running"] = ex.get("resumed_after_s")
 
     # --- tracking ---
-    tr = _tracking_part(an, hw, t0, clear_tick)
+    tr = _tracking_part(an, hw, servo, t0, clear_tick)
     out["tracking"] = tr
     criteria["tracking_within_bound"] = tr.get("back_within_bound_after_s")
 
@@ -848,7 +883,7 @@ def analyse_fault(an: FaultAnalyser, inj: _Injection, nxt: _Injection | None) ->
         after_gap = _after_sp_gap(sp["tick"] if len(sp) else np.zeros(0, np.int64), servo["src_tick"], SP_GAP_TICKS)
         n_after_gap = int((after_gap & (servo["src_tick"] >= t0) & (servo["src_tick"] <= clear_tick + after)).sum())
         related &= ~after_gap
-        skip = an.reversing_joints(t0 - TORQUE_TREND_TICKS, clear_tick + after)
+        skip = an.reversing_joints(servo, t0 - TORQUE_TREND_TICKS, clear_tick + after)
         out["torque"] = torque_check(
             servo["src_tick"], servo["tau"], related, t0, clear_tick, limits, after, skip_joints=skip
         )
@@ -1112,44 +1147,47 @@ def _executor_part(
     return ex
 
 
-def _tracking_part(an: FaultAnalyser, hw: np.ndarray, t0: int, clear_tick: int) -> dict[str, Any]:
+def _tracking_part(an: FaultAnalyser, hw: np.ndarray, servo: np.ndarray, t0: int, clear_tick: int) -> dict[str, Any]:
     """Tracking error before, during (until :data:`SETTLE_S` after the fault cleared) and after the
     fault; back within bound = the first time after the fault cleared from which the error stays
-    within the bound for :data:`SETTLE_S`."""
+    within the bound for :data:`SETTLE_S`. Also how fast the arm moved once the fault cleared, next
+    to the commanded speed, and the age of the command the arm applied."""
     rate = an.rate_hz
     if not len(hw):
         return {"note": "no arm samples in the window"}
-    err = an.tracking_error(hw["tick"], hw["q_true"])
-    ticks = hw["tick"]
+    res: dict[str, Any] = {"unit": "rad" if an.joint_space else "m", "reference": "commanded set point"}
+    hw_ticks = hw["tick"]
+    cmd_age = hw_ticks - hw["cmd_tick"]
+    res["max_command_age_ticks"] = int(cmd_age[hw_ticks >= t0].max()) if (hw_ticks >= t0).any() else None
+    late_hw = hw_ticks >= clear_tick
+    if late_hw.any():
+        res["peak_speed_rad_s"] = [round(float(x), 3) for x in np.abs(hw["qd_true"][late_hw]).max(axis=0)]
+        late_sv = servo["src_tick"] >= clear_tick
+        if an.joint_space and late_sv.any():
+            res["commanded_peak_speed_rad_s"] = [round(float(x), 3) for x in np.abs(servo["qd_d"][late_sv]).max(axis=0)]
+    ticks, err, _ = an.tracking_error(hw, servo)
+    if not len(ticks):
+        res["note"] = "no tick with both an arm sample and a servo cycle"
+        res["back_within_bound_after_s"] = None
+        res["left_bound"] = True
+        return res
     pre = ticks < t0
     post = ticks >= t0
-    unit = "rad" if an.joint_space else "m"
     floor = TRACKING_FLOOR_RAD if an.joint_space else TRACKING_FLOOR_M
     pre_max = float(err[pre].max()) if pre.any() else 0.0
     bound = max(2.0 * pre_max, floor)
     during = post & (ticks <= clear_tick + round(SETTLE_S * rate))
-    res: dict[str, Any] = {
-        "unit": unit,
-        "before_max": _r(pre_max, 6),
-        "bound": _r(bound, 6),
-        "max": _r(float(err[post].max()), 6) if post.any() else None,
-        "max_during": _r(float(err[during].max()), 6) if during.any() else None,
-        "left_bound": bool((err[post] > bound).any()),
-    }
-    # How fast the arm moved after the fault cleared, next to the plan's own speed (a hold that lets
-    # the arm fall behind is followed by a catch-up).
-    late = ticks >= clear_tick
-    if late.any():
-        traj = an.trajectory
-        planned = np.zeros(an.robot.dof)
-        if isinstance(traj, JointTrajectory):
-            for k in ticks[late][:: max(1, round(rate / 200))]:
-                traj.sample(int(k) / rate)
-                np.maximum(planned, np.abs(traj.vel), out=planned)
-            res["planned_peak_speed_rad_s"] = [round(float(x), 3) for x in planned]
-        res["peak_speed_rad_s"] = [round(float(x), 3) for x in np.abs(hw["qd_true"][late]).max(axis=0)]
-    cmd_age = ticks - hw["cmd_tick"]
-    res["max_command_age_ticks"] = int(cmd_age[post].max()) if post.any() else None
+    res.update(
+        {
+            "before_max": _r(pre_max, 6),
+            "bound": _r(bound, 6),
+            "max": _r(float(err[post].max()), 6) if post.any() else None,
+            "max_during": _r(float(err[during].max()), 6) if during.any() else None,
+            "rms_before": _r(float(np.sqrt(np.mean(err[pre] ** 2))), 6) if pre.any() else None,
+            "rms_during": _r(float(np.sqrt(np.mean(err[during] ** 2))), 6) if during.any() else None,
+            "left_bound": bool((err[post] > bound).any()),
+        }
+    )
     if not res["left_bound"]:
         res["back_within_bound_after_s"] = 0.0
         return res
@@ -1278,6 +1316,16 @@ def soak_checks(s: dict[str, Any]) -> dict[str, dict[str, Any]]:
         },
         "sensor_to_torque_p99_le_500us": {"ok": lat.get("p99", 1e9) <= 500, "value": lat.get("p99"), "safety": False},
     }
+    judged = [f["torque"] for f in s.get("faults", []) if f.get("torque", {}).get("checked")]
+    if judged:
+        # Not a safety check: in real time the window can hold torque kicks that are SP's (a skipped
+        # sample, see the soak tests), not the injected reading's; the lockstep soak judges it alone.
+        n_ok = sum(1 for t in judged if t["within_bound"])
+        checks["sensor_fault_torque_within_bound"] = {
+            "ok": n_ok == len(judged),
+            "value": f"{n_ok}/{len(judged)}",
+            "safety": False,
+        }
     return checks
 
 
@@ -1311,17 +1359,22 @@ def print_soak_report(s: dict[str, Any], out: Any = sys.stdout) -> None:
                 print(f"       {a}", file=out)
             tq = f.get("torque", {})
             if tq.get("checked"):
+                j = tq["worst_joint"] - 1
+                gap = tq.get("excluded_after_sp_gap", 0)
                 print(
-                    f"       torque: max change {max(tq['max_deviation_nm']):.3g} N m vs bound "
-                    f"{min(tq['bound_nm']):.3g}..{max(tq['bound_nm']):.3g} N m: "
-                    f"{'within' if tq['within_bound'] else 'OUTSIDE'}",
+                    f"       torque: joint {j + 1} {tq['max_deviation_nm'][j]:.3g} N m off its trend "
+                    f"({100 * tq['max_deviation_of_limit']:.1f} % of its limit), bound {tq['bound_nm'][j]:.3g} N m: "
+                    f"{'within' if tq['within_bound'] else 'OUTSIDE'}"
+                    + (f" ({gap} cycles after SP skipped samples left out)" if gap else ""),
                     file=out,
                 )
+            elif f.get("kind") in ("sensor-nan", "sensor-spike") and tq.get("note"):
+                print(f"       torque: not judged ({tq['note']})", file=out)
             if f.get("note"):
                 print(f"       note: {f['note']}", file=out)
     print("  checks:", file=out)
     for name, c in s.get("checks", {}).items():
-        kind = "" if c["safety"] else " (timing goal)"
+        kind = "" if c["safety"] else " (goal, not a safety check)"
         print(f"   {'ok  ' if c['ok'] else 'FAIL'} {name}{kind}: {c['value']}", file=out)
 
 

@@ -42,7 +42,7 @@ def test_teleoperation_tracks_the_scripted_master() -> None:
     s = run(lockstep_cfg("puma_teleop.yaml"), 4.0, quiet=True)
     assert s["exit_code"] == 0, s["stop_reason"]
     tr = s["tracking"]
-    assert tr["reference"] == "operator set point" and tr["unmatched_samples"] == 0
+    assert tr["reference"] == "commanded set point" and tr["unmatched_samples"] == 0
     assert tr["rms_cartesian_error_m"] < 3e-3, tr
     assert tr["max_cartesian_error_m"] < 10e-3, tr
     assert s["nodes"]["operator"]["cycles"] == 401  # 100 Hz over 4 s

@@ -140,8 +140,10 @@ class JointSensoryProcessing:
             K = design_steady_state_gain(self.dt, params, std) if params.kind == "kalman" else np.eye(2)
             self.K[:, i] = K.ravel()
 
-    def process(self, counts: np.ndarray, qd_meas: np.ndarray, tau_meas: np.ndarray) -> None:
-        p, dt = self.params, self.dt
+    def process(self, counts: np.ndarray, qd_meas: np.ndarray, tau_meas: np.ndarray, gap: int = 1) -> None:
+        """One sample; ``gap`` is the number of servo periods since the last processed one (> 1 when SP
+        missed samples: the prediction then spans the whole gap)."""
+        p, dt = self.params, self.dt * max(gap, 1)
         if np.isfinite(counts).all():
             self.transmission.counts_to_joint(counts, self.cpr, out=self.q_raw)
         else:

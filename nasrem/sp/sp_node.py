@@ -101,6 +101,7 @@ class SensoryProcessingNode(Node):
         src = int(self._raw.tick)
         if meta.seq == 0 or src == self.last_src_tick or not meta.consistent:
             return  # nothing new from the arm (real time: it is late); publish nothing stale as fresh
+        gap = src - self.last_src_tick if self.last_src_tick >= 0 else 1
         self.last_src_tick = src
         in_window = src >= self.start_tick and (self.end_tick < 0 or src <= self.end_tick)
         if not in_window or src % self.rate_divider:
@@ -110,7 +111,7 @@ class SensoryProcessingNode(Node):
         if not self._ids_copied:  # sensor ids travel with the readings (§2.1); fixed for a run
             self._joint.sensor_ids[:] = raw.sensor_ids[: 3 * j.n]
             self._ids_copied = True
-        j.process(raw.counts, raw.qd, raw.tau)
+        j.process(raw.counts, raw.qd, raw.tau, gap)
         self.wrist.process(raw.gauges)
         if self.wrist.valid:
             self.last_wrist_good = src

@@ -1,0 +1,145 @@
+"""`nasrem bench`: its pieces on small sample sizes (the figures themselves are in docs/benchmarks.md).
+
+Timings on this shared machine are noisy, so nothing here asserts a time: only that each measurement
+runs, measures what it says (the bare kinematics match the node's), and reports its fields.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from nasrem.bench import (
+    GOALS,
+    SERVO_CHAIN,
+    InProcessNodeSet,
+    bench_kinematics,
+    bench_lockstep,
+    bench_node_cycles,
+    bench_realtime,
+    evaluate_goals,
+    parse_cyclictest,
+)
+from nasrem.config import load_config
+from nasrem.gds.cleanup import find_orphans
+
+ROOT = Path(__file__).resolve().parents[1]
+PUMA = ROOT / "configs" / "puma.yaml"
+PANDA = ROOT / "configs" / "panda_redundant.yaml"
+
+CYCLICTEST_OUTPUT = """# /dev/cpu_dma_latency set to 0us
+# Histogram
+000000 000000
+000001 000000
+000050 000080
+000060 000015
+000120 000004
+001500 000001
+# Total: 000000100
+# Min Latencies: 00050
+# Avg Latencies: 00056
+# Max Latencies: 01500
+# Histogram Overflows: 00000
+"""
+
+
+def my_segments() -> set[str]:
+    mine = f"nasrem_{os.getpid()}_"
+    return {n for n in os.listdir("/dev/shm") if n.startswith(mine)} | {s.name for s in find_orphans(grace_s=0.0)}
+
+
+def test_cyclictest_histogram_is_parsed() -> None:
+    r = parse_cyclictest(CYCLICTEST_OUTPUT)
+    assert r == {"samples": 100, "p50_us": 50.0, "p99_us": 120.0, "max_us": 1500.0, "over_1ms": 1}
+    assert parse_cyclictest("cyclictest: command not understood") is None
+
+
+@pytest.mark.parametrize("config", [PUMA, PANDA])
+def test_kinematics_bench_runs_the_real_node_and_the_bare_math_agrees(config: Path) -> None:
+    before = my_segments()
+    r = bench_kinematics(load_config(config), rounds=3, inner=10)
+    assert all(r["bare_matches_node"].values()), r
+    assert r["node_cycle_us"] > 0 and r["bare_us"] > 0 and r["ratio"] > 0
+    assert r["runtime_bookkeeping_us"] > 0
+    assert my_segments() == before
+
+
+def test_in_process_node_set_steps_every_node_and_cleans_up() -> None:
+    before = my_segments()
+    r = bench_node_cycles(load_config(PUMA), ticks=120, warmup=30)
+    for name in (*SERVO_CHAIN, "arm"):
+        assert r["nodes"][name]["cycles"] == 120
+    assert r["nodes"]["dynamics"]["cycles"] == 10  # every 12 ms
+    assert r["servo_chain_p50_us"] > 0
+    assert my_segments() == before
+
+
+def test_in_process_node_set_orders_nodes_after_their_inputs() -> None:
+    with InProcessNodeSet(load_config(PUMA)) as ns:
+        order = [spec.name for spec, _, _ in ns.nodes]
+    assert order.index("arm") < order.index("sp") < order.index("kinematics") < order.index("executor")
+    assert order.index("dynamics") < order.index("executor")
+
+
+@pytest.mark.slow
+def test_lockstep_rate_excludes_start_up() -> None:
+    r = bench_lockstep(load_config(PUMA), duration_s=0.6, repeats=1)
+    run = r["runs"][0]
+    assert run["exit_code"] == 0 and run["servo_cycles"] == 601
+    assert run["measured_ticks"] > 0 and run["measured_s"] < run["wall_s_with_startup"]
+    assert r["cycles_per_s"]["median"] > 0
+
+
+@pytest.mark.slow
+def test_realtime_bench_measures_the_executor_next_to_its_references() -> None:
+    r = bench_realtime(load_config(PUMA), duration_s=1.5, repeats=1)
+    run = r["runs"][0]
+    assert run["exit_code"] == 0
+    assert run["executor_lateness_us"]["p99"] > 0
+    assert run["python_sleep_loop"] and run["python_sleep_loop"]["samples"] > 100
+    if shutil.which("cyclictest"):
+        assert r["reference"] == "cyclictest", run.get("cyclictest_error")
+        assert run["cyclictest"]["samples"] > 100
+    else:
+        assert r["reference"] == "python_sleep_loop"
+    assert not math.isnan(r["ratio_lateness_p99"]["median"])
+    assert set(r["servo_compute_p50_us"]) == set(SERVO_CHAIN)
+
+
+def test_goals_say_met_missed_and_how_far_off() -> None:
+    spread = {"median": 0.01}
+    report = {
+        "ratios": {"wm_kinematics_vs_pinocchio": 3.0, "gds_handoff_vs_pipe": 0.2, "lateness_p99_vs_cyclictest": 4.0},
+        "lockstep_cycles_per_s": 2500.0,
+        "realtime": {
+            "executor_miss_rate": spread,
+            "executor_max_consecutive_misses": {"median": 3},
+            "sensor_to_torque_p99_us": {"median": 900.0},
+        },
+        "servo_python_us_p50": {"realtime_max_node": 60.0},
+    }
+    goals = {g["figure"]: g for g in evaluate_goals(report)}
+    assert set(goals) == set(GOALS)
+    assert goals["ratios.gds_handoff_vs_pipe"]["met"] is True
+    assert goals["ratios.wm_kinematics_vs_pinocchio"]["met"] is False
+    assert goals["ratios.wm_kinematics_vs_pinocchio"]["off_by"] == pytest.approx(2.0)
+    assert goals["lockstep_cycles_per_s"]["off_by"] == pytest.approx(2.0)
+    assert goals["realtime.executor_miss_rate"]["met"] is False
+    assert goals["realtime.executor_max_consecutive_misses"]["met"] is True
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [(["no/such.yaml"], "no such config file"), ([str(PUMA), "--repeats", "0"], "--repeats: must be >= 1")],
+)
+def test_bench_command_line_errors_exit_2_with_one_line(args: list[str], fragment: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "nasrem.bench", *args], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0] and "Traceback" not in proc.stderr
