@@ -379,3 +379,25 @@ def test_sp_velocity_estimate_is_not_kicked_when_sp_misses_samples() -> None:
         after = velocity_error()
     assert before < 0.01
     assert after < 0.05, f"SP's velocity estimate is {after:.3g} rad/s off after two skipped samples"
+
+
+def test_sp_velocity_estimate_is_not_kicked_when_the_arm_skips_a_tick() -> None:
+    from nasrem.bench import InProcessNodeSet
+
+    with InProcessNodeSet(load_config(PUMA), "lockstep", names=("arm", "sp")) as ns:
+        hw, js = ns.gds.reader("hw.sensors"), ns.gds.reader("sp.joint_state")
+        h, j = hw.new_value(), js.new_value()
+
+        def velocity_error() -> float:
+            hw.read(h)
+            js.read(j)
+            assert int(h["tick"]) == int(j["src_tick"])
+            return float(abs(j["qd"] - h["qd_true"]).max())
+
+        for k in range(200):
+            ns.step(k)
+        before = velocity_error()
+        ns.step(201)  # the arm was late: tick 200 skipped, its plant advanced one period
+        after = velocity_error()
+    assert before < 0.01
+    assert after < 0.05, f"SP's velocity estimate is {after:.3g} rad/s off after the arm skipped a tick"

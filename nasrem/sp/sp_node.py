@@ -72,6 +72,8 @@ class SensoryProcessingNode(Node):
         self.sample = self.hist.new_sample()
         self.last_wrist_good = -1
         self.last_src_tick = -2
+        self.last_sim_ns = -1
+        self.period_ns = ctx.schedule.period_ns
         self._raw = FieldViews(self.raw)
         self._joint = FieldViews(self.joint_out.value)
         self._wrist = FieldViews(self.wrist_out.value)
@@ -101,7 +103,11 @@ class SensoryProcessingNode(Node):
         src = int(self._raw.tick)
         if meta.seq == 0 or src == self.last_src_tick or not meta.consistent:
             return  # nothing new from the arm (real time: it is late); publish nothing stale as fresh
-        gap = src - self.last_src_tick if self.last_src_tick >= 0 else 1
+        # The time between this sample and the last one processed, in periods, from the plant's own
+        # clock: ticks can jump while the plant advanced one period (a late arm skips a tick number).
+        sim_ns = int(self._raw.sim_time_ns)
+        gap = max(1, round((sim_ns - self.last_sim_ns) / self.period_ns)) if self.last_sim_ns >= 0 else 1
+        self.last_sim_ns = sim_ns
         self.last_src_tick = src
         in_window = src >= self.start_tick and (self.end_tick < 0 or src <= self.end_tick)
         if not in_window or src % self.rate_divider:
