@@ -82,6 +82,8 @@ GOALS: dict[str, tuple[str, float, str]] = {
     "realtime.sensor_to_torque_p99_us": ("<=", 500.0, "p99 sensor-to-torque latency at most 500 us"),
     "servo_python_us_p50": ("<=", 50.0, "servo-side Python work at most 50 us median per cycle"),
 }
+#: The configuration measured when none is given (the PUMA demo).
+DEFAULT_CONFIG = "configs/puma.yaml"
 #: The servo-rate nodes between a sensor sample and its torque (the arm stands in for hardware).
 SERVO_CHAIN = ("sp", "kinematics", "executor")
 
@@ -103,7 +105,7 @@ class BenchPlan:
 
     @classmethod
     def quick(cls) -> BenchPlan:
-        return cls(1, 20, 50, 1500, 300, 3.0, 5.0, 15, 10, 0.0)
+        return cls(1, 20, 50, 1500, 200, 2.0, 4.0, 15, 10, 0.0)
 
     @classmethod
     def full(cls, repeats: int = 3) -> BenchPlan:
@@ -820,25 +822,31 @@ def run_bench(
     say = log or (lambda m: None)
     t_start = time.monotonic()
     report: dict[str, Any] = {"machine": machine_description(), "config": cfg.get("source"), "plan": plan.__dict__}
-    say("kinematics support vs bare Pinocchio ...")
-    kin = [bench_kinematics(cfg, plan.kin_rounds, plan.kin_inner)]
-    for other in extra_kinematics or []:
-        kin.append(bench_kinematics(other, plan.kin_rounds, plan.kin_inner))
+    sections: dict[str, float] = {}
+
+    def timed(name: str, fn: Callable[[], Any]) -> Any:
+        say(f"{name} ...")
+        t0 = time.monotonic()
+        out = fn()
+        sections[name] = round(time.monotonic() - t0, 1)
+        return out
+
+    kin = timed(
+        "kinematics",
+        lambda: [bench_kinematics(c, plan.kin_rounds, plan.kin_inner) for c in [cfg, *(extra_kinematics or [])]],
+    )
     report["kinematics"] = kin
-    say("per-node cycle cost in process ...")
-    report["node_cycles"] = bench_node_cycles(cfg, plan.node_ticks)
-    say("GDS hand-off vs Pipe ...")
-    report["gds"] = bench_gds(plan.handoff_n, plan.repeats)
-    say("lockstep node set ...")
-    report["lockstep"] = bench_lockstep(cfg, plan.lockstep_s, plan.repeats)
-    say("real-time node set with cyclictest ...")
-    report["realtime"] = bench_realtime(cfg, plan.realtime_s, plan.repeats, with_cyclictest)
-    say("world-model terms ...")
+    report["node_cycles"] = timed("node_cycles", lambda: bench_node_cycles(cfg, plan.node_ticks))
+    report["gds"] = timed("gds", lambda: bench_gds(plan.handoff_n, plan.repeats))
+    report["lockstep"] = timed("lockstep", lambda: bench_lockstep(cfg, plan.lockstep_s, plan.repeats))
+    report["realtime"] = timed("realtime", lambda: bench_realtime(cfg, plan.realtime_s, plan.repeats, with_cyclictest))
     from nasrem.wm.bench import measure_world_model
 
-    report["world_model"] = measure_world_model(rounds=plan.wm_rounds, inner=plan.wm_inner)
-    say("viewer on/off ...")
-    report["viewer"] = bench_viewer(cfg, plan.viewer_s, max(1, plan.repeats - 1))
+    report["world_model"] = timed(
+        "world_model", lambda: measure_world_model(rounds=plan.wm_rounds, inner=plan.wm_inner)
+    )
+    report["viewer"] = timed("viewer", lambda: bench_viewer(cfg, plan.viewer_s, max(1, plan.repeats - 1)))
+    report["section_s"] = sections
     rt_ = report["realtime"]
     chain = {n: rt_["servo_compute_p50_us"][n]["median"] for n in SERVO_CHAIN}
     report["ratios"] = {
@@ -899,7 +907,8 @@ def format_report(r: dict[str, Any]) -> str:
         f"Linux {m.get('kernel')}, Python {m.get('python')}, numpy {m.get('numpy')}, "
         f"load {m.get('load_avg_1m', 0):.2f} "
         f"at start, {r.get('load_avg_1m_end', 0):.2f} at end",
-        f"config: {r.get('config')}; repeats {r['plan']['repeats']}; took {r.get('elapsed_s')} s",
+        f"config: {r.get('config')}; repeats {r['plan']['repeats']}; took {r.get('elapsed_s')} s "
+        f"({', '.join(f'{k} {v:g}' for k, v in r.get('section_s', {}).items())})",
         "",
         "kinematics support cycle (real node, real segment, in process) vs bare Pinocchio/numpy [us]:",
     ]
@@ -1009,7 +1018,7 @@ def format_report(r: dict[str, Any]) -> str:
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     """The ``nasrem bench`` options."""
     p.add_argument(
-        "config", nargs="?", default="configs/puma.yaml", help="the run configuration (default configs/puma.yaml)"
+        "config", nargs="?", default=DEFAULT_CONFIG, help=f"the run configuration (default {DEFAULT_CONFIG})"
     )
     p.add_argument("--quick", action="store_true", help="short measurements, under a minute in all")
     p.add_argument("--repeats", type=int, default=3, metavar="N", help="repeats of the noisy measurements (full run)")
@@ -1030,7 +1039,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """``nasrem bench``: measure, print the tables, optionally write the JSON report."""
     if args.repeats < 1:
         raise ConfigError("--repeats", f"must be >= 1, got {args.repeats}")
-    cfg = load_config(args.config, args.set)
+    config = Path(args.config)
+    if args.config == DEFAULT_CONFIG and not config.exists():  # run from elsewhere: the checkout's demo
+        config = Path(__file__).resolve().parents[1] / DEFAULT_CONFIG
+    cfg = load_config(config, args.set)
     others = [load_config(p, args.set) for p in args.also]
     plan = BenchPlan.quick() if args.quick else BenchPlan.full(args.repeats)
     log = None if args.quiet else (lambda m: print(f"nasrem bench: {m}", file=sys.stderr, flush=True))
