@@ -1062,19 +1062,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m nasrem.bench ...``: the same command without the rest of the CLI."""
-    parser = argparse.ArgumentParser(prog="nasrem")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    register(sub)
-    args = parser.parse_args(["bench", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args))
-    except NasremError as exc:
-        print(f"nasrem: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("nasrem: interrupted", file=sys.stderr)
-        return 130
+    """``python -m nasrem.bench ...``: the same command as ``nasrem bench ...`` (same errors, exit codes)."""
+    from nasrem.cli import main as cli_main
+
+    return cli_main(["bench", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -66,7 +66,7 @@ from typing import Any
 import numpy as np
 
 from nasrem.config import load_config
-from nasrem.errors import ConfigError, NasremError
+from nasrem.errors import ConfigError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.gds.status import Status
@@ -1452,19 +1452,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m nasrem.soak ...``: the same command without the rest of the CLI."""
-    parser = argparse.ArgumentParser(prog="nasrem")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    register(sub)
-    args = parser.parse_args(["soak", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args))
-    except NasremError as exc:
-        print(f"nasrem: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("nasrem: interrupted", file=sys.stderr)
-        return 130
+    """``python -m nasrem.soak ...``: the same command as ``nasrem soak ...`` (same errors, exit codes)."""
+    from nasrem.cli import main as cli_main
+
+    return cli_main(["soak", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
