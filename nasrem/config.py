@@ -200,6 +200,14 @@ SCHEMA: dict[str, Any] = {
         },
         "keyboard_step": _f(0.01, "keyboard: displacement per key press [m or rad]", 1e-5, 1.0),
     },
+    "viewer": {  # read only when --rerun is not off (nasrem.viewer.viewer_node)
+        "period_s": _f(0.1, "how often the viewer drains the history rings [s]", 0.01, 2.0),
+        "rate_3d_hz": _f(25.0, "arm, tool frame and wrench arrows in the 3D view [Hz]", 0.1, 1000.0),
+        "path_rate_hz": _f(100.0, "points of the tool paths [Hz]", 0.1, 4000.0),
+        "nice": Field("int", 10, "added to the viewer process's nice value (below the servo chain)", 0, 19),
+        "pace_timeout_s": _f(0.3, "lockstep: longest wait per cycle for the chain to catch up [s]", 0.0, 0.8),
+        "final_wait_s": _f(3.0, "lockstep: longest wait at the end for the chain's last tick [s]", 0.0, 30.0),
+    },
     "prim": {
         "rate_hz": _f(50.0, "Level 2 (Prim) stand-in's rate [Hz]", 1.0, 1000.0),
         "obstacle_motion": Field("any", [], "scripted obstacle motion: [{index, amplitude: [m]*3, period_s, start_s}]"),
@@ -291,6 +299,11 @@ def _validate_tree(prefix: str, schema: dict[str, Any], data: Any) -> dict[str, 
         else:
             out[k] = _check(key, sub, data[k] if k in data else copy.deepcopy(sub.default))
     return out
+
+
+def validate_section(section: str, data: Any) -> dict[str, Any]:
+    """One top-level section of the run config (e.g. ``viewer``), defaults filled in, validated."""
+    return _validate_tree(section, SCHEMA[section], data)
 
 
 def parse_override(item: str) -> tuple[str, Any]:

@@ -99,10 +99,12 @@ def test_viewer_settings_are_validated() -> None:
     assert viewer_settings({"period_s": 0.05})["period_s"] == 0.05
     with pytest.raises(ConfigError, match=r"viewer\.period"):
         viewer_settings({"period": 0.05})
-    with pytest.raises(ConfigError, match="outside"):
+    with pytest.raises(ConfigError, match=r"viewer\.rate_3d_hz.*out of range"):
         viewer_settings({"rate_3d_hz": 0})
-    with pytest.raises(ConfigError, match="not a number"):
+    with pytest.raises(ConfigError, match="expected a number"):
         viewer_settings({"nice": "low"})
+    cfg = load_config(ROOT / "configs" / "puma.yaml", ["viewer.period_s=0.5"])  # the run config's section
+    assert viewer_node_spec(cfg, RerunMode("save"), PERIOD_NS).config["viewer"]["period_s"] == 0.5
 
 
 def test_viewer_node_spec_is_slow_and_outside_the_chain() -> None:

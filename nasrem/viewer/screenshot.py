@@ -120,7 +120,8 @@ def capture(url: str, out: Path, wait_s: float = 20.0, width: int = 1600, height
             page = browser.new_page(viewport={"width": width, "height": height})
             page.goto(url, wait_until="load", timeout=60_000)
             page.wait_for_timeout(wait_s * 1000)
-            page.screenshot(path=str(out))
+            # A live viewer keeps ingesting while the run goes on: the first frame can take long to settle.
+            page.screenshot(path=str(out), timeout=180_000)
         finally:
             browser.close()
     return out

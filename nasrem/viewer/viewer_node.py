@@ -31,7 +31,6 @@ Config (``ctx.config``, built by :func:`viewer_node_spec`)::
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import sys
 import time
@@ -39,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config import SCHEMA, validate_section
 from nasrem.errors import ConfigError
 from nasrem.gds.record import RecordReader
 from nasrem.gds.ring import RingReader
@@ -61,37 +61,14 @@ NODE_NAME = "viewer"
 RINGS = ("hist.hw", "hist.sp", "hist.servo")  # read in this order: the joins by tick need hw first
 READ_CHUNK = 4096
 
-VIEWER_DEFAULTS: dict[str, float] = {
-    "period_s": 0.1,  # [s] how often the viewer drains the rings
-    "rate_3d_hz": 25.0,  # [Hz] arm, tool frame and wrench arrows in the 3D view
-    "path_rate_hz": 100.0,  # [Hz] points of the tool paths
-    "nice": 10,  # added to the process's nice value (lower CPU priority than the servo chain)
-    "pace_timeout_s": 0.3,  # lockstep: longest wait per cycle for the chain to reach the viewer's tick
-    "final_wait_s": 3.0,  # lockstep: longest wait at the end for the chain's last tick
-}
-_LIMITS = {
-    "period_s": (0.01, 2.0),
-    "rate_3d_hz": (0.1, 1000.0),
-    "path_rate_hz": (0.1, 4000.0),
-    "nice": (0, 19),
-    "pace_timeout_s": (0.0, 0.8),
-    "final_wait_s": (0.0, 30.0),
-}
+#: The viewer's settings and their defaults: the run config's ``viewer`` section (nasrem.config.SCHEMA).
+VIEWER_DEFAULTS: dict[str, float] = {k: float(f.default) for k, f in SCHEMA["viewer"].items()}
 
 
 def viewer_settings(overrides: dict[str, Any] | None = None) -> dict[str, float]:
     """The viewer's settings: :data:`VIEWER_DEFAULTS` with ``overrides``, validated (:class:`ConfigError`)."""
-    out = dict(VIEWER_DEFAULTS)
-    for key, value in (overrides or {}).items():
-        if key not in VIEWER_DEFAULTS:
-            raise ConfigError(f"viewer.{key}", f"unknown key; the viewer's keys are {', '.join(VIEWER_DEFAULTS)}")
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise ConfigError(f"viewer.{key}", f"{value!r} is not a number")
-        lo, hi = _LIMITS[key]
-        if not lo <= value <= hi:
-            raise ConfigError(f"viewer.{key}", f"{value} is outside {lo}..{hi}")
-        out[key] = float(value)
-    return out
+    tree = validate_section("viewer", dict(overrides or {}))
+    return {k: float(v) for k, v in tree.items()}
 
 
 def viewer_node_spec(
@@ -106,11 +83,11 @@ def viewer_node_spec(
         cfg: the validated run configuration (as given to every node).
         mode: where the stream goes (must not be ``off``).
         servo_period_ns: the run's base tick [ns].
-        settings: overrides of :data:`VIEWER_DEFAULTS`.
+        settings: overrides of the run config's ``viewer`` section (default: that section).
     """
     if not mode.enabled:
         raise ConfigError("--rerun", "the viewer is off; do not add its node")
-    s = viewer_settings(settings)
+    s = viewer_settings({**cfg.get("viewer", {}), **(settings or {})})
     ticks = max(1, round(s["period_s"] * 1e9 / servo_period_ns))
     cores = cfg.get("servo", {}).get("cores")
     return NodeSpec(
