@@ -33,6 +33,19 @@ def stats_of(sup: Supervisor, name: str) -> dict:
     return summarize(v)
 
 
+def process_names(sup: Supervisor, names: list[str], timeout_s: float = 20.0) -> list[str]:
+    """``/proc/<pid>/comm`` of each node's current process, once it has started its node (ps/top/pgrep)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        comms = []
+        for name in names:
+            with open(f"/proc/{sup.pid_of(name)}/comm") as f:
+                comms.append(f.read().strip())
+        if comms == names or time.monotonic() > deadline:
+            return comms
+        time.sleep(0.05)  # a fresh process is named once it has imported the runner
+
+
 @pytest.mark.slow
 def test_realtime_chain_runs_with_wake_ups_and_stats() -> None:
     sup = Supervisor(chain_layout(), chain_specs(period_ns=2 * MS, wake_on=True), clock="realtime", log=None)
@@ -93,6 +106,7 @@ def test_crashed_killed_and_hung_nodes_are_restarted() -> None:
         assert "node hung hung (no heartbeat for" in text and "(restart 1/2)" in text
         time.sleep(0.2)
         assert all(n.alive for n in sup.poll().nodes)
+        assert process_names(sup, ["crash", "killed", "hung"]) == ["crash", "killed", "hung"]
         sup.stop("test done")
         r = sup.gds.reader("supervisor")
         v = r.new_value()

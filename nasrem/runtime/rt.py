@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from nasrem.errors import ConfigError
 
 PR_SET_PDEATHSIG = 1
+PR_SET_NAME = 15
 PR_SET_TIMERSLACK = 29
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
@@ -83,6 +84,16 @@ def set_timer_slack(slack_ns: int = 1) -> bool:
 def set_parent_death_signal(sig: int = signal.SIGTERM) -> bool:
     """``prctl(PR_SET_PDEATHSIG)``: the kernel sends ``sig`` to this process when its parent *thread* dies."""
     return _prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+
+
+def set_process_name(name: str) -> bool:
+    """``prctl(PR_SET_NAME)``: the name ``ps -o comm``, ``top`` and ``pgrep`` show (at most 15 bytes).
+
+    Every node process is a ``python -c "from multiprocessing.spawn ..."`` otherwise; with its node's
+    name (``kinematics``, ``executor``, ...) an operator can tell them apart and ``pgrep -x sp`` works.
+    """
+    raw = name.encode("utf-8", "replace")[:15]
+    return _prctl(PR_SET_NAME, ctypes.cast(ctypes.c_char_p(raw), ctypes.c_void_p).value or 0, 0, 0, 0) == 0
 
 
 @dataclass(frozen=True)

@@ -100,6 +100,7 @@ def _run(spec: NodeSpec, params: ChildParams) -> int:
     _stop = False
     signal.signal(signal.SIGTERM, _on_sigterm)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    rt.set_process_name(spec.name)
     report = rt.setup_process(spec.rt)
     if report.problems and (spec.rt.priority is not None or spec.rt.cpus is not None):
         _say(spec.name, "real-time set-up: " + report.summary())
