@@ -188,8 +188,10 @@ class Plant:
             s = self.s_sp
             s["tick"], s["q_raw"], s["q"], s["qd"] = k, q + 1e-4, q, 0.01 * q
             s["valid"] = 1
+            if 400 <= k < 403 or k == 420:  # joint 3 rejected twice within one event interval
+                s["valid"][2] = 0
             s["wrench"] = [1.0, 0.0, -9.81, 0.0, 0.1, 0.0]
-            s["wrist_valid"] = 1
+            s["wrist_valid"] = 0 if 600 <= k < 606 else 1
             self.sp.append(s)
             v = self.s_servo
             v["tick"], v["src_tick"], v["q_d"], v["qd_d"], v["q"], v["qd"] = k, k, q + 1e-3, 0.01 * q, q, 0.01 * q
@@ -273,6 +275,9 @@ def test_every_servo_cycle_is_logged_on_three_timelines(
     assert any("servo HOLD (stale_dynamics)" in t for t in texts)
     assert any("servo resumed" in t for t in texts)
     assert any("saturated" in t for t in texts)
+    assert sum("SP rejected the joint 3 reading" in t for t in texts) == 1  # one per interval; at a block's start
+    assert sum("wrist sensor reading invalid" in t for t in texts) == 1
+    assert not any("joint 1 reading" in t for t in texts)
     assert any(f"{total} servo cycles recorded" in t for t in texts)
     assert len(RrdReader(out).blueprints()) == 1
 

@@ -26,8 +26,9 @@ runtime plots µs; the WM ages ms.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -143,6 +144,28 @@ def _falling_edges(flag: np.ndarray, last: bool) -> np.ndarray:
         prev[0] = last
         prev[1:] = flag[:-1]
     return np.flatnonzero(prev & ~flag)
+
+
+class _FallingEdgeEvents:
+    """A warning on the timeline when a boolean column turns False, at most one per ``interval`` ticks.
+
+    The column's last value and the last warning's tick carry over from block to block.
+    """
+
+    def __init__(self, message: str, interval_ticks: int) -> None:
+        self.message = message
+        self.interval = interval_ticks
+        self.ok = True
+        self.last_event_tick = -(1 << 62)
+
+    def feed(self, ok: np.ndarray, ticks: np.ndarray, event: Callable[[int, str, str], None]) -> None:
+        """Scan one block (``ok`` and ``ticks`` of equal length, at least one row)."""
+        for k in _falling_edges(ok, self.ok):
+            t = int(ticks[k])
+            if t - self.last_event_tick >= self.interval:
+                self.last_event_tick = t
+                event(t, self.message, _LEVEL_WARN)
+        self.ok = bool(ok[-1])
 
 
 def mode_text(mode: int, reason: int) -> str:
@@ -266,12 +289,12 @@ class Recorder:
         self._bucket_3d = -1
         self._bucket_path = -1
         self._last_mode_code = -1
-        self._sp_valid = np.ones(n, dtype=bool)
-        self._sp_event_tick = np.full(n, -(1 << 62), dtype=np.int64)
-        self._wrist_valid = True
-        self._wrist_event_tick = -(1 << 62)
-        self._saturated = False
-        self._sat_event_tick = -(1 << 62)
+        every = self.s.event_interval_ticks
+        self._sp_rejected = [
+            _FallingEdgeEvents(f"SP rejected the joint {i + 1} reading (comparator)", every) for i in range(n)
+        ]
+        self._wrist_invalid = _FallingEdgeEvents("SP: wrist sensor reading invalid", every)
+        self._saturated = _FallingEdgeEvents("actuator torque saturated (plant clipped the command)", every)
         # Records.
         self._stats_prev: dict[str, np.ndarray] = {}
         self._node_state: dict[str, int] = {}
@@ -407,49 +430,28 @@ class Recorder:
         self._last_hw_wall = int(wall[-1])
         times = _times(ticks, b["sim_time_ns"], wall)
         send = self.rec.send_columns
-        tau_meas, tau_applied = b["tau_meas"], b["tau_applied"]
         self._qd_raw[slot] = b["qd_meas"]
-        two = np.empty((n, 2))
-        for i in range(self.dof):
-            s = bp.sensor(i)
-            two[:, 0] = tau_meas[:, i]
-            two[:, 1] = tau_applied[:, i]
-            send(f"{s}/torque", times, _scalars(two))
+        self._send_pairs("torque", bp.sensor, times, b["tau_meas"], b["tau_applied"])
         lat = b["latency_ns"]
         has = lat >= 0
         if has.any():
             send(bp.RT_LATENCY, _times(ticks[has], b["sim_time_ns"][has], wall[has]), _scalars(lat[has] / 1e3))
-        sat = b["saturated"].astype(bool)
-        for k in _falling_edges(~sat, not self._saturated):
-            t = int(ticks[k])
-            if t - self._sat_event_tick >= self.s.event_interval_ticks:
-                self._sat_event_tick = t
-                self._event(t, "actuator torque saturated (plant clipped the command)", _LEVEL_WARN)
-        self._saturated = bool(sat[-1])
+        self._saturated.feed(~b["saturated"].astype(bool), ticks, self._event)
         self.rows["hist.hw"] += n
 
     def log_sp(self, b: np.ndarray, lost: int = 0) -> None:
         """A block of ``hist.sp`` samples: raw vs filtered θ, filtered θ̇, the wrist wrench, validity."""
-        self._lost("hist.sp", lost, b)
-        n = len(b)
-        if n == 0:
+        block = self._joined_block("hist.sp", b, lost)
+        if block is None:
             return
-        ticks = b["tick"].astype(np.int64)
-        times = _times(ticks, self._sim_of(ticks), self._wall_of(ticks))
+        ticks, times = block
+        n = len(b)
         send = self.rec.send_columns
-        q_raw, q, qd = b["q_raw"], b["q"], b["qd"]
         slot = ticks % _TABLE
         qd_raw = self._qd_raw[slot]
         qd_raw[self._wall_tick[slot] != ticks] = np.nan  # no hw sample of that tick seen (yet)
-        two = np.empty((n, 2))
-        for i in range(self.dof):
-            s = bp.sensor(i)
-            two[:, 0] = q_raw[:, i]
-            two[:, 1] = q[:, i]
-            send(f"{s}/position", times, _scalars(two))
-            two[:, 0] = qd_raw[:, i]
-            two[:, 1] = qd[:, i]
-            send(f"{s}/velocity", times, _scalars(two))
+        self._send_pairs("position", bp.sensor, times, b["q_raw"], b["q"])
+        self._send_pairs("velocity", bp.sensor, times, qd_raw, b["qd"])
         w = b["wrench"]
         send(bp.WRIST_FORCE, times, _scalars(w[:, :3]))
         send(bp.WRIST_MOMENT, times, _scalars(w[:, 3:]))
@@ -458,44 +460,27 @@ class Recorder:
         self._last_wrench[:] = w[-1]
         # Validity transitions (comparator rejections), at most one event per joint per interval.
         valid = b["valid"].astype(bool)
-        for i in range(self.dof):
-            for k in _falling_edges(valid[:, i], bool(self._sp_valid[i])):
-                t = int(ticks[k])
-                if t - self._sp_event_tick[i] >= self.s.event_interval_ticks:
-                    self._sp_event_tick[i] = t
-                    self._event(t, f"SP rejected the joint {i + 1} reading (comparator)", _LEVEL_WARN)
-            self._sp_valid[i] = bool(valid[-1, i])
-        wv = b["wrist_valid"].astype(bool)
-        for k in _falling_edges(wv, self._wrist_valid):
-            t = int(ticks[k])
-            if t - self._wrist_event_tick >= self.s.event_interval_ticks:
-                self._wrist_event_tick = t
-                self._event(t, "SP: wrist sensor reading invalid", _LEVEL_WARN)
-        self._wrist_valid = bool(wv[-1])
+        for i, events in enumerate(self._sp_rejected):
+            events.feed(valid[:, i], ticks, self._event)
+        self._wrist_invalid.feed(b["wrist_valid"].astype(bool), ticks, self._event)
         self.rows["hist.sp"] += n
 
     def log_servo(self, b: np.ndarray, lost: int = 0) -> None:
         """A block of ``hist.servo`` samples: every servo cycle's set point, state, torque, mode, WM terms."""
-        self._lost("hist.servo", lost, b)
-        n = len(b)
-        if n == 0:
+        block = self._joined_block("hist.servo", b, lost)
+        if block is None:
             return
-        ticks = b["tick"].astype(np.int64)
-        times = _times(ticks, self._sim_of(ticks), self._wall_of(ticks))
+        ticks, times = block
+        n = len(b)
         send = self.rec.send_columns
-        q_d, q, qd_d, qd = b["q_d"], b["q"], b["qd_d"], b["qd"]
+        q_d, q = b["q_d"], b["q"]
         tau, demand, avd = b["tau"], b["tau_demand"], b["tau_avd"]
-        two = np.empty((n, 2))
+        self._send_pairs("position", bp.joint, times, q_d, q)
+        self._send_pairs("velocity", bp.joint, times, b["qd_d"], b["qd"])
         k_t = 5 if self.obstacles else 4
         torque = np.empty((n, k_t))
         for i in range(self.dof):
             j = bp.joint(i)
-            two[:, 0] = q_d[:, i]
-            two[:, 1] = q[:, i]
-            send(f"{j}/position", times, _scalars(two))
-            two[:, 0] = qd_d[:, i]
-            two[:, 1] = qd[:, i]
-            send(f"{j}/velocity", times, _scalars(two))
             send(f"{j}/error", times, _scalars(q_d[:, i] - q[:, i]))
             torque[:, 0] = tau[:, i]
             torque[:, 1] = demand[:, i]
@@ -521,6 +506,28 @@ class Recorder:
         self._log_scene(b, ticks)
         self.last_tick = int(ticks[-1])
         self.rows["hist.servo"] += n
+
+    def _joined_block(self, ring: str, b: np.ndarray, lost: int) -> tuple[np.ndarray, Any] | None:
+        """Count losses of ``ring``; the block's ticks and its times on the three timelines (None: empty).
+
+        SP and servo samples carry no time of their own: they take the simulated and wall time of the
+        arm's sample of the same tick (``hist.hw`` is drained first).
+        """
+        self._lost(ring, lost, b)
+        if len(b) == 0:
+            return None
+        ticks = b["tick"].astype(np.int64)
+        return ticks, _times(ticks, self._sim_of(ticks), self._wall_of(ticks))
+
+    def _send_pairs(
+        self, series: str, entity: Callable[[int], str], times: Any, first: np.ndarray, second: np.ndarray
+    ) -> None:
+        """Per joint i, the two columns ``first[:, i]``, ``second[:, i]`` as one two-line plot ``entity(i)/series``."""
+        two = np.empty((len(first), 2))
+        for i in range(self.dof):
+            two[:, 0] = first[:, i]
+            two[:, 1] = second[:, i]
+            self.rec.send_columns(f"{entity(i)}/{series}", times, _scalars(two))
 
     def _log_modes(self, b: np.ndarray, ticks: np.ndarray) -> None:
         code = b["mode"].astype(np.int64) * 256 + b["hold_reason"].astype(np.int64)
