@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg as sla  # LAPACK (potrf, potrs) and its wrappers
 
 from nasrem.errors import SingularConfiguration
 
@@ -101,29 +101,52 @@ class InverseSupport:
 
     ``update(J)`` computes, without allocating: w (manipulability), λ (Nakamura), J_inv (the damped
     inverse, exactly J⁺ or J⁻¹ away from singularities, where λ = 0) and N = I - J_inv J.
+
+    It calls LAPACK's Cholesky factorisation and solve (``potrf`` / ``potrs``) directly, in place: the
+    array-API wrappers (``scipy.linalg.cho_factor`` / ``cho_solve``, ``np.linalg.det``) cost several
+    µs each for a 6x6, more than the factorisation. The manipulability comes from the same factor,
+    J Jᵀ = L Lᵀ: w = √det(J Jᵀ) = ∏ L_ii; a J Jᵀ that is not numerically positive definite (J has lost
+    rank) has w = 0. Only when w < w0 is J Jᵀ + λ I factorised a second time.
     """
 
     def __init__(self, rows: int, dof: int, w0: float = 0.01, lambda_max: float = 0.02) -> None:
         self.rows, self.dof = rows, dof
         self.w0, self.lambda_max = w0, lambda_max
         self.JJt = np.zeros((rows, rows))
-        self.J_inv = np.zeros((dof, rows))
+        # LAPACK works in place on Fortran-ordered arrays: the factor L (lower triangle) and the
+        # solution X of (J Jᵀ + λI) X = J, whose transpose is J_inv (a C-ordered view, no copy).
+        self._L = np.zeros((rows, rows), order="F")
+        self._L_diag = self._L.reshape(-1, order="F")[:: rows + 1]  # a view of L's diagonal
+        self._X = np.zeros((rows, dof), order="F")
+        self.J_inv = self._X.T
         self.N = np.zeros((dof, dof))
-        self._tmp = np.zeros((rows, dof))
         self._eye = np.eye(dof)
+        self._potrf, self._potrs = sla.get_lapack_funcs(("potrf", "potrs"), (self._L,))
         self.w = 0.0
         self.lam = 0.0
 
+    def _factor(self, lam: float) -> int:
+        """L Lᵀ = J Jᵀ + λ I into ``_L``; LAPACK's info (0: done, > 0: not positive definite)."""
+        L = self._L
+        L[...] = self.JJt
+        if lam > 0.0:
+            self._L_diag += lam
+        return int(self._potrf(L, lower=1, clean=0, overwrite_a=1)[1])
+
     def update(self, J: np.ndarray) -> None:
-        np.matmul(J, J.T, out=self.JJt)
-        det = np.linalg.det(self.JJt)
-        self.w = math.sqrt(det) if det > 0.0 else 0.0
-        self.lam = singularity_robust_lambda(self.w, self.w0, self.lambda_max)
-        if self.lam > 0.0:
-            self.JJt[np.diag_indices(self.rows)] += self.lam
+        """w, λ, J_inv and N for the k x N Jacobian J (SingularConfiguration if λ_max = 0 and J lost rank)."""
+        np.dot(J, J.T, out=self.JJt)
+        info = self._factor(0.0)
+        w = math.prod(self._L_diag.tolist()) if info == 0 else 0.0
+        lam = 0.0 if w >= self.w0 else singularity_robust_lambda(w, self.w0, self.lambda_max)
+        self.w, self.lam = w, lam
+        if lam > 0.0:
+            info = self._factor(lam)
+        if info != 0:
+            raise SingularConfiguration(f"J Jᵀ + λI is not positive definite (λ = {lam:.3g}, w = {w:.3g})")
         # (J Jᵀ + λI) X = J  →  J_inv = Xᵀ
-        c = sla.cho_factor(self.JJt, lower=True, overwrite_a=True, check_finite=False)
-        self._tmp[:] = sla.cho_solve(c, J, check_finite=False)
-        self.J_inv[:] = self._tmp.T
-        np.matmul(self.J_inv, J, out=self.N)
-        np.subtract(self._eye, self.N, out=self.N)
+        X, N = self._X, self.N
+        X[...] = J
+        self._potrs(self._L, X, lower=1, overwrite_b=1)  # info ≠ 0 only for invalid arguments
+        np.dot(self.J_inv, J, out=N)
+        np.subtract(self._eye, N, out=N)

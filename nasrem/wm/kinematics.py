@@ -75,23 +75,45 @@ class CzKinematics:
       joint: the 6xN world Jacobian is still kept, the C_z Jacobian is the identity),
     - ``z_dot``: ż (6,) for the Cartesian systems ([v; ω]), or θ̇ for ``joint``,
     - ``wrench``: the wrist wrench [f; m] at the tool point in C_z axes.
+
+    The C_z tool point is a frame of its own (``cz_tool``, at flange · T_ee) in a private copy of the
+    robot's model, so Pinocchio gives its pose and its Jacobian directly (``LOCAL`` for the tool axes,
+    ``LOCAL_WORLD_ALIGNED`` for world axes): a run-time T_ee moves that frame, not the robot's model.
+    The reference-frame rotation R_ref_world is skipped when it is the identity (T_w at the robot's
+    base, the default).
     """
+
+    TOOL_FRAME = "cz_tool"
 
     def __init__(self, robot: Robot, cz: CoordinateSystem) -> None:
         self.robot = robot
-        self.model = robot.model
-        self.data = robot.model.createData()
+        self.model = pin.Model(robot.model)  # a copy: its cz_tool frame moves with T_ee
+        flange = self.model.frames[robot.flange_id]
+        self.frame_id = self.model.addFrame(
+            pin.Frame(self.TOOL_FRAME, flange.parentJoint, flange.placement, pin.FrameType.OP_FRAME)
+        )
+        self.data = self.model.createData()
         self.dof = robot.dof
         self.T = np.eye(4)
         self._T_world = np.eye(4)
         self.J = np.zeros((6, self.dof))
-        self.J_flange = np.zeros((6, self.dof))
         self.z_dot = np.zeros(6)
         self.wrench = np.zeros(6)
-        self._lever = np.zeros(3)
-        self._skew = np.zeros((3, 3))
-        self._tmp = np.zeros((3, self.dof))
+        self._R_world_tool, self._p_world_tool = self._placement_views()
         self.set_coordinates(cz)
+
+    def _placement_views(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Views of the tool frame's rotation and translation inside ``data.oMf``, which every frame
+        placement update refreshes in place (read without building an SE3 and its arrays per cycle).
+        (None, None) when this Pinocchio's bindings return copies instead: the update then reads the
+        SE3 that ``updateFramePlacement`` returns."""
+        oMf = self.data.oMf[self.frame_id]
+        R, p = oMf.rotation, oMf.translation
+        q = 0.5 * (self.robot.lower.clip(-3.0, 3.0) + self.robot.upper.clip(-3.0, 3.0)) + 0.3
+        pin.forwardKinematics(self.model, self.data, q)
+        M = pin.updateFramePlacement(self.model, self.data, self.frame_id)
+        live = np.array_equal(R, M.rotation) and np.array_equal(p, M.translation) and not np.array_equal(R, np.eye(3))
+        return (R, p) if live else (None, None)
 
     def set_coordinates(self, cz: CoordinateSystem) -> None:
         """Select C_z (not in the servo cycle: it is a parameter change)."""
@@ -103,62 +125,53 @@ class CzKinematics:
         T_wb_inv[:3, 3] = -T_wb[:3, :3].T @ T_wb[:3, 3]
         self.T_ref_world = cz.T_w @ T_wb_inv
         self.R_ref_world = self.T_ref_world[:3, :3].copy()
+        self._ref_is_world = bool(np.array_equal(self.T_ref_world, np.eye(4)))
         self.T_ee = cz.T_ee.copy()
+        flange = self.model.frames[self.robot.flange_id]
+        self.model.frames[self.frame_id].placement = flange.placement * pin.SE3(np.ascontiguousarray(self.T_ee))
+        # end_effector: tool axes, Pinocchio's LOCAL Jacobian (R_ref_world cancels out); else world axes.
+        self._frame_axes = (
+            pin.ReferenceFrame.LOCAL if cz.kind == "end_effector" else pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        self._rotate_J = cz.kind != "end_effector" and not self._ref_is_world
+        self._joint = cz.kind == "joint"
+        self._world = cz.kind == "world"
         self.z_dot = np.zeros(cz.dim(self.dof))
+
+    def _set_pose(self, M: pin.SE3) -> None:
+        """T = T_ref_world · T_world_tool, from the tool frame's placement just updated (M)."""
+        R, p = self._R_world_tool, self._p_world_tool
+        if R is None or p is None:
+            R, p = M.rotation, M.translation
+        T = self.T if self._ref_is_world else self._T_world
+        T[:3, :3] = R
+        T[:3, 3] = p
+        if not self._ref_is_world:
+            np.dot(self.T_ref_world, T, out=self.T)
 
     def update(self, q: np.ndarray, qd: np.ndarray, wrench_tool: np.ndarray | None = None) -> None:
         """Recompute T, J, ż (and the wrench in C_z when given) for the joint state (q, qd)."""
-        model, data = self.model, self.data
+        model, data, fid = self.model, self.data, self.frame_id
         pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, self.robot.flange_id)
-        self.J_flange[:] = pin.getFrameJacobian(
-            model, data, self.robot.flange_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )
-        M_flange = data.oMf[self.robot.flange_id]
-        R_f = M_flange.rotation
-        # Tool pose in the reference frame: T_ref_world · T_world_flange · T_ee.
-        T_world = self._T_world
-        np.matmul(R_f, self.T_ee[:3, :3], out=T_world[:3, :3])
-        np.matmul(R_f, self.T_ee[:3, 3], out=self._lever)  # flange → tool point, world axes
-        T_world[:3, 3] = M_flange.translation + self._lever
-        T = self.T
-        np.matmul(self.T_ref_world, T_world, out=T)
-        # Tool-point Jacobian (world axes): v_tool = v_flange - [lever]× ω.
-        L = self._lever
-        S = self._skew
-        S[0, 1], S[0, 2], S[1, 0], S[1, 2], S[2, 0], S[2, 1] = -L[2], L[1], L[2], -L[0], -L[1], L[0]
+        self._set_pose(pin.updateFramePlacement(model, data, fid))
         J = self.J
-        np.matmul(S, self.J_flange[3:], out=self._tmp)
-        np.subtract(self.J_flange[:3], self._tmp, out=J[:3])
-        J[3:] = self.J_flange[3:]
-        # Into C_z axes.
-        if self.cz.kind == "end_effector":
-            R = T[:3, :3]  # tool axes in the reference frame; J is in world axes
-            R_tw = R.T @ self.R_ref_world
-            np.matmul(R_tw, J[:3], out=self._tmp)
-            J[:3] = self._tmp
-            np.matmul(R_tw, J[3:], out=self._tmp)
-            J[3:] = self._tmp
+        if self._rotate_J:
+            J_world = pin.getFrameJacobian(model, data, fid, self._frame_axes)
+            np.dot(self.R_ref_world, J_world[:3], out=J[:3])
+            np.dot(self.R_ref_world, J_world[3:], out=J[3:])
         else:
-            np.matmul(self.R_ref_world, J[:3], out=self._tmp)
-            J[:3] = self._tmp
-            np.matmul(self.R_ref_world, J[3:], out=self._tmp)
-            J[3:] = self._tmp
-        if self.cz.kind == "joint":
-            self.z_dot[:] = qd
+            J[...] = pin.getFrameJacobian(model, data, fid, self._frame_axes)
+        if self._joint:
+            self.z_dot[...] = qd
         else:
-            np.matmul(J, qd, out=self.z_dot)
+            np.dot(J, qd, out=self.z_dot)
         if wrench_tool is not None:
             self.wrench_in_cz(wrench_tool, out=self.wrench)
 
     def update_pose(self, q: np.ndarray) -> np.ndarray:
         """Only the tool pose ``T`` in C_z (one forward pass, no Jacobian); returns it."""
         pin.forwardKinematics(self.model, self.data, q)
-        M_flange = pin.updateFramePlacement(self.model, self.data, self.robot.flange_id)
-        T_world = self._T_world
-        np.matmul(M_flange.rotation, self.T_ee[:3, :3], out=T_world[:3, :3])
-        T_world[:3, 3] = M_flange.translation + M_flange.rotation @ self.T_ee[:3, 3]
-        np.matmul(self.T_ref_world, T_world, out=self.T)
+        self._set_pose(pin.updateFramePlacement(self.model, self.data, self.frame_id))
         return self.T
 
     def wrench_in_cz(self, wrench_tool: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -167,12 +180,12 @@ class CzKinematics:
         For ``end_effector`` (and ``joint``, where the wrench is reported in tool axes) it is unchanged;
         for ``world`` both parts are rotated into the reference frame (same point of application).
         """
-        if self.cz.kind == "world":
+        if self._world:
             R = self.T[:3, :3]
-            np.matmul(R, wrench_tool[:3], out=out[:3])
-            np.matmul(R, wrench_tool[3:], out=out[3:])
+            np.dot(R, wrench_tool[:3], out=out[:3])
+            np.dot(R, wrench_tool[3:], out=out[3:])
         else:
-            out[:] = wrench_tool
+            out[...] = wrench_tool
         return out
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from nasrem.gds.status import Status
-from nasrem.gds.views import LatestValue
+from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.initial import coordinate_system, initial_configuration
 from nasrem.records import CZ_KINDS, SUPPORT_INVERSE
 from nasrem.runtime.node import Node, NodeContext
@@ -33,6 +33,10 @@ class KinematicsNode(Node):
         self.params = LatestValue(ctx.gds.reader("td.params"))
         self.activation = LatestValue(ctx.gds.reader("wm.activation"))
         self.out = ctx.gds.writer("wm.kinematics")
+        # Views of the fields made once: indexing a structured value by name builds a view each time.
+        self._state = FieldViews(self.state.value)
+        self._wrist = FieldViews(self.wrist.value)
+        self._out = FieldViews(self.out.value)
         self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg))
         k = cfg["wm"]["kinematics"]
         self.robot_kwargs = k
@@ -40,6 +44,7 @@ class KinematicsNode(Node):
         self.active = SUPPORT_INVERSE
         self.last_src = -2
         self.rows = np.ones(6, dtype=bool)
+        self.all_rows = True
         self.J_task = np.zeros((6, self.robot.dof))
         # The terms at the initial configuration, before the first cycle (the executor starts with them).
         q0 = initial_configuration(cfg, self.robot)
@@ -52,6 +57,7 @@ class KinematicsNode(Node):
         if not rows.any() or np.array_equal(rows, self.rows):
             return
         self.rows = rows.copy()
+        self.all_rows = bool(rows.all())
         k = self.robot_kwargs
         self.inverse = InverseSupport(int(rows.sum()), self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
         self.J_task = np.zeros((int(rows.sum()), self.robot.dof))
@@ -64,45 +70,47 @@ class KinematicsNode(Node):
             self.active = int(self.activation.value["active"])
         if not self.state.poll():
             return
-        s = self.state.value
-        src = int(s["src_tick"])
+        s = self._state
+        src = int(s.src_tick)
         if src == self.last_src:
             return
         self.last_src = src
         self.wrist.poll()
-        w = self.wrist.value
-        wrench_ok = self.wrist.published and bool(w["valid"])
-        self._compute(s["q"], s["qd"], w["wrench"] if wrench_ok else None, src, None if self.realtime else t_ns)
+        wrench_ok = self.wrist.published and bool(self._wrist.valid)
+        self._compute(s.q, s.qd, self._wrist.wrench if wrench_ok else None, src, None if self.realtime else t_ns)
 
     def _compute(self, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None, src: int, t_ns: int | None) -> None:
         """z, ż, J, the inverse and the wrench at (θ, θ̇), published for sample ``src``."""
-        wrench_ok = wrench is not None
         kin = self.kin
         kin.update(q, qd, wrench)
-        v = self.out.value
-        v["src_tick"] = src
-        v["cz_kind"] = CZ_KINDS[kin.cz.kind]
-        v["q"][:] = q
-        v["T"][:] = kin.T
+        v = self._out
+        v.src_tick[...] = src
+        v.cz_kind[...] = CZ_KINDS[kin.cz.kind]
+        v.q[...] = q
+        v.T[...] = kin.T
         n6 = min(6, kin.z_dot.shape[0])
-        v["z_dot"][:n6] = kin.z_dot[:n6]
-        v["J"][:] = kin.J
+        v.z_dot[:n6] = kin.z_dot[:n6]
+        v.J[...] = kin.J
         status = Status.OK
         if self.active & SUPPORT_INVERSE:
             inv = self.inverse
-            if self.rows.all():
+            if self.all_rows:
                 inv.update(kin.J)
-                v["J_inv"][:] = inv.J_inv
+                v.J_inv[...] = inv.J_inv
             else:
                 np.compress(self.rows, kin.J, axis=0, out=self.J_task)
                 inv.update(self.J_task)
-                v["J_inv"][:] = 0.0
-                v["J_inv"][:, self.rows] = inv.J_inv
-            v["N"][:] = inv.N
-            v["manipulability"] = inv.w
-            v["damping"] = inv.lam
+                v.J_inv[...] = 0.0
+                v.J_inv[:, self.rows] = inv.J_inv
+            v.N[...] = inv.N
+            v.manipulability[...] = inv.w
+            v.damping[...] = inv.lam
             if inv.lam > 0.0:
                 status = Status.SINGULAR
-        v["wrench"][:] = kin.wrench if wrench_ok else 0.0
-        v["wrench_valid"] = wrench_ok
+        if wrench is None:
+            v.wrench[...] = 0.0
+            v.wrench_valid[...] = False
+        else:
+            v.wrench[...] = kin.wrench
+            v.wrench_valid[...] = True
         self.out.publish(src, status, t_ns)
