@@ -56,6 +56,13 @@ SCHEMA: dict[str, Any] = {
         "rate_hz": _f(1000.0, "servo rate [Hz]", 50.0, 4000.0),
         "cores": Field("vector", None, "CPUs to pin the node set to", nullable=True),
         "realtime_priority": Field("int", 0, "SCHED_FIFO priority of the servo-rate nodes (0: off)", 0, 99),
+        "cpu_dma_latency_us": Field(
+            "int",
+            0,
+            "hold this PM-QoS CPU wake-up latency [us] while the run lasts (0: idle CPUs poll; -1: no request)",
+            -1,
+            10_000,
+        ),
     },
     "plant": {
         "payload_mass_kg": _f(0.0, "payload carried by the simulated arm's tool [kg]", 0.0, 100.0),

@@ -31,6 +31,7 @@ from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system, make_trajectory
 from nasrem.nodeset import build_node_specs, servo_period_ns
 from nasrem.records import build_layout
+from nasrem.runtime.rt import CpuLatencyRequest
 from nasrem.runtime.stats import stats_record_name, summarize
 from nasrem.runtime.supervisor import Health, Supervisor
 from nasrem.td.executor import HoldReason, Mode
@@ -502,37 +503,46 @@ def run(
     status = StatusLine(mon, status_interval_s) if not quiet else None
     t0 = time.monotonic()
     segment = None
-    try:
-        sup.start()
-        segment = sup.gds.path
-        mon.attach(sup.gds)
+    want = cfg["servo"]["cpu_dma_latency_us"]
+    with CpuLatencyRequest(None if want < 0 else want) as cpu_latency:
+        try:
+            if cpu_latency.problem:
+                log(f"no CPU latency request ({cpu_latency.problem}); wake-ups on idle CPUs are slower")
+            sup.start()
+            segment = sup.gds.path
+            mon.attach(sup.gds)
 
-        def on_tick(health: Health) -> None:
+            def on_tick(health: Health) -> None:
+                if status is not None:
+                    status(health)
+                else:
+                    mon.drain()
+                if on_poll is not None:
+                    on_poll(sup, mon, health)
+
+            code = sup.run(None if lockstep or duration_s <= 0 else duration_s, on_tick=on_tick)
+            mon.drain()
             if status is not None:
-                status(health)
-            else:
-                mon.drain()
-            if on_poll is not None:
-                on_poll(sup, mon, health)
-
-        code = sup.run(None if lockstep or duration_s <= 0 else duration_s, on_tick=on_tick)
-        mon.drain()
-        if status is not None:
-            status.finish()
-        summary = build_summary(cfg, mon, sup, time.monotonic() - t0, code)
-        if rerun is not None and rerun.enabled:
-            run_id = sup.gds.run_id
-            path = rerun.recording_path(run_id)
-            summary["viewer"] = {
-                "mode": rerun.kind,
-                "recording": str(path) if path else None,
-                "url": rerun.web_url() if rerun.kind == "serve" else None,
-                "how_to_open": rerun.describe(run_id),
+                status.finish()
+            summary = build_summary(cfg, mon, sup, time.monotonic() - t0, code)
+            if rerun is not None and rerun.enabled:
+                run_id = sup.gds.run_id
+                path = rerun.recording_path(run_id)
+                summary["viewer"] = {
+                    "mode": rerun.kind,
+                    "recording": str(path) if path else None,
+                    "url": rerun.web_url() if rerun.kind == "serve" else None,
+                    "how_to_open": rerun.describe(run_id),
+                }
+            summary["cpu_dma_latency"] = {
+                "requested_us": cpu_latency.latency_us,
+                "held": cpu_latency.held,
+                "problem": cpu_latency.problem,
             }
-        if on_end is not None:
-            on_end(sup, mon, summary)
-    finally:
-        sup.close()
+            if on_end is not None:
+                on_end(sup, mon, summary)
+        finally:
+            sup.close()
     summary["shm_leaked"] = bool(segment and Path(segment).exists())
     return summary
 

@@ -113,6 +113,8 @@ def test_realtime_run_writes_the_summary(tmp_path: Path) -> None:
     for key in ("servo_cycles", "duration_s", "mode", "restarts", "shm_leaked"):
         assert key in s
     assert s["mode"] == "realtime" and s["shm_leaked"] is False
+    lat = s["cpu_dma_latency"]  # the PM-QoS request of the run: held (root) or why not
+    assert lat["requested_us"] == 0 and lat["held"] == (lat["problem"] is None)
     for key in ("rms_joint_error_rad", "max_joint_error_rad", "tail_rms_joint_error_rad", "rms_cartesian_error_m"):
         assert s["tracking"][key] is not None
     for name in ("executor", "kinematics", "dynamics"):

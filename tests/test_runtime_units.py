@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ from nasrem.gds import GlobalDataSystem, Layout, RecordSpec
 from nasrem.runtime import Input, LockstepPlan, NodeSpec, RestartPolicy, RtOptions, Schedule
 from nasrem.runtime.clock import LockstepClock, RealTimeClock
 from nasrem.runtime.lockstep import Dependency, last_due
-from nasrem.runtime.rt import RtReport, setup_process, sleep_until
+from nasrem.runtime.rt import CpuLatencyRequest, RtReport, setup_process, sleep_until
 from nasrem.runtime.stats import (
     HIST_BINS,
     HIST_EDGES_NS,
@@ -199,3 +201,26 @@ def test_setup_process_reports_instead_of_failing() -> None:
     assert rep.timer_slack_ns == 1 and rep.pdeathsig
     assert any("affinity" in p for p in rep.problems)
     assert "slack 1 ns" in rep.summary()
+
+
+def _system_cpu_latency_us() -> int:
+    with open(CpuLatencyRequest.PATH, "rb") as f:
+        return int.from_bytes(f.read(4), "little", signed=True)
+
+
+@pytest.mark.skipif(
+    not os.access(CpuLatencyRequest.PATH, os.W_OK), reason="needs write access to /dev/cpu_dma_latency (root)"
+)
+def test_cpu_latency_request_is_in_force_while_held() -> None:
+    with CpuLatencyRequest(3) as req:
+        assert req.held and req.problem is None
+        assert _system_cpu_latency_us() <= 3  # the kernel's value: the lowest request of all processes
+    assert not req.held
+
+
+def test_cpu_latency_request_reports_instead_of_failing(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(CpuLatencyRequest, "PATH", str(tmp_path / "no-such-device"))
+    with CpuLatencyRequest(0) as req:
+        assert not req.held and req.problem is not None and "no-such-device" in req.problem
+    with CpuLatencyRequest(None) as none:
+        assert not none.held and none.problem is None

@@ -96,6 +96,57 @@ def set_process_name(name: str) -> bool:
     return _prctl(PR_SET_NAME, ctypes.cast(ctypes.c_char_p(raw), ctypes.c_void_p).value or 0, 0, 0, 0) == 0
 
 
+class CpuLatencyRequest:
+    """Hold a PM-QoS CPU latency request (``/dev/cpu_dma_latency``) for as long as it is open.
+
+    While any process keeps that file open with a value written to it, the kernel's idle governor
+    picks no idle state whose exit latency exceeds the value [µs]; 0 keeps idle CPUs polling instead
+    of halting. On a VM that matters more than anywhere: a halted vCPU is woken by the host (a VM
+    exit and a host wake-up, tens of µs), and the servo chain wakes a sleeping process at every hop.
+    ``cyclictest`` makes the same request by default, so the comparison with it is only fair with
+    this held too. Costs power (and host CPU on a VM) while the node set runs.
+
+    Opening needs root (or write access to the device); failures are reported in :attr:`problem`,
+    never raised: a run without the request is slower, not wrong.
+    """
+
+    PATH = "/dev/cpu_dma_latency"
+
+    def __init__(self, latency_us: int | None) -> None:
+        #: The value requested [µs], or None: no request made.
+        self.latency_us = latency_us
+        self._fd: int | None = None
+        #: Why the request could not be made (None: held, or not requested).
+        self.problem: str | None = None
+
+    @property
+    def held(self) -> bool:
+        """Whether the request is in force now."""
+        return self._fd is not None
+
+    def __enter__(self) -> CpuLatencyRequest:
+        if self.latency_us is None:
+            return self
+        try:
+            fd = os.open(self.PATH, os.O_WRONLY)
+        except OSError as exc:
+            self.problem = f"{self.PATH}: {exc.strerror or exc}"
+            return self
+        try:
+            os.write(fd, int(self.latency_us).to_bytes(4, "little", signed=True))  # the binary s32 form
+        except OSError as exc:
+            os.close(fd)
+            self.problem = f"{self.PATH}: {exc.strerror or exc}"
+            return self
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the file withdraws the request
+            self._fd = None
+
+
 @dataclass(frozen=True)
 class RtOptions:
     """Real-time options of one node process.
