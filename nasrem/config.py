@@ -79,6 +79,21 @@ SCHEMA: dict[str, Any] = {
         "torque_noise_std": _f(0.02, "joint torque sensor noise [N m]", 0.0, 100.0),
         "gauge_noise_std": _f(0.002, "wrist strain-gauge noise [gauge units]", 0.0, 10.0),
         "seed": Field("int", 1, "noise seed (lockstep runs are bit-identical for the same seed)", 0, 2**31),
+        "command_timeout_cycles": Field(
+            "int",
+            20,
+            "the drives brake when the newest command was computed from a sample more than this many servo "
+            "periods old [cycles] (libfranka: 20 at 1 kHz)",
+            1,
+            100000,
+        ),
+        "brake_time_constant_s": _f(
+            0.01,
+            "the drives' brake: damping tau = -M(q) qd / T that slows every joint with this time constant "
+            "[s] (at least two servo periods are used)",
+            1e-4,
+            10.0,
+        ),
     },
     "sp": {
         "filter": {

@@ -8,7 +8,8 @@ other module finds its records here by name.
 record                 writer          content (§ of the note)
 =====================  ==============  =======================================================================
 ``hw.sensors``         ``arm``         raw readings: encoder counts, joint velocities and torques, wrist
-                                       strain gauges, sensor ids, timestamps (§2.1, table 1)
+                                       strain gauges, sensor ids, timestamps (§2.1, table 1); the drives'
+                                       state (off / on / braking: the command watchdog)
 ``sp.joint_state``     ``sp``          filtered θ, θ̇, τ, validity, sensor ids, timestamps (SP → WM, §2.1)
 ``sp.wrist``           ``sp``          wrist wrench from the gauges, temporally integrated (§2.1, §3)
 ``wm.sp_request``      ``coordinator`` WM → SP requests: start/end criteria, update rate, filter and comparator
@@ -83,6 +84,12 @@ FAULT_SPIKE = 2  # the joint's position reads `value` rad off
 FAULT_DROPOUT = 3  # the wrist gauges read NaN
 FAULT_KINDS = {"sensor-nan": FAULT_NAN, "sensor-spike": FAULT_SPIKE, "sensor-dropout": FAULT_DROPOUT}
 
+# hw.sensors drive_state: the simulated arm's command watchdog (nasrem.hw.arm_node).
+DRIVE_OFF = 0  # no command yet: the drives are not enabled, zero torque
+DRIVE_ON = 1  # applying the newest command (computed from a sample <= plant.command_timeout_cycles old)
+DRIVE_BRAKING = 2  # the newest command is older: damping-only brake torque (the arm's own command)
+DRIVE_STATES = {DRIVE_OFF: "off", DRIVE_ON: "on", DRIVE_BRAKING: "braking"}
+
 CZ_KINDS = {"joint": 0, "end_effector": 1, "world": 2}
 CZ_NAMES = {v: k for k, v in CZ_KINDS.items()}
 OP_ALGORITHMS = {"autonomous": 0, "teleoperation": 1, "shared": 2}
@@ -109,7 +116,9 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("q_true", "f8", (n,)),  # ground truth, for evaluation only (SP and TD never read it)
                 ("qd_true", "f8", (n,)),
                 ("tau_applied", "f8", (n,)),
-                ("cmd_tick", "i8"),  # the sensor tick the applied command was computed from
+                ("cmd_tick", "i8"),  # the sample the applied command was computed from (DRIVE_BRAKING: tick)
+                ("drive_state", "u1"),  # DRIVE_* (this module): what the drives applied over the last period
+                ("cmd_age_cycles", "i8"),  # servo periods since the newest command's sample (-1: none yet)
             ]
         ),
         "sp.joint_state": _dt(

@@ -869,6 +869,11 @@ def analyse_fault(an: FaultAnalyser, inj: _Injection, nxt: _Injection | None) ->
     # --- tracking ---
     tr = _tracking_part(an, hw, servo, t0, clear_tick)
     out["tracking"] = tr
+    if tr.get("arm_brake_cycles"):
+        actions.append(
+            f"arm: no fresh command, braked after {tr['arm_braked_after_s']} s for {tr['arm_brake_cycles']} cycles "
+            f"(applied commands at most {tr['max_command_age_ticks']} cycles old)"
+        )
     criteria["tracking_within_bound"] = tr.get("back_within_bound_after_s")
 
     # --- torque ---
@@ -1147,18 +1152,37 @@ def _executor_part(
     return ex
 
 
+def command_age_cycles(hw: np.ndarray) -> np.ndarray:
+    """Age of the command the arm applied at each of its samples (``hist.hw``: ``tick``, ``cmd_tick``,
+    in tick order), in the arm's cycles: the samples from the one the command was computed from to
+    this one (1 in steady state). It is the plant's servo periods, so it equals the tick difference
+    unless the arm itself was late (its tick then jumps while its plant advances one period; the
+    arm's command watchdog counts the same way, :mod:`nasrem.hw.arm_node`). 0 while the arm brakes
+    (its own command: ``cmd_tick`` = ``tick``); the tick difference where the source sample is not
+    in ``hw``."""
+    ticks, src = hw["tick"], hw["cmd_tick"]
+    at = np.minimum(np.searchsorted(ticks, src), max(len(ticks) - 1, 0))
+    found = ticks[at] == src if len(ticks) else np.zeros(0, dtype=bool)
+    return np.where(found, np.arange(len(ticks)) - at, ticks - src)
+
+
 def _tracking_part(an: FaultAnalyser, hw: np.ndarray, servo: np.ndarray, t0: int, clear_tick: int) -> dict[str, Any]:
     """Tracking error before, during (until :data:`SETTLE_S` after the fault cleared) and after the
     fault; back within bound = the first time after the fault cleared from which the error stays
     within the bound for :data:`SETTLE_S`. Also how fast the arm moved once the fault cleared, next
-    to the commanded speed, and the age of the command the arm applied."""
+    to the commanded speed, the age of the command the arm applied (:func:`command_age_cycles`) and
+    the cycles the arm braked because its newest command was too old."""
     rate = an.rate_hz
     if not len(hw):
         return {"note": "no arm samples in the window"}
     res: dict[str, Any] = {"unit": "rad" if an.joint_space else "m", "reference": "commanded set point"}
     hw_ticks = hw["tick"]
-    cmd_age = hw_ticks - hw["cmd_tick"]
-    res["max_command_age_ticks"] = int(cmd_age[hw_ticks >= t0].max()) if (hw_ticks >= t0).any() else None
+    cmd_age = command_age_cycles(hw)
+    win = hw_ticks >= t0
+    res["max_command_age_ticks"] = int(cmd_age[win].max()) if win.any() else None
+    brake = win & (hw["cmd_tick"] == hw_ticks)
+    res["arm_brake_cycles"] = int(brake.sum())
+    res["arm_braked_after_s"] = _r((int(hw_ticks[np.argmax(brake)]) - t0) / rate, 4) if brake.any() else None
     late_hw = hw_ticks >= clear_tick
     if late_hw.any():
         res["peak_speed_rad_s"] = [round(float(x), 3) for x in np.abs(hw["qd_true"][late_hw]).max(axis=0)]

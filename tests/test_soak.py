@@ -341,13 +341,6 @@ def test_nothing_else_crashes_no_torque_over_its_limit_tracking_recovers_and_shm
 
 # -- behaviour that is wrong in code this module does not own --------------------------------------
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="nasrem/hw/arm_node.py latches the newest td.command and holds it forever: while the executor "
-    "is dead (restart: 1-3 s) the simulated arm keeps applying its last torque. Hardware drives stop after "
-    "a few missed commands (libfranka: 20 at 1 kHz); the arm should brake (e.g. damping only) after 20 "
-    "cycles without a fresh command.",
-)
 def test_arm_stops_applying_a_dead_executors_command_within_20_cycles(soak: dict[str, Any]) -> None:
     f = fault(soak, "kill:executor@27")
     assert f["tracking"]["max_command_age_ticks"] <= 20, f["tracking"]

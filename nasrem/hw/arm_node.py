@@ -2,15 +2,40 @@
 
 Tick k (the servo period; in lockstep the arm's tick drives every node):
 
-1. (k ≥ 1) apply the newest τ_act (zero-order hold; the command computed from sample k-1 when it
-   arrived in time, else the previous one) for one period and integrate the plant,
+1. (k ≥ 1) take the newest fresh τ_act from ``td.command`` and apply it for one period (zero-order
+   hold: the command computed from sample k-1 when it arrived in time, else the previous one), or
+   brake when that command is too old (the command watchdog below), and integrate the plant,
 2. sense and publish sample k on ``hw.sensors`` (raw counts, velocities, torques, wrist gauges, ids,
-   timestamps) and append it with the true state to the ``hist.hw`` ring,
-The arm latches the newest command at its sampling instants, as hardware on a synchronous 1 kHz bus
+   timestamps, and the drives' state) and append it with the true state to the ``hist.hw`` ring.
+
+The arm takes the newest command at its sampling instants, as hardware on a synchronous 1 kHz bus
 does: the torque computed from sample k is applied over the period that starts at tick k+1. The
 sensor-to-torque latency recorded in ``hist.hw`` is the time from sample k to the moment its command
 reached the actuators' input (the command's publish time); with the zero-order hold, the torque
 acts from the next integration step on.
+
+Command watchdog (what a user of real drives expects: libfranka stops the robot after 20 missed
+commands at 1 kHz, ``communication_constraints_violation``). The drives are in one of three states
+(``drive_state`` of ``hw.sensors``, :data:`nasrem.records.DRIVE_STATES`):
+
+* ``DRIVE_OFF``: no command yet since this process started. Start-up is not a fault: the drives are
+  enabled by the first command, and until then apply no torque (commands published before this
+  process started, by a previous arm's executor, are not taken).
+* ``DRIVE_ON``: the newest command is applied while it was computed from a sample at most
+  ``plant.command_timeout_cycles`` (N) servo periods old. A command is fresh when it is a new,
+  consistent publication with finite torques whose source sample (``src_tick``) is newer than the
+  applied one's; a republished old sample or a NaN torque is treated like a lost packet.
+* ``DRIVE_BRAKING``: the newest command is older than N periods (the executor is dead, hung, or its
+  inputs stopped): the arm applies the damping-only brake of :meth:`SimulatedArm.brake`, its own
+  command, and reports it as such (``cmd_tick`` = its own tick, so a monitor computing
+  ``tick - cmd_tick`` sees age 0, not a stale command). The first fresh command ends the brake.
+
+Freshness is judged by the command's source sample, counted in the arm's own cycles (plant periods),
+not by wall time or tick numbers: lockstep and real time behave the same, an executor late by a few
+cycles (or computing from a sample up to N periods old) never trips the brake, and when the *arm*
+is late its tick jumps while its plant advances one period, so its own lateness ages nothing. The
+command applied at tick k from sample s has age (samples published after s) + 1, 1 in steady state;
+the brake starts at the N-th consecutive cycle without a fresh command after a command of age 1.
 """
 
 from __future__ import annotations
@@ -26,8 +51,11 @@ from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
 from nasrem.initial import initial_configuration
-from nasrem.records import FAULT_DROPOUT, FAULT_NAN, FAULT_SPIKE
+from nasrem.records import DRIVE_BRAKING, DRIVE_OFF, DRIVE_ON, FAULT_DROPOUT, FAULT_NAN, FAULT_SPIKE
 from nasrem.runtime.node import Node, NodeContext
+
+#: ``src_tick`` of "no command yet" (older than any sample).
+_NO_COMMAND = -(1 << 62)
 
 
 class ArmNode(Node):
@@ -49,22 +77,37 @@ class ArmNode(Node):
         self.cmd_reader = ctx.gds.reader("td.command")
         self.cmd = self.cmd_reader.new_value()
         self.cmd_meta = ReadMeta()
-        self.tau_hold = np.zeros(self.dof)
-        self.cmd_tick = -1
+        self._cmd = FieldViews(self.cmd)
+        self._finite = np.zeros(self.dof, dtype=bool)
+        #: The applied command's torque [N m] and source sample (tick).
+        self.tau_cmd = np.zeros(self.dof)
+        self.cmd_src = _NO_COMMAND
         self.latency_ns = -1
-        self.last_seen_seq = 0
+        # Publications made before this process started belong to a previous arm's samples.
+        s = self.cmd_reader.seq()
+        self.last_seen_seq = s - (s & 1)
+        #: Servo periods without a fresh command that the drives tolerate (N).
+        self.timeout_cycles = int(cfg["plant"]["command_timeout_cycles"])
+        #: What the drives applied over the last period (DRIVE_*), and the newest command's age.
+        self.drive_state = DRIVE_OFF
+        self.cmd_age = -1
+        # Ticks of the last N+1 published samples: a command's age is how many of them are newer than
+        # its source sample, so ages up to N are exact and anything older reads N+2 (beyond the limit).
+        self._sample_ticks = np.full(self.timeout_cycles + 1, _NO_COMMAND, dtype=np.int64)
+        self._newer = np.zeros(self.timeout_cycles + 1, dtype=bool)
+        self._samples = 0  # samples published so far (the index of the next one)
+        self._cmd_index = 0  # index of the applied command's source sample
         v = self.sensors.value
         v["sensor_ids"][:] = self.arm.sensor_ids
         self.fault = LatestValue(ctx.gds.reader("fault.sensor"))
         self._out = FieldViews(self.sensors.value)
         self._hist = FieldViews(self.sample)
-        self._tau_cmd = self.cmd["tau"]
         self.cpr_over_2pi = cfg["plant"]["encoder_counts_per_rev"] / (2 * np.pi)
         self.gear = np.array([lk.motor.gear_ratio for lk in desc.links])
         self._publish(-1, ctx.clock.now_ns())
 
-    def _latch_command(self) -> None:
-        """Take the newest command for the actuators (zero-order hold until the next one)."""
+    def _take_command(self) -> None:
+        """Take the newest command for the actuators when it is fresh (see the module docstring)."""
         self.latency_ns = -1
         if self.cmd_reader.seq() == self.last_seen_seq:
             return
@@ -72,17 +115,31 @@ class ArmNode(Node):
         if meta.seq == 0 or not meta.consistent:
             return
         self.last_seen_seq = meta.seq
-        tau = self._tau_cmd
-        if np.isfinite(tau).all():
-            self.tau_hold[:] = tau
-        self.cmd_tick = int(self.cmd["src_tick"])
+        c = self._cmd
+        src = int(c.src_tick)
+        if src <= self.cmd_src or not np.isfinite(c.tau, out=self._finite).all():
+            return
+        self.tau_cmd[:] = c.tau
+        self.cmd_src = src
+        np.greater(self._sample_ticks, src, out=self._newer)
+        self._cmd_index = self._samples - 1 - int(np.count_nonzero(self._newer))
         if self.realtime:
-            self.latency_ns = meta.t_ns - int(self.cmd["t_sample_ns"])
+            self.latency_ns = meta.t_ns - int(c.t_sample_ns)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         if tick > 0:
-            self._latch_command()
-            self.arm.step(self.tau_hold)
+            self._take_command()
+            if self.cmd_src == _NO_COMMAND:
+                self.drive_state = DRIVE_OFF
+                self.arm.step(self.tau_cmd)  # zeros: not enabled yet
+            else:
+                self.cmd_age = self._samples - self._cmd_index
+                if self.cmd_age <= self.timeout_cycles:
+                    self.drive_state = DRIVE_ON
+                    self.arm.step(self.tau_cmd)
+                else:
+                    self.drive_state = DRIVE_BRAKING
+                    self.arm.brake()
         self._publish(tick, time.monotonic_ns() if self.realtime else t_ns)
 
     def _inject(self, tick: int, v: np.ndarray) -> None:
@@ -104,6 +161,9 @@ class ArmNode(Node):
         arm, v, s = self.arm, self._out, self._hist
         arm.sense()
         sim_ns = round(arm.time_s * 1e9)
+        state = self.drive_state
+        # The command source of this period: the executor's sample, the arm's own brake, or none.
+        cmd_tick = tick if state == DRIVE_BRAKING else (self.cmd_src if state == DRIVE_ON else -1)
         v.tick[...] = tick
         v.sim_time_ns[...] = sim_ns
         v.t_sample_ns[...] = t_sample_ns
@@ -117,8 +177,12 @@ class ArmNode(Node):
         v.q_true[:] = arm.q
         v.qd_true[:] = arm.qd
         v.tau_applied[:] = arm.tau_applied
-        v.cmd_tick[...] = self.cmd_tick
+        v.cmd_tick[...] = cmd_tick
+        v.drive_state[...] = state
+        v.cmd_age_cycles[...] = self.cmd_age
         self.sensors.publish(tick, Status.OK, t_sample_ns)
+        self._sample_ticks[self._samples % len(self._sample_ticks)] = tick
+        self._samples += 1
         if tick < 0:
             return
         s.tick[...] = tick
@@ -130,7 +194,7 @@ class ArmNode(Node):
         s.qd_meas[:] = arm.qd_meas
         s.tau_meas[:] = arm.tau_meas
         s.wrench_true[:] = arm.wrench_true
-        s.cmd_tick[...] = self.cmd_tick
-        s.latency_ns[...] = self.latency_ns  # of the command latched at this tick
+        s.cmd_tick[...] = cmd_tick  # braking: the arm's own tick (hist.hw has no drive_state field)
+        s.latency_ns[...] = self.latency_ns  # of the command taken at this tick
         s.saturated[...] = arm.saturated.any()
         self.hist.append(self.sample)

@@ -9,6 +9,9 @@
    :func:`nasrem.description.mjcf.coulomb_split`),
 3. integrates MuJoCo by one servo period.
 
+:meth:`brake` is the drives' own stop when the commands stop (see :mod:`nasrem.hw.arm_node`): one
+period of a damping-only torque computed from the plant's velocity.
+
 :meth:`sense` then produces what hardware would report (§2.1, table 1): motor encoder counts
 (quantised), joint velocities, joint torques and the wrist strain-gauge readings, with configurable
 noise, sensor ids and a timestamp. The true state is kept alongside for evaluation only.
@@ -70,6 +73,13 @@ class PlantOptions:
     seed: int = 1
     manipulator: int = 1
     coulomb_smoothing_rad_s: float = 1e-3
+    brake_time_constant_s: float = 0.01
+
+    @property
+    def brake_tau_s(self) -> float:
+        """The brake's time constant in use [s]: the configured one, at least two servo periods (the
+        brake is applied explicitly over a period; its speed decay factor 1 - dt/T stays in [0.5, 1))."""
+        return max(self.brake_time_constant_s, 2.0 * self.timestep_s)
 
     @classmethod
     def from_config(cls, cfg: dict) -> PlantOptions:
@@ -84,6 +94,7 @@ class PlantOptions:
             torque_noise_std=p["torque_noise_std"],
             gauge_noise_std=p["gauge_noise_std"],
             seed=p["seed"],
+            brake_time_constant_s=p["brake_time_constant_s"],
         )
 
 
@@ -150,6 +161,9 @@ class SimulatedArm:
         self._neg_limits = -self.torque_limits
         self._neg_bias = -self.coulomb_bias
         self._inv_smoothing = 1.0 / options.coulomb_smoothing_rad_s
+        self._brake_gain = -1.0 / options.brake_tau_s
+        self._brake_tau = np.zeros(self.dof)
+        self._brake_ratio = np.zeros(self.dof)
         if q0 is not None:
             self.reset(q0)
         mujoco.mj_forward(self.model, self.data)
@@ -204,6 +218,33 @@ class SimulatedArm:
         np.abs(f, out=f)
         f *= self._neg_bias
         mujoco.mj_step(self.model, self.data)
+
+    def brake(self) -> None:
+        """Brake for one period: apply τ = -s · M(q) θ̇ / T_b [N m] and integrate (see :meth:`step`).
+
+        Damping only, as a drive's dynamic brake (shorted windings give a torque proportional to the
+        speed and nothing else): no gravity compensation, no set point. The robot descriptions carry
+        no holding brakes, so under gravity the arm settles to a slow sag of about T_b M⁻¹ g instead
+        of stopping dead. The damping matrix M(q) / T_b (M: the plant's joint-space inertia at the
+        configuration of the last step, armature included) slows every joint with the same time
+        constant T_b whatever its inertia; a constant damping per joint derived from the torque limits
+        would be unstable when applied explicitly over a period on light joints (the Panda's wrist:
+        dt D / M ≈ 10 for full torque at 0.5 rad/s) and undefined where no limit is given.
+
+        ``s`` ≤ 1 scales the whole vector into the torque limits: one factor keeps the direction of
+        -M θ̇, so the brake only ever takes energy out (θ̇ᵀτ = -s θ̇ᵀ M θ̇ / T_b ≤ 0), where clipping
+        each joint on its own could push some joint through the coupling.
+        """
+        tau, ratio = self._brake_tau, self._brake_ratio
+        mujoco.mj_mulM(self.model, self.data, tau, self._qvel)
+        tau *= self._brake_gain
+        np.abs(tau, out=ratio)
+        np.maximum(ratio, 1e-300, out=ratio)
+        np.divide(self.torque_limits, ratio, out=ratio)
+        s = float(ratio.min())
+        if s < 1.0:
+            tau *= s * (1.0 - 1e-12)  # strictly inside the limits: a brake is not a saturated command
+        self.step(tau)
 
     def _next_noise(self) -> np.ndarray:
         """One sample's standard-normal noise for every noisy channel (drawn in blocks: one RNG call per
