@@ -22,7 +22,8 @@ record                 writer          content (§ of the note)
                                        operational space; payload estimate (§4.1.2, §4.2, §2.4.3)
 ``wm.avoidance``       ``avoidance``   τ_avd and the distance to the nearest obstacle (§4.3)
 ``td.params``          ``executor``    Servo_algorithm and C_z (TD → WM, §2.2, §2.4.3)
-``td.setpoint``        ``executor``    planned z_d, ż_d, z̈_d and jerk (TD planning → WM, §2.4.2)
+``td.setpoint``        ``executor``    planned z_d, ż_d, z̈_d and jerk (TD planning → WM, §2.4.2), the plan's
+                                       own time (paused while TD holds; read back by a restarted executor)
 ``td.command``         ``executor``    τ_act of the cycle (TD → WM and → the arm, §2.4.3)
 ``op.params``          ``operator``    C_o, Op_algorithm, R_o, T_w, T_ee (operator → WM, §2.2, table 2)
 ``op.setpoint``        ``operator``    the input device's z_0, ż_0, z̈_0, f_0 in C_o (§2.4.1)
@@ -237,6 +238,10 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("xd_d", "f8", (6,)),
                 ("xdd_d", "f8", (6,)),
                 ("xjerk_d", "f8", (6,)),
+                # The plan's own time [s] of this set point: it stops while the executor holds, so it lags
+                # the run's tick by the holds (and a restarted executor continues the plan from here).
+                ("plan_time_s", "f8"),
+                ("plan_rate", "f8"),  # ds/dt: 1 running, 0 held, in between while resuming after a hold
             ]
         ),
         "td.command": _dt(

@@ -11,12 +11,16 @@ waypoint.
   follows the same quintic scheme; the orientation turns about the fixed axis between consecutive
   waypoint orientations with a rest-to-rest quintic angle, so ω_d, ω̇_d are along that axis.
 
-Both evaluate into preallocated arrays (``sample(t)``) for use in the servo cycle.
+Both evaluate into preallocated arrays (``sample(t)``) for use in the servo cycle. ``t`` is the plan's
+own time, which the executor stops while it holds (:mod:`nasrem.td.plan_clock`). ``peak_rates()`` gives
+the plan's peak speeds and accelerations, which bound how fast a resume brings the arm back to the path
+(:mod:`nasrem.td.resume_blend`).
 """
 
 from __future__ import annotations
 
 import bisect
+import itertools
 
 import numpy as np
 
@@ -90,6 +94,11 @@ class _PiecewiseQuintic:
         jerk[:] = out[3]
 
 
+def _sample_times(t_knots: np.ndarray, per_segment: int) -> np.ndarray:
+    """Times [s] ``per_segment`` per segment over the moving part of a plan (for its peak rates)."""
+    return np.concatenate([np.linspace(a, b, per_segment, endpoint=False) for a, b in itertools.pairwise(t_knots)])
+
+
 def _durations(segment_s: list[float], n_points: int) -> np.ndarray:
     d = np.asarray(segment_s, dtype=float)
     if len(d) == 1 and n_points > 2:
@@ -121,6 +130,16 @@ class JointTrajectory:
     def sample(self, t: float) -> None:
         """Fill ``pos``, ``vel`` [/s], ``acc`` [/s²], ``jerk`` [/s³] at time t [s]."""
         self._pq.eval(t, self.pos, self.vel, self.acc, self.jerk)
+
+    def peak_rates(self, per_segment: int = 500) -> tuple[np.ndarray, np.ndarray]:
+        """Per joint the plan's peak |θ̇_d| [rad/s or m/s] and |θ̈_d| [/s²], sampled ``per_segment``
+        times per segment (not for the cycle: it overwrites the sample arrays)."""
+        v, a = np.zeros(self.dof), np.zeros(self.dof)
+        for t in _sample_times(self._pq.t_knots, per_segment):
+            self.sample(float(t))
+            np.maximum(v, np.abs(self.vel), out=v)
+            np.maximum(a, np.abs(self.acc), out=a)
+        return v, a
 
 
 class CartesianTrajectory:
@@ -161,7 +180,20 @@ class CartesianTrajectory:
         T[:3, 3] = self._pos.points[0]
         return T
 
+    def peak_rates(self, per_segment: int = 200) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's peak speeds [|v| m/s, |ω| rad/s] and accelerations [|v̇| m/s², |ω̇| rad/s²] (norms),
+        sampled ``per_segment`` times per segment (not for the cycle: it overwrites the sample arrays)."""
+        v, a = np.zeros(2), np.zeros(2)
+        for t in _sample_times(self.t_knots, per_segment):
+            self.sample(float(t))
+            v[0] = max(v[0], float(np.linalg.norm(self.twist[:3])))
+            v[1] = max(v[1], float(np.linalg.norm(self.twist[3:])))
+            a[0] = max(a[0], float(np.linalg.norm(self.accel[:3])))
+            a[1] = max(a[1], float(np.linalg.norm(self.accel[3:])))
+        return v, a
+
     def sample(self, t: float) -> None:
+        """Fill ``T``, ``twist`` [v m/s; ω rad/s], ``accel`` [/s²] and ``jerk`` [/s³] at time t [s]."""
         self._pos.eval(t, self._p, self._v, self._a, self._j)
         self.T[:3, 3] = self._p
         self.twist[:3], self.accel[:3], self.jerk[:3] = self._v, self._a, self._j

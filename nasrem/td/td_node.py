@@ -4,8 +4,17 @@ Each servo tick, triggered by the kinematics support's publication for the newes
 
 - **job assignment** (§2.4.1): with Op_algorithm ``autonomous`` the set points come from the planner
   (teleoperation and shared control are the operator's, see ``op.params``),
-- **planning** (§2.4.2): the set point z_d, ż_d, z̈_d and jerk at the sample's time, published on
-  ``td.setpoint`` (the dynamics support computes τ_model from it),
+- **planning** (§2.4.2): the set point z_d, ż_d, z̈_d and jerk at the plan's own time, published on
+  ``td.setpoint`` (the dynamics support computes τ_model from it). The plan's time follows the sample
+  ticks but stops while the executor holds (:mod:`nasrem.td.plan_clock`): the plan pauses with the arm
+  and, on resume, continues from the held state: the set point starts at the measured state, blends
+  back onto the paused point of the path (:mod:`nasrem.td.resume_blend`) while the plan's speed ramps up
+  again, both within the plan's own peak speed and acceleration. The path is then continued, late by
+  the hold (plus half the ramp). The plan's time is in ``td.setpoint`` (``plan_time_s``, ``plan_rate``)
+  every cycle; a restarted executor reads it back in ``configure`` and starts paused there, so its first
+  running cycle resumes the plan from the measured state instead of jumping to where the run's clock is.
+  A run's length is not extended by its holds: the run ends at its duration with the plan that much
+  less advanced (the lag is ``td.setpoint`` tick x period - ``plan_time_s``),
 - **executor** (§2.4.3): checks that its inputs are fresh (SP's state, the kinematics of that state,
   the dynamics no older than ``wm.stale_after_periods`` of their period) and that SP reports no fault;
   computes τ_act with the configured servo algorithm or holds safely, publishes ``td.command`` (to the
@@ -27,10 +36,17 @@ from nasrem.records import CZ_KINDS, OP_ALGORITHMS
 from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.td.executor import ALGORITHM_IDS, HoldReason, Mode, ServoExecutor, ServoInputs
+from nasrem.td.plan_clock import PlanClock
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory
+from nasrem.td.resume_blend import CartesianResumeBlend, JointResumeBlend, blend_ticks, ramp_ticks
 from nasrem.wm.dynamics import FrictionModel
 from nasrem.wm.representations import so3_exp, so3_log
 from nasrem.wm.robot import Robot
+
+# Floors of the plan's peak rates for sizing a resume (a joint or direction the plan never moves may
+# still have drifted during the hold): joint [rad/s, rad/s²]; Cartesian [m/s, rad/s], [m/s², rad/s²].
+JOINT_PEAK_FLOOR = (0.2, 1.0)
+CARTESIAN_PEAK_FLOOR = ((0.02, 0.2), (0.2, 1.0))
 
 
 class ServoTaskDecompositionNode(Node):
@@ -64,6 +80,26 @@ class ServoTaskDecompositionNode(Node):
         self._qd_friction = np.zeros(n)
         self.trajectory: JointTrajectory | CartesianTrajectory = make_trajectory(cfg)
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
+        # Resuming after a hold: the blend back onto the path and the speed ramp are sized from the
+        # plan's own peak rates (joint: per joint; Cartesian: [linear, angular]).
+        peak_v, peak_a = self.trajectory.peak_rates()
+        if self.joint_space:
+            self.peak_speed = np.maximum(peak_v, JOINT_PEAK_FLOOR[0])
+            self.peak_accel = np.maximum(peak_a, JOINT_PEAK_FLOOR[1])
+            self.blend: JointResumeBlend | CartesianResumeBlend = JointResumeBlend(n)
+        else:
+            self.peak_speed = np.maximum(peak_v, CARTESIAN_PEAK_FLOOR[0])
+            self.peak_accel = np.maximum(peak_a, CARTESIAN_PEAK_FLOOR[1])
+            self.blend = CartesianResumeBlend()
+        dim = n if self.joint_space else 6
+        self._off = np.zeros(dim)  # resume: measured - plan (joint, or [p; rotation vector])
+        self._off_rate = np.zeros(dim)
+        self._rate_meas = np.zeros(6)  # resume: the measured twist J θ̇ (Cartesian)
+        self._qd_plan = np.zeros(n)  # resume: the plan's tangent in joint space
+        self._R_off = np.eye(3)
+        self._axis = np.zeros(3)
+        self._off_norms = np.zeros(2)
+        self._plan_speeds = np.zeros(2)
         self.inputs = ServoInputs(n)
         self.inputs.q_d[:] = q0
         # Freshness limits [ticks].
@@ -98,10 +134,33 @@ class ServoTaskDecompositionNode(Node):
         self._hist = FieldViews(self.sample)
         self._fill_params(cfg)
         self.params_out.publish(-1, Status.OK, ctx.clock.now_ns())
-        self._plan(0)
-        self.setpoint_out.publish(-1, Status.OK, ctx.clock.now_ns())
+        self.plan_clock, restored_tick = self._restore_plan_clock(g, dim)
+        self._plan(restored_tick, running=None)
+        self.setpoint_out.publish(restored_tick, Status.OK, ctx.clock.now_ns())
         self.last_src = -2
         self.op_rows = np.ones(6, dtype=bool)
+
+    def _restore_plan_clock(self, g: Any, dim: int) -> tuple[PlanClock, int]:
+        """The plan's clock and the tick of the set point to publish before the first cycle.
+
+        A fresh run (``td.setpoint`` never published): the plan's time is the run's, from tick 0. A
+        restarted executor (the record survives in the run's segment): paused at the last published
+        ``plan_time_s``, so the first running cycle resumes the plan from the measured state. If that
+        record cannot be read (the previous instance was killed in the middle of publishing it), the
+        plan pauses at the first cycle's sample time instead (the plan without its delays so far).
+        """
+        reader = g.reader("td.setpoint")
+        prev = reader.new_value()
+        meta = reader.read(prev)
+        reader.close()
+        self._restore_at_first_cycle = False
+        if meta.consistent and meta.seq == 0:
+            return PlanClock(self.dt, dim), 0
+        if meta.consistent:
+            s0 = float(prev["plan_time_s"])
+            return PlanClock(self.dt, dim, s0=s0, paused=True), int(prev["tick"])
+        self._restore_at_first_cycle = True
+        return PlanClock(self.dt, dim, paused=True), -1
 
     def _fill_params(self, cfg: dict[str, Any]) -> None:
         """``td.params`` (Servo_algorithm, C_z, the task rows the operator leaves to TD) from a config."""
@@ -171,17 +230,37 @@ class ServoTaskDecompositionNode(Node):
 
         self.cfg = self.inbox.serve(self.cfg, tick, apply)
 
-    def _plan(self, tick: int) -> None:
-        """Planning: the set point at the sample's time into ``td.setpoint`` and the executor's inputs."""
-        traj, x, sp = self.trajectory, self.inputs, self.setpoint_out.value
-        traj.sample(tick * self.dt)
+    def _plan(self, tick: int, running: bool | None) -> None:
+        """Planning: the set point at the plan's time for sample ``tick`` into ``td.setpoint`` and the
+        executor's inputs. ``running``: the executor runs its control law this cycle (False: it holds,
+        and the plan stands still; None: before the first cycle, the clock as configured)."""
+        traj, x, sp, pc = self.trajectory, self.inputs, self.setpoint_out.value, self.plan_clock
+        if running is None:
+            pass
+        elif not running:
+            pc.pause()
+        else:
+            if pc.paused:
+                self._resume(tick)
+            pc.advance(tick)
+        traj.sample(pc.s)
         sp["tick"] = tick
+        sp["plan_time_s"] = pc.s
+        sp["plan_rate"] = pc.rate
         if isinstance(traj, JointTrajectory):
+            pc.scale(traj.vel, traj.acc, traj.jerk)
+            if self.blend.active:
+                assert isinstance(self.blend, JointResumeBlend)
+                self.blend.apply(tick, traj.pos, traj.vel, traj.acc, traj.jerk)
             x.q_d[:] = traj.pos
             x.qd_d[:] = traj.vel
             x.qdd_d[:] = traj.acc
             sp["jerk_d"][:] = traj.jerk
         else:
+            pc.scale(traj.twist, traj.accel, traj.jerk)
+            if self.blend.active:
+                assert isinstance(self.blend, CartesianResumeBlend)
+                self.blend.apply(tick, traj.T, traj.twist, traj.accel, traj.jerk)
             x.T_d[:] = traj.T
             x.xd_d[:] = traj.twist
             x.xdd_d[:] = traj.accel
@@ -192,6 +271,64 @@ class ServoTaskDecompositionNode(Node):
         sp["q_d"][:] = x.q_d
         sp["qd_d"][:] = x.qd_d
         sp["qdd_d"][:] = x.qdd_d
+
+    def _resume(self, tick: int) -> None:
+        """The first running cycle after a hold (or of a restarted executor): start the blend from the
+        measured state back onto the paused point of the plan and the plan's speed ramp.
+
+        The ramp starts at the fraction of the plan's speed the arm still has along the path (the
+        projection of θ̇ on the plan's joint-space tangent, in [0, 1]: 0 after a hold long enough to stop
+        the arm, about 1 after a hold of a cycle or two), so a short hold costs no slowdown; the blend
+        takes the rest of the measured state's difference from the plan.
+        """
+        traj, x, pc, dt = self.trajectory, self.inputs, self.plan_clock, self.dt
+        traj.sample(pc.s)  # the paused point; derivatives with respect to the plan's time
+        off, off_rate = self._off, self._off_rate
+        if isinstance(traj, JointTrajectory):
+            assert isinstance(self.blend, JointResumeBlend)
+            tangent = traj.vel
+            rate0 = _along(x.qd, tangent)
+            np.subtract(x.q, traj.pos, out=off)
+            np.multiply(tangent, rate0, out=off_rate)
+            np.subtract(x.qd, off_rate, out=off_rate)
+            if not (np.isfinite(off).all() and np.isfinite(off_rate).all()):
+                off[:] = off_rate[:] = 0.0  # no usable measurement: resume on the paused set point
+            nb = blend_ticks(off, self.peak_speed, self.peak_accel, dt)
+            ns = ramp_ticks(tangent, self.peak_accel, rate0, nb, dt)
+            self.blend.start(tick, off, off_rate, nb, dt)
+        else:
+            assert isinstance(self.blend, CartesianResumeBlend)
+            np.matmul(x.J_inv, traj.twist, out=self._qd_plan)
+            rate0 = _along(x.qd, self._qd_plan)
+            np.matmul(x.J, x.qd, out=self._rate_meas)
+            # Position [m] and orientation (R_meas = Rot(φ) R_plan, φ in world axes [rad]) offsets.
+            np.subtract(x.T[:3, 3], traj.T[:3, 3], out=off[:3])
+            np.matmul(x.T[:3, :3], traj.T[:3, :3].T, out=self._R_off)
+            so3_log(self._R_off, out=off[3:])
+            np.multiply(traj.twist, rate0, out=off_rate)
+            np.subtract(self._rate_meas, off_rate, out=off_rate)
+            if not (np.isfinite(off).all() and np.isfinite(off_rate).all()):
+                off[:] = off_rate[:] = 0.0
+            angle = float(np.linalg.norm(off[3:]))
+            w_rel = off_rate[3:]
+            axis = self._axis
+            w = float(np.linalg.norm(w_rel))
+            if angle > 1e-9:
+                np.multiply(off[3:], 1.0 / angle, out=axis)
+            elif w > 1e-12:  # no orientation offset: the axis of the relative angular velocity
+                angle = 0.0
+                np.multiply(w_rel, 1.0 / w, out=axis)
+            else:
+                angle = 0.0
+                axis[:] = (0.0, 0.0, 1.0)
+            self._off_norms[0] = float(np.linalg.norm(off[:3]))
+            self._off_norms[1] = angle
+            self._plan_speeds[0] = float(np.linalg.norm(traj.twist[:3]))
+            self._plan_speeds[1] = float(np.linalg.norm(traj.twist[3:]))
+            nb = blend_ticks(self._off_norms, self.peak_speed, self.peak_accel, dt)
+            ns = ramp_ticks(self._plan_speeds, self.peak_accel, rate0, nb, dt)
+            self.blend.start(tick, off[:3], off_rate[:3], axis, angle, float(axis @ w_rel), nb, dt)
+        pc.resume(tick, ns, rate0)
 
     def _hold_reason(self, src: int) -> HoldReason:
         if not (self.kin.published and self.dyn.published):
@@ -237,7 +374,11 @@ class ServoTaskDecompositionNode(Node):
         if self.uses_avoidance and self.avd.poll():
             x.tau_avd[:] = self.avd.value["tau_avd"]
         self._serve_request(tick)
-        self._plan(src)
+        if self._restore_at_first_cycle:  # restarted without a readable plan time: see _restore_plan_clock
+            self._restore_at_first_cycle = False
+            self.plan_clock.hold_at(src * self.dt)
+        reason = self._hold_reason(src)
+        self._plan(src, running=reason == HoldReason.NONE)
         self._job_assignment()
         if self.joint_space:
             self.friction_model.compute(x.qd_d, x.friction)
@@ -246,7 +387,6 @@ class ServoTaskDecompositionNode(Node):
             self.friction_model.compute(self._qd_friction, x.friction)
         realtime_stamp = None if self.realtime else t_ns
         self.setpoint_out.publish(src, Status.OK, realtime_stamp)
-        reason = self._hold_reason(src)
         e = self.executor
         tau = e.compute(x, reason)
         c = self._cmd
@@ -284,3 +424,13 @@ class ServoTaskDecompositionNode(Node):
             h.manipulability[...] = self._kin.manipulability
             h.damping[...] = self._kin.damping
         self.hist.append(self.sample)
+
+
+def _along(rate: np.ndarray, tangent: np.ndarray) -> float:
+    """The fraction of the plan's rate ``tangent`` that ``rate`` moves along it, in [0, 1] (0 where the
+    plan is at rest)."""
+    t2 = float(tangent @ tangent)
+    if not t2 > 1e-12:
+        return 0.0
+    r = float(rate @ tangent) / t2
+    return min(max(r, 0.0), 1.0) if math.isfinite(r) else 0.0

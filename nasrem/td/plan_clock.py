@@ -1,0 +1,142 @@
+"""The plan's own time: it stops while the executor holds and ramps back to the run's rate on resume.
+
+The planner (:mod:`nasrem.td.planner`) is a function of its time s [s]. Without holds s follows the
+run's sample ticks, s = k·dt (dt the servo period), so a run without holds samples the plan exactly as
+a plan anchored to the run's tick 0 would, bit for bit. While the executor holds the arm, s stands
+still: the plan pauses where the arm was stopped instead of running on without it. On resume s does
+not jump back to the run's rate: its rate ṡ rises from ``rate0`` (the fraction of the plan's speed the
+arm still has, 0 after a long hold) to 1 over ``ramp_ticks`` with the quintic smoothstep β, so the set
+point accelerates smoothly along the path; afterwards s runs at the run's rate again, delayed by the
+hold plus half the ramp's missing speed.
+
+The rate and its derivatives are what the chain rule needs to time-scale the plan's derivatives
+(:meth:`PlanClock.scale`): ż_d = z'(s) ṡ, z̈_d = z''(s) ṡ² + z'(s) s̈, z⃛_d = z'''(s) ṡ³ + 3 z''(s) ṡ s̈ +
+z'(s) s⃛.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def smoothstep(tau: float) -> tuple[float, float, float, float]:
+    """The quintic smoothstep on τ in [0, 1] and what the clock needs of it.
+
+    Returns (B(τ), β(τ), β'(τ), β''(τ)) with β = 10τ³ - 15τ⁴ + 6τ⁵ (0 → 1 with zero slope and curvature
+    at both ends) and B = ∫₀^τ β (B(1) = 1/2); derivatives with respect to τ.
+    """
+    t2 = tau * tau
+    t3 = t2 * tau
+    u = 1.0 - tau
+    big_b = t2 * t2 * (2.5 - 3.0 * tau + t2)
+    beta = t3 * (10.0 - 15.0 * tau + 6.0 * t2)
+    d_beta = 30.0 * t2 * u * u
+    dd_beta = 60.0 * tau * u * (1.0 - 2.0 * tau)
+    return big_b, beta, d_beta, dd_beta
+
+
+class PlanClock:
+    """The plan time s [s] of each sample tick, with its rate ṡ [1], s̈ [1/s] and s⃛ [1/s²].
+
+    ``dim``: the number of components of the plan's derivatives :meth:`scale` is given (the DOF for a
+    joint plan, 6 for a twist).
+
+    Call :meth:`pause` at every held cycle and :meth:`advance` at every running one (after
+    :meth:`resume` when the previous cycle was held). ``s0``: the plan time at ``base_tick`` (a fresh
+    run: 0 at tick 0); ``paused``: start paused at ``s0`` (a restarted executor, until its first
+    running cycle resumes).
+    """
+
+    def __init__(self, period_s: float, dim: int, s0: float = 0.0, base_tick: int = 0, paused: bool = False) -> None:
+        self.dt = period_s
+        self.s = s0
+        self.rate = 0.0 if paused else 1.0
+        self.rate_d = 0.0
+        self.rate_dd = 0.0
+        self.paused = paused
+        # Running: s = base_s + (tick - base_tick) dt.
+        self._base_s = s0
+        self._base_tick = base_tick
+        # The resume ramp: from s = _ramp_s0 at tick _ramp_tick over _ramp_ticks ticks.
+        self._ramp_tick = 0
+        self._ramp_ticks = 0
+        self._ramp_s0 = 0.0
+        self._ramp_rate0 = 1.0
+        self._tmp = np.zeros(dim)  # the scaling's scratch, one value per component of the plan
+
+    @property
+    def resuming(self) -> bool:
+        """True while the rate ramps back to 1 after a hold."""
+        return self._ramp_ticks > 0
+
+    def pause(self) -> None:
+        """The executor holds: s stays where the last running cycle left it, ṡ = 0."""
+        self.paused = True
+        self._ramp_ticks = 0
+        self.rate = self.rate_d = self.rate_dd = 0.0
+
+    def hold_at(self, s: float) -> None:
+        """Pause at plan time ``s`` [s] (a restarted executor that could not read its last plan time)."""
+        self.pause()
+        self.s = s
+
+    def resume(self, tick: int, ramp_ticks: int, rate0: float = 0.0) -> None:
+        """Continue from the paused s at sample ``tick``; ṡ goes from ``rate0`` (in [0, 1]) to 1 over
+        ``ramp_ticks`` (>= 1) ticks."""
+        if not self.paused:
+            raise RuntimeError("PlanClock.resume without a pause")
+        if ramp_ticks < 1:
+            raise ValueError(f"ramp_ticks must be >= 1, got {ramp_ticks}")
+        self.paused = False
+        self._ramp_tick = tick
+        self._ramp_ticks = ramp_ticks
+        self._ramp_s0 = self.s
+        self._ramp_rate0 = min(max(rate0, 0.0), 1.0)
+
+    def advance(self, tick: int) -> None:
+        """s, ṡ, s̈, s⃛ for sample ``tick`` of a running cycle."""
+        if self.paused:
+            raise RuntimeError("PlanClock.advance while paused: resume first")
+        n = self._ramp_ticks
+        if n:
+            k = tick - self._ramp_tick
+            r0 = self._ramp_rate0
+            T = n * self.dt
+            if k < n:
+                big_b, beta, d_beta, dd_beta = smoothstep(k / n)
+                self.s = self._ramp_s0 + T * (r0 * (k / n) + (1.0 - r0) * big_b)
+                self.rate = r0 + (1.0 - r0) * beta
+                self.rate_d = (1.0 - r0) * d_beta / T
+                self.rate_dd = (1.0 - r0) * dd_beta / (T * T)
+                return
+            # The ramp is over: back to the run's rate from where it ended (B(1) = 1/2).
+            self._base_s = self._ramp_s0 + T * 0.5 * (1.0 + r0)
+            self._base_tick = self._ramp_tick + n
+            self._ramp_ticks = 0
+        self.s = self._base_s + (tick - self._base_tick) * self.dt
+        self.rate = 1.0
+        self.rate_d = self.rate_dd = 0.0
+
+    def scale(self, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
+        """Time-scale the plan's derivatives with respect to s (in place) into derivatives in time.
+
+        Nothing to do at ṡ = 1, s̈ = s⃛ = 0 (so a run without holds is untouched); paused: all zero.
+        """
+        r, rd, rdd = self.rate, self.rate_d, self.rate_dd
+        if r == 1.0 and rd == 0.0 and rdd == 0.0:
+            return
+        if r == 0.0 and rd == 0.0 and rdd == 0.0:
+            vel[:] = acc[:] = jerk[:] = 0.0
+            return
+        tmp = self._tmp
+        # z⃛ = z''' ṡ³ + 3 z'' ṡ s̈ + z' s⃛ (before z'' and z' are overwritten)
+        jerk *= r * r * r
+        np.multiply(acc, 3.0 * r * rd, out=tmp)
+        jerk += tmp
+        np.multiply(vel, rdd, out=tmp)
+        jerk += tmp
+        # z̈ = z'' ṡ² + z' s̈
+        acc *= r * r
+        np.multiply(vel, rd, out=tmp)
+        acc += tmp
+        vel *= r
