@@ -79,6 +79,7 @@ class SensoryProcessingNode(Node):
         self._wrist = FieldViews(self.wrist_out.value)
         self._hist = FieldViews(self.sample)
         self._ids_copied = False
+        self._wrist.window[...] = self.wrist.window  # changes only with a WM request
 
     def _apply_request(self) -> None:
         if self.req_reader.seq() == self.req_seq:
@@ -96,6 +97,7 @@ class SensoryProcessingNode(Node):
         window = max(1, int(r["wrist_window"]))
         if window != self.wrist.window:
             self.wrist = WristSensoryProcessing(self.wrist.wrist, window)
+            self._wrist.window[...] = window
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self._apply_request()
@@ -138,7 +140,6 @@ class SensoryProcessingNode(Node):
         w.src_tick[...] = src
         w.wrench[:] = self.wrist.wrench
         w.valid[...] = wrist_fresh
-        w.window[...] = self.wrist.window
         w.last_good_tick[...] = self.last_wrist_good
         self.wrist_out.publish(src, Status.OK if wrist_fresh else Status.STALE, stamp)
         h = self._hist
