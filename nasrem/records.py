@@ -333,6 +333,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("cmd_tick", "i8"),
                 ("latency_ns", "i8"),  # sensor-to-torque for the command applied in this tick (-1: none new)
                 ("saturated", "u1"),
+                ("drive_state", "u1"),  # DRIVE_* (this module), as in hw.sensors
             ]
         ),
         "hist.sp": _dt(

@@ -30,7 +30,7 @@ from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system, make_trajectory
 from nasrem.nodeset import build_node_specs, servo_period_ns
-from nasrem.records import build_layout
+from nasrem.records import DRIVE_BRAKING, DRIVE_OFF, build_layout
 from nasrem.runtime.rt import CpuLatencyRequest
 from nasrem.runtime.stats import stats_record_name, summarize
 from nasrem.runtime.supervisor import Health, Supervisor
@@ -103,6 +103,9 @@ class RunMonitor:
         self.torque_limit_violations = 0
         self.saturation_cycles = 0
         self.hold_cycles = 0
+        self.brake_cycles = 0
+        self.last_drive = DRIVE_OFF
+        #: Safety events in the order seen: the executor's holds and resumes, the arm's brakes and releases.
         self.events: list[dict[str, Any]] = []
         self.last_mode = int(Mode.STARTING)
         self.last_reason = int(HoldReason.NO_DATA)
@@ -184,6 +187,7 @@ class RunMonitor:
                     {
                         "tick": int(ticks[i]),
                         "t_s": round(int(ticks[i]) / self.rate_hz, 4),
+                        "source": "executor",
                         "event": "hold" if m == Mode.HOLD else "resume",
                         "reason": HoldReason(r).name.lower() if m == Mode.HOLD else None,
                     }
@@ -200,6 +204,7 @@ class RunMonitor:
         if (lat >= 0).any():
             self.latency_ns.append(lat[lat >= 0].copy())
         np.maximum(self.peak_qd, np.abs(h["qd_true"]).max(axis=0), out=self.peak_qd)
+        self._on_drive_state(ticks, h["drive_state"])
         for c in self.clearance:
             for q in h["q_true"][::5]:  # every 5th sample: ρ changes by < 1 mm in 5 ms here
                 self.min_clearance_m = min(self.min_clearance_m, c.distance(q))
@@ -209,6 +214,25 @@ class RunMonitor:
             self._q_true[slot] = h["q_true"]
             return
         self._evaluate(ticks, h["q_true"], None, None)
+
+    def _on_drive_state(self, ticks: np.ndarray, drive: np.ndarray) -> None:
+        """The arm's command watchdog: count its brake cycles, an event where it starts or stops braking."""
+        braking = drive == DRIVE_BRAKING
+        self.brake_cycles += int(braking.sum())
+        before = np.empty_like(braking)
+        before[0] = self.last_drive == DRIVE_BRAKING
+        before[1:] = braking[:-1]
+        for i in np.flatnonzero(braking != before):
+            self.events.append(
+                {
+                    "tick": int(ticks[i]),
+                    "t_s": round(int(ticks[i]) / self.rate_hz, 4),
+                    "source": "arm",
+                    "event": "brake" if braking[i] else "release",
+                    "reason": "command_timeout" if braking[i] else None,
+                }
+            )
+        self.last_drive = int(drive[-1])
 
     def _evaluate(
         self, ticks: np.ndarray, q_true: np.ndarray, q_ref: np.ndarray | None, x_ref: np.ndarray | None
@@ -337,6 +361,7 @@ def build_summary(
             "torque_limit_violations": mon.torque_limit_violations,
             "saturation_cycles": mon.saturation_cycles,
             "hold_cycles": mon.hold_cycles,
+            "arm_brake_cycles": mon.brake_cycles,
         },
         "obstacles": {
             "count": len(cfg["obstacles"]),
@@ -374,6 +399,7 @@ def print_summary_table(s: dict[str, Any], out: Any = sys.stdout) -> None:
     sf = s["safety"]
     print(
         f"  safety: {len(sf['events'])} events, {sf['hold_cycles']} hold cycles, "
+        f"{sf['arm_brake_cycles']} arm brake cycles, "
         f"{sf['saturation_cycles']} saturated demands, {sf['torque_limit_violations']} torque-limit violations; "
         f"restarts {s['restarts']}",
         file=out,
@@ -405,13 +431,18 @@ class StatusLine:
         self.events_shown = 0
 
     def _say_events(self) -> None:
-        """The executor's safety events, one line each as they happen (holds are said, not hidden);
+        """The safety events, one line each as they happen (holds and brakes are said, not hidden);
         at most 5 per status interval so a flapping input cannot flood the terminal."""
         events = self.mon.events
         new = events[self.events_shown : self.events_shown + 5]
         for e in new:
-            what = f"HOLD ({e['reason']})" if e["event"] == "hold" else "resumed"
-            self.stream.write(("\n" if self.tty else "") + f"t {e['t_s']:.3f} s  executor {what}\n")
+            what = {
+                "hold": f"executor HOLD ({e['reason']})",
+                "resume": "executor resumed",
+                "brake": "arm BRAKING (no fresh command: the drives' watchdog)",
+                "release": "arm released the brake (fresh commands)",
+            }[e["event"]]
+            self.stream.write(("\n" if self.tty else "") + f"t {e['t_s']:.3f} s  {what}\n")
         self.events_shown += len(new)
         if len(events) > self.events_shown and len(new) == 5:
             skipped = len(events) - self.events_shown

@@ -28,8 +28,10 @@ from nasrem.gds.status import Status
 from nasrem.hw.arm_node import ArmNode
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
 from nasrem.records import DRIVE_BRAKING, DRIVE_OFF, DRIVE_ON
+from nasrem.run import RunMonitor
 from nasrem.runtime.node import NodeContext
 from nasrem.soak import command_age_cycles
+from nasrem.wm.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 PUMA = ROOT / "configs" / "puma.yaml"
@@ -233,6 +235,13 @@ def test_a_dead_executor_is_braked_and_the_soak_measure_sees_the_stale_cycles() 
     braking = hw["cmd_tick"] == hw["tick"]
     first_brake = dead.start + n  # the arm still applies the command of sample 1499 over ticks 1500..1519
     assert np.flatnonzero(braking).tolist() == list(range(first_brake, dead.stop + 1))
+    assert np.array_equal(hw["drive_state"] == DRIVE_BRAKING, braking)
+    # The run monitor counts the brake as a safety event, with its start and its release.
+    mon = RunMonitor(cfg, Robot.load(cfg["robot"]))
+    mon._on_hw(hw)
+    assert mon.brake_cycles == braking.sum()
+    arm_events = [(e["event"], e["tick"]) for e in mon.events if e["source"] == "arm"]
+    assert arm_events == [("brake", first_brake), ("release", dead.stop + 1)]
     # The measure the soak reports: the stale command reached exactly n cycles, then the brake (age 0).
     assert age[1:].max() == n and age[first_brake - 1] == n and not age[braking].any()
     assert (age[dead.stop + 1 :] == 1).all()  # commands resumed, each from the previous sample

@@ -27,7 +27,14 @@ from nasrem.config import load_config
 from nasrem.errors import ConfigError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.layout import Layout
-from nasrem.records import HISTORY_CAPACITY, SUPPORT_DYNAMICS, SUPPORT_KINEMATICS, build_layout
+from nasrem.records import (
+    DRIVE_BRAKING,
+    DRIVE_ON,
+    HISTORY_CAPACITY,
+    SUPPORT_DYNAMICS,
+    SUPPORT_KINEMATICS,
+    build_layout,
+)
 from nasrem.runtime.control import supervisor_record_spec
 from nasrem.runtime.node import NodeContext
 from nasrem.runtime.stats import CycleStats, NodeState, stats_record_name, stats_record_spec
@@ -184,6 +191,7 @@ class Plant:
             h["tau_applied"], h["tau_meas"] = 2 * q, 2 * q + 0.01
             h["latency_ns"] = 150_000 if k % 2 else -1
             h["saturated"] = 1 if 300 <= k < 305 else 0
+            h["drive_state"] = DRIVE_BRAKING if 610 <= k < 640 else DRIVE_ON
             self.hw.append(h)
             s = self.s_sp
             s["tick"], s["q_raw"], s["q"], s["qd"] = k, q + 1e-4, q, 0.01 * q
@@ -277,6 +285,7 @@ def test_every_servo_cycle_is_logged_on_three_timelines(
     assert any("saturated" in t for t in texts)
     assert sum("SP rejected the joint 3 reading" in t for t in texts) == 1  # one per interval; at a block's start
     assert sum("wrist sensor reading invalid" in t for t in texts) == 1
+    assert sum("arm braking" in t for t in texts) == 1
     assert not any("joint 1 reading" in t for t in texts)
     assert any(f"{total} servo cycles recorded" in t for t in texts)
     assert len(RrdReader(out).blueprints()) == 1

@@ -194,7 +194,8 @@ class ArmNode(Node):
         s.qd_meas[:] = arm.qd_meas
         s.tau_meas[:] = arm.tau_meas
         s.wrench_true[:] = arm.wrench_true
-        s.cmd_tick[...] = cmd_tick  # braking: the arm's own tick (hist.hw has no drive_state field)
+        s.cmd_tick[...] = cmd_tick  # braking: the arm's own tick
+        s.drive_state[...] = state
         s.latency_ns[...] = self.latency_ns  # of the command taken at this tick
         s.saturated[...] = arm.saturated.any()
         self.hist.append(self.sample)

@@ -34,7 +34,7 @@ import numpy as np
 import rerun as rr
 
 from nasrem.gds.status import Status
-from nasrem.records import CZ_NAMES, SUPPORT_NAMES
+from nasrem.records import CZ_NAMES, DRIVE_BRAKING, SUPPORT_NAMES
 from nasrem.runtime.stats import NodeState, percentiles_from_histogram
 from nasrem.td.executor import HoldReason, Mode
 from nasrem.viewer import blueprint as bp
@@ -295,6 +295,7 @@ class Recorder:
         ]
         self._wrist_invalid = _FallingEdgeEvents("SP: wrist sensor reading invalid", every)
         self._saturated = _FallingEdgeEvents("actuator torque saturated (plant clipped the command)", every)
+        self._braking = _FallingEdgeEvents("arm braking: no fresh command (the drives' watchdog)", 1)
         # Records.
         self._stats_prev: dict[str, np.ndarray] = {}
         self._node_state: dict[str, int] = {}
@@ -437,6 +438,7 @@ class Recorder:
         if has.any():
             send(bp.RT_LATENCY, _times(ticks[has], b["sim_time_ns"][has], wall[has]), _scalars(lat[has] / 1e3))
         self._saturated.feed(~b["saturated"].astype(bool), ticks, self._event)
+        self._braking.feed(b["drive_state"] != DRIVE_BRAKING, ticks, self._event)
         self.rows["hist.hw"] += n
 
     def log_sp(self, b: np.ndarray, lost: int = 0) -> None:
