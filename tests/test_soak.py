@@ -347,13 +347,6 @@ def test_arm_stops_applying_a_dead_executors_command_within_20_cycles(soak: dict
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="nasrem/td/executor.py resumes the control law on the trajectory's current set point after a hold: "
-    "after the 1-3 s hold of a kinematics restart the arm is up to ~2 rad behind and is driven back at "
-    "saturated torque, several times the plan's joint speed. Resuming should re-plan from the held state "
-    "(or blend back at the plan's speed).",
-)
 def test_resuming_after_a_hold_does_not_rush_the_arm_back_to_the_plan(soak: dict[str, Any]) -> None:
     tr = fault(soak, "kill:kinematics@3")["tracking"]
     limit = [1.5 * max(v, 0.2) for v in tr["commanded_peak_speed_rad_s"]]
