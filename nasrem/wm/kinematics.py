@@ -14,8 +14,8 @@ Both default to the robot description's base and tool, and may be changed at run
 constant transforms appended to the kinematic chain, §4.1.2), without rebuilding the model.
 
 :class:`CzKinematics` computes z, ż, the Jacobian in C_z and the wrench in C_z into preallocated arrays:
-one Pinocchio forward pass per servo cycle (``computeJointJacobians`` + frame placement), then
-3x3 / 6xN products.
+one Pinocchio forward pass per servo cycle (``computeJointJacobians`` + frame placement) at a tool
+frame of its own, then the 3x3 rotations into C_z where the reference frame is not the robot's world.
 """
 
 from __future__ import annotations

@@ -38,6 +38,8 @@ class KinematicsNode(Node):
         self._wrist = FieldViews(self.wrist.value)
         self._out = FieldViews(self.out.value)
         self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg))
+        self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]  # rewritten only when C_z changes
+        self._wrench_in_record = False  # the record's wrench fields hold a valid wrench (else zeros)
         k = cfg["wm"]["kinematics"]
         self.robot_kwargs = k
         self.inverse = InverseSupport(6, self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
@@ -65,6 +67,7 @@ class KinematicsNode(Node):
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.params.poll():
             self.kin.set_coordinates(cz_from_params(self.robot, self.params.value))
+            self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]
             self._set_rows(self.params.value["task_rows"].astype(bool))
         if self.activation.poll():
             self.active = int(self.activation.value["active"])
@@ -85,7 +88,6 @@ class KinematicsNode(Node):
         kin.update(q, qd, wrench)
         v = self._out
         v.src_tick[...] = src
-        v.cz_kind[...] = CZ_KINDS[kin.cz.kind]
         v.q[...] = q
         v.T[...] = kin.T
         n6 = min(6, kin.z_dot.shape[0])
@@ -107,10 +109,12 @@ class KinematicsNode(Node):
             v.damping[...] = inv.lam
             if inv.lam > 0.0:
                 status = Status.SINGULAR
-        if wrench is None:
-            v.wrench[...] = 0.0
-            v.wrench_valid[...] = False
-        else:
+        if wrench is not None:
             v.wrench[...] = kin.wrench
             v.wrench_valid[...] = True
+            self._wrench_in_record = True
+        elif self._wrench_in_record:
+            v.wrench[...] = 0.0
+            v.wrench_valid[...] = False
+            self._wrench_in_record = False
         self.out.publish(src, status, t_ns)
