@@ -242,3 +242,19 @@ def test_inverse_support_without_damping_refuses_a_singular_jacobian() -> None:
     J[5] = 0.0
     with pytest.raises(SingularConfiguration, match="not positive definite"):
         s.update(J)
+
+
+def test_damped_inverse_matches_the_textbook_formula_and_refuses_a_rank_loss_without_damping() -> None:
+    panda = nasrem.load_robot("panda")
+    rng = np.random.default_rng(9)
+    for lam in (0.0, 1e-4, 0.02, 1.0):
+        J = panda.jacobian(rng.uniform(panda.lower, panda.upper))
+        expected = J.T @ np.linalg.inv(J @ J.T + lam * np.eye(6))
+        np.testing.assert_allclose(damped_inverse(J, lam), expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    J = puma_wrist_centre_jacobian(PUMA_Q)
+    J[5] = 0.0
+    with pytest.raises(SingularConfiguration):
+        damped_inverse(J, 0.0)
+    with pytest.raises(SingularConfiguration):
+        pseudoinverse(J)
+    assert np.all(np.isfinite(damped_inverse(J, 0.01)))

@@ -17,12 +17,26 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg as sla  # LAPACK (potrf, potrs) and its wrappers
+import scipy.linalg as sla  # LAPACK's potrf, potrs
 
 from nasrem.errors import SingularConfiguration
 
 #: Below this reciprocal condition number an exact inverse is refused.
 RCOND_MIN = 1e-10
+
+# LAPACK's Cholesky factorisation and solve (double precision), called directly: the array-API wrappers
+# (``scipy.linalg.cho_factor`` / ``cho_solve``) check and copy their arguments for several µs per call,
+# more than factorising a 6x6 costs.
+_POTRF, _POTRS = sla.get_lapack_funcs(("potrf", "potrs"), (np.zeros((1, 1)),))
+
+
+def _cholesky_solve_t(A: np.ndarray, B: np.ndarray, singular: str) -> np.ndarray:
+    """(A⁻¹ B)ᵀ for a symmetric positive definite A (which it overwrites); :class:`SingularConfiguration`
+    with the message ``singular`` when A is not (numerically) positive definite."""
+    c, info = _POTRF(A, lower=1, clean=0, overwrite_a=1)
+    if info != 0:
+        raise SingularConfiguration(singular)
+    return _POTRS(c, B, lower=1)[0].T
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -68,11 +82,7 @@ def block_triangular_inverse(J: np.ndarray, tol: float = 1e-9) -> np.ndarray:
 
 def pseudoinverse(J: np.ndarray) -> np.ndarray:
     """Right pseudoinverse J⁺ = Jᵀ (J Jᵀ)⁻¹ via Cholesky of J Jᵀ (J of full row rank)."""
-    try:
-        c = sla.cho_factor(J @ J.T, lower=True, check_finite=False)
-    except np.linalg.LinAlgError:
-        raise SingularConfiguration("J Jᵀ is not positive definite: J has lost row rank") from None
-    return sla.cho_solve(c, J, check_finite=False).T
+    return _cholesky_solve_t(J @ J.T, J, "J Jᵀ is not positive definite: J has lost row rank")
 
 
 def singularity_robust_lambda(w: float, w0: float, lambda_max: float) -> float:
@@ -83,11 +93,12 @@ def singularity_robust_lambda(w: float, w0: float, lambda_max: float) -> float:
 
 
 def damped_inverse(J: np.ndarray, lam: float) -> np.ndarray:
-    """Singularity-robust inverse Jᵀ (J Jᵀ + λ I)⁻¹ (λ ≥ 0 [same units as J Jᵀ]); exact J⁺ at λ = 0."""
+    """Singularity-robust inverse Jᵀ (J Jᵀ + λ I)⁻¹ (λ ≥ 0 [same units as J Jᵀ]); exact J⁺ at λ = 0.
+
+    :class:`SingularConfiguration` when J Jᵀ + λ I is not positive definite (λ = 0 and J lost rank)."""
     JJt = J @ J.T
-    JJt[np.diag_indices_from(JJt)] += lam
-    c = sla.cho_factor(JJt, lower=True, check_finite=False)
-    return sla.cho_solve(c, J, check_finite=False).T
+    JJt.flat[:: JJt.shape[0] + 1] += lam  # the diagonal
+    return _cholesky_solve_t(JJt, J, "J Jᵀ + λI is not positive definite: λ = 0 and J has lost row rank")
 
 
 def nullspace_projector(J: np.ndarray, J_pinv: np.ndarray | None = None) -> np.ndarray:
@@ -102,11 +113,10 @@ class InverseSupport:
     ``update(J)`` computes, without allocating: w (manipulability), λ (Nakamura), J_inv (the damped
     inverse, exactly J⁺ or J⁻¹ away from singularities, where λ = 0) and N = I - J_inv J.
 
-    It calls LAPACK's Cholesky factorisation and solve (``potrf`` / ``potrs``) directly, in place: the
-    array-API wrappers (``scipy.linalg.cho_factor`` / ``cho_solve``, ``np.linalg.det``) cost several
-    µs each for a 6x6, more than the factorisation. The manipulability comes from the same factor,
-    J Jᵀ = L Lᵀ: w = √det(J Jᵀ) = ∏ L_ii; a J Jᵀ that is not numerically positive definite (J has lost
-    rank) has w = 0. Only when w < w0 is J Jᵀ + λ I factorised a second time.
+    It calls LAPACK's Cholesky factorisation and solve (``potrf`` / ``potrs``) directly, in place (the
+    array-API wrappers, and ``np.linalg.det``, cost several µs each for a 6x6). The manipulability
+    comes from the same factor, J Jᵀ = L Lᵀ: w = √det(J Jᵀ) = ∏ L_ii; a J Jᵀ that is not numerically
+    positive definite (J has lost rank) has w = 0. Only when w < w0 is J Jᵀ + λ I factorised again.
     """
 
     def __init__(self, rows: int, dof: int, w0: float = 0.01, lambda_max: float = 0.02) -> None:
@@ -121,7 +131,7 @@ class InverseSupport:
         self.J_inv = self._X.T
         self.N = np.zeros((dof, dof))
         self._eye = np.eye(dof)
-        self._potrf, self._potrs = sla.get_lapack_funcs(("potrf", "potrs"), (self._L,))
+        self._potrf, self._potrs = _POTRF, _POTRS
         self.w = 0.0
         self.lam = 0.0
 
