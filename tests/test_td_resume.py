@@ -23,7 +23,14 @@ from nasrem.runtime.node import NodeContext
 from nasrem.td.executor import Mode
 from nasrem.td.plan_clock import PlanClock, smoothstep
 from nasrem.td.planner import JointTrajectory
-from nasrem.td.resume_blend import MIN_BLEND_S, CartesianResumeBlend, JointResumeBlend, blend_ticks, ramp_ticks
+from nasrem.td.resume_blend import (
+    MAX_BLEND_S,
+    MIN_BLEND_S,
+    CartesianResumeBlend,
+    JointResumeBlend,
+    blend_ticks,
+    ramp_ticks,
+)
 from nasrem.td.td_node import ServoTaskDecompositionNode
 from nasrem.wm.representations import so3_exp, so3_log
 
@@ -171,9 +178,13 @@ def test_cartesian_blend_angular_rates_are_those_of_the_blended_pose() -> None:
 
 def test_blend_and_ramp_are_sized_by_the_plans_peak_rates() -> None:
     v, a = np.array([1.0, 0.5]), np.array([2.0, 2.0])
-    assert blend_ticks(np.zeros(2), v, a, DT) == round(MIN_BLEND_S / DT)
-    n = blend_ticks(np.array([0.5, 0.0]), v, a, DT)
+    assert blend_ticks(np.zeros(2), v, a, 0.0, DT) == round(MIN_BLEND_S / DT)
+    n = blend_ticks(np.array([0.5, 0.0]), v, a, 0.0, DT)
     assert 1.875 * 0.5 / (n * DT) <= 0.5 * v[0] + 1e-9  # the blend's peak speed within half the plan's
+    # The arm still moving at 60 % of the plan's speed: the plan takes up to 80 %, the blend 20 %.
+    m = blend_ticks(np.array([0.1, 0.0]), v, a, 0.6, DT)
+    assert 1.875 * 0.1 / (m * DT) <= 0.2 * v[0] + 1e-9
+    assert blend_ticks(np.array([0.1, 0.0]), v, a, 1.0, DT) == round(MAX_BLEND_S / DT)
     assert ramp_ticks(np.zeros(2), a, 0.0, n, DT) == 2 * n
     m = ramp_ticks(np.array([1.0, 0.0]), np.array([0.1, 1.0]), 0.0, n, DT)
     assert 1.875 * 1.0 / (m * DT) <= 0.1 + 1e-9  # the ramp's s̈ z' within the plan's peak acceleration
@@ -252,10 +263,15 @@ def test_after_a_hold_the_plan_continues_from_where_it_paused_at_the_plans_speed
     # The plan stood still through the hold at the time of the last running cycle ...
     assert np.all(t_plan[first:resume] == t_plan[first - 1]) and np.all(tr.col("plan_rate", first, resume) == 0.0)
     assert np.all(tr.col("qd_d", first, resume) == 0.0)
-    # ... and continued from there: the first set point after the hold is the measured state (no step
-    # in the error), on the plan's time where it paused.
-    assert t_plan[resume] == t_plan[first - 1]
+    # ... and went on from there: from the point of the path nearest where the arm coasted to (ahead of
+    # the paused one, not further than the plan would have gone), with the set point at the measured
+    # state (no step in the error).
+    assert t_plan[first - 1] < t_plan[resume] <= t_plan[first - 1] + (resume - first + 1) * DT
     assert np.allclose(tr.rows[resume]["q_d"], tr.rows[resume]["q"], atol=1e-12)
+    plan.sample(t_plan[first - 1])
+    behind = np.abs(tr.rows[resume]["q"] - plan.pos).max()
+    plan.sample(t_plan[resume])
+    assert np.abs(tr.rows[resume]["q"] - plan.pos).max() < 0.5 * behind
     # The commanded speed after the resume is within the plan's own peak speed, per joint, and the
     # arm follows it (before the change: driven back ~2 rad at saturated torque).
     v_plan = plan.peak_rates()[0]
@@ -276,7 +292,7 @@ def test_after_a_hold_the_plan_continues_from_where_it_paused_at_the_plans_speed
 
 def test_a_short_hold_costs_no_slowdown() -> None:
     """A hold of two cycles (the kinematics 5 ticks late): the arm still moves at the plan's speed, so
-    the plan resumes at its full rate and is late by about the hold only."""
+    the plan resumes where the arm is along the path at its full rate, hardly late at all."""
     cfg = _lockstep("puma.yaml")
     with InProcessNodeSet(cfg, "lockstep") as ns:
         tr = _Trace(ns)
@@ -287,7 +303,7 @@ def test_a_short_hold_costs_no_slowdown() -> None:
     resume = int(held[-1]) + 1
     assert tr.rows[resume]["plan_rate"] > 0.95
     lag = tr.rows[-1]["sp_tick"] * DT - tr.rows[-1]["plan_time_s"]
-    assert lag <= (len(held) + 10) * DT, lag
+    assert lag <= 3 * DT, lag
 
 
 def test_a_restarted_executor_continues_the_plan_from_its_record() -> None:
@@ -317,14 +333,17 @@ def test_a_restarted_executor_continues_the_plan_from_its_record() -> None:
         first = tr.step(kill_at + dead)
         for k in range(kill_at + dead + 1, kill_at + dead + 3000):
             tr.step(k)
-    assert first["mode"] == Mode.RUNNING and first["plan_time_s"] == s_killed
-    assert np.allclose(first["q_d"], first["q"], atol=1e-12)  # from the measured state, no jump
+    # The new instance goes on from its predecessor's plan time (or from the point of the path nearest
+    # the arm ahead of it, where the arm rolled on while braked), from the measured state: no jump to
+    # where the run's clock is, 0.4 s further along a path moving at up to 1.7 rad/s.
+    assert first["mode"] == Mode.RUNNING
+    assert s_killed <= first["plan_time_s"] <= s_killed + 0.5 * dead * DT, first["plan_time_s"]
+    assert np.allclose(first["q_d"], first["q"], atol=1e-12)
     t_plan = tr.col("plan_time_s", kill_at + dead)
     assert np.all(np.diff(t_plan) > 0)
     lag = tr.rows[-1]["sp_tick"] * DT - t_plan[-1]
-    assert lag >= dead * DT  # the plan did not jump ahead to the run's clock
-    # A restarted executor would otherwise have commanded the set point ~0.4 s ahead on a path moving
-    # at up to 1.7 rad/s; here the commanded speed stays within the plan's.
+    assert lag >= 0.5 * dead * DT
+    # The commanded speed stays within the plan's (the arm, braked, was nearly at rest at the restart).
     plan = make_trajectory(cfg)
     assert isinstance(plan, JointTrajectory)
     assert np.all(np.abs(tr.col("qd_d", kill_at + dead + 1)).max(axis=0) <= plan.peak_rates()[0] + 1e-9)

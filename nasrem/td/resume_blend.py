@@ -18,7 +18,9 @@ is continuous in position and velocity at the resume and joins the path smoothly
   ω̇_d and the angular jerk of the product exact.
 
 :func:`blend_ticks` and :func:`ramp_ticks` size the blend and the plan's speed ramp from the plan's own
-peak rates (``JointTrajectory.peak_rates``), so the arm comes back at the plan's speed, not faster.
+peak rates (``JointTrajectory.peak_rates``), so the commanded speed stays within the plan's peak speed
+(apart from the arm's own velocity at the resume, where the set point starts) and the arm comes back at
+the plan's speed, not faster.
 
 Everything is preallocated: :meth:`start` and :meth:`apply` run inside the servo cycle.
 """
@@ -33,30 +35,44 @@ from nasrem.wm.representations import so3_exp
 
 #: The shortest blend [s]: a hold of a few cycles still resumes over a tenth of a second.
 MIN_BLEND_S = 0.1
+#: The longest blend [s]: an offset the speed budget would fade more slowly than this (the arm still
+#: moving at nearly the plan's speed, and off the path) fades over this time.
+MAX_BLEND_S = 2.0
 
 # Peak speed and acceleration of a quintic rest-to-rest move of length d over T: 15/8 d/T and
-# 10/√3 d/T². The blend takes half of the plan's peak speed and acceleration (the plan's own speed,
-# ramping up meanwhile, takes at most the other half, see ramp_ticks).
+# 10/√3 d/T².
 _QUINTIC_PEAK_SPEED = 15.0 / 8.0
 _QUINTIC_PEAK_ACCEL = 10.0 / math.sqrt(3.0)
 # Peak of β' for the smoothstep β (the plan's rate ramp): 15/8.
 _SMOOTHSTEP_PEAK_SLOPE = 15.0 / 8.0
 
 
-def blend_ticks(offset: np.ndarray, peak_speed: np.ndarray, peak_accel: np.ndarray, period_s: float) -> int:
-    """Ticks for a blend that removes ``offset`` (per component, its absolute value) at no more than
-    half of ``peak_speed`` and ``peak_accel`` (the plan's peaks, same units per component; positive),
-    and not shorter than :data:`MIN_BLEND_S`."""
+def blend_ticks(
+    offset: np.ndarray, peak_speed: np.ndarray, peak_accel: np.ndarray, rate0: float, period_s: float
+) -> int:
+    """Ticks for a blend that removes ``offset`` (per component, its absolute value) within the share
+    of the plan's ``peak_speed`` that the plan's own speed leaves free, and within half of its
+    ``peak_accel`` (same units per component; positive); between :data:`MIN_BLEND_S` and
+    :data:`MAX_BLEND_S`.
+
+    While the blend runs the plan's rate is at most (1 + ``rate0``)/2 (:func:`ramp_ticks` makes the
+    ramp at least twice as long), so the plan moves the set point at most (1 + rate0)/2 of its peak
+    speed and the blend gets the other (1 - rate0)/2: together within the plan's peak speed.
+    """
+    share = 0.5 * (1.0 - min(max(rate0, 0.0), 1.0))
     t = MIN_BLEND_S
     for d, v, a in zip(offset, peak_speed, peak_accel, strict=True):
         d = abs(float(d))
-        t = max(t, 2.0 * _QUINTIC_PEAK_SPEED * d / v, math.sqrt(2.0 * _QUINTIC_PEAK_ACCEL * d / a))
-    return max(1, math.ceil(t / period_s - 1e-9))
+        if d == 0.0:
+            continue
+        t = max(t, math.sqrt(2.0 * _QUINTIC_PEAK_ACCEL * d / a))
+        t = max(t, _QUINTIC_PEAK_SPEED * d / (share * v) if share > 0.0 else math.inf)
+    return max(1, math.ceil(min(t, MAX_BLEND_S) / period_s - 1e-9))
 
 
 def ramp_ticks(plan_speed: np.ndarray, peak_accel: np.ndarray, rate0: float, blend: int, period_s: float) -> int:
-    """Ticks of the plan's rate ramp from ``rate0`` to 1: at least twice the blend (so ṡ <= 1/2 while
-    the blend still moves the set point), and long enough that the ramp's s̈ z'(s) stays within
+    """Ticks of the plan's rate ramp from ``rate0`` to 1: at least twice the blend (so ṡ <= (1 + rate0)/2
+    while the blend still moves the set point), and long enough that the ramp's s̈ z'(s) stays within
     ``peak_accel`` at the paused point's plan speed ``plan_speed`` (per component, |z'(s)|): the arm
     regains the plan's speed at the plan's own peak acceleration."""
     t = 2 * blend * period_s

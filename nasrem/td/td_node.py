@@ -47,6 +47,9 @@ from nasrem.wm.robot import Robot
 # still have drifted during the hold): joint [rad/s, rad/s²]; Cartesian [m/s, rad/s], [m/s², rad/s²].
 JOINT_PEAK_FLOOR = (0.2, 1.0)
 CARTESIAN_PEAK_FLOOR = ((0.02, 0.2), (0.2, 1.0))
+# Gauss-Newton steps for the point of the path nearest the arm when resuming (the coast after a hold is
+# short against the path's curvature: one or two steps converge).
+RESUME_SEARCH_STEPS = 3
 
 
 class ServoTaskDecompositionNode(Node):
@@ -96,6 +99,7 @@ class ServoTaskDecompositionNode(Node):
         self._off_rate = np.zeros(dim)
         self._rate_meas = np.zeros(6)  # resume: the measured twist J θ̇ (Cartesian)
         self._qd_plan = np.zeros(n)  # resume: the plan's tangent in joint space
+        self._dq = np.zeros(n)  # resume: a Cartesian offset in joint space
         self._R_off = np.eye(3)
         self._axis = np.zeros(3)
         self._off_norms = np.zeros(2)
@@ -154,10 +158,14 @@ class ServoTaskDecompositionNode(Node):
         meta = reader.read(prev)
         reader.close()
         self._restore_at_first_cycle = False
+        # The last sample the plan ran at: a resume goes on no further along the plan than it would
+        # have gone since then without the hold.
+        self._last_running_src = 0
         if meta.consistent and meta.seq == 0:
             return PlanClock(self.dt, dim), 0
         if meta.consistent:
             s0 = float(prev["plan_time_s"])
+            self._last_running_src = int(prev["tick"])
             return PlanClock(self.dt, dim, s0=s0, paused=True), int(prev["tick"])
         self._restore_at_first_cycle = True
         return PlanClock(self.dt, dim, paused=True), -1
@@ -243,6 +251,7 @@ class ServoTaskDecompositionNode(Node):
             if pc.paused:
                 self._resume(tick)
             pc.advance(tick)
+            self._last_running_src = tick
         traj.sample(pc.s)
         sp["tick"] = tick
         sp["plan_time_s"] = pc.s
@@ -273,38 +282,43 @@ class ServoTaskDecompositionNode(Node):
         sp["qdd_d"][:] = x.qdd_d
 
     def _resume(self, tick: int) -> None:
-        """The first running cycle after a hold (or of a restarted executor): start the blend from the
-        measured state back onto the paused point of the plan and the plan's speed ramp.
+        """The first running cycle after a hold (or of a restarted executor): where on the plan to go
+        on from, the blend from the measured state back onto it and the plan's speed ramp.
 
-        The ramp starts at the fraction of the plan's speed the arm still has along the path (the
-        projection of θ̇ on the plan's joint-space tangent, in [0, 1]: 0 after a hold long enough to stop
-        the arm, about 1 after a hold of a cycle or two), so a short hold costs no slowdown; the blend
-        takes the rest of the measured state's difference from the plan.
+        The plan goes on from the point of the path nearest the arm ahead of where it paused (Gauss-
+        Newton steps along the plan's joint-space tangent, no further than the plan would have gone
+        without the hold): an arm that coasted on along the path while it was held is not pulled back.
+        The ramp starts at the fraction of the plan's speed the arm still has along the path (θ̇
+        projected on that tangent, in [0, 1]: 0 after a hold long enough to stop the arm, about 1 after
+        a hold of a cycle or two), so a short hold costs no slowdown; the blend takes what is left of
+        the measured state's difference from the plan.
         """
-        traj, x, pc, dt = self.trajectory, self.inputs, self.plan_clock, self.dt
-        traj.sample(pc.s)  # the paused point; derivatives with respect to the plan's time
-        off, off_rate = self._off, self._off_rate
+        pc, dt = self.plan_clock, self.dt
+        s_pause = pc.s
+        s_max = s_pause + max(0, tick - self._last_running_src) * dt
+        s = s_pause
+        for _ in range(RESUME_SEARCH_STEPS):
+            step = self._offsets_along(s)
+            s_next = min(max(s + step, s_pause), s_max)
+            if abs(s_next - s) < 1e-9:
+                break
+            s = s_next
+        pc.hold_at(s)
+        self._offsets_along(s)
+        rate0 = _along(self.inputs.qd, self._qd_plan)
+        off, off_rate, traj = self._off, self._off_rate, self.trajectory
         if isinstance(traj, JointTrajectory):
             assert isinstance(self.blend, JointResumeBlend)
-            tangent = traj.vel
-            rate0 = _along(x.qd, tangent)
-            np.subtract(x.q, traj.pos, out=off)
-            np.multiply(tangent, rate0, out=off_rate)
-            np.subtract(x.qd, off_rate, out=off_rate)
+            np.multiply(traj.vel, rate0, out=off_rate)
+            np.subtract(self.inputs.qd, off_rate, out=off_rate)
             if not (np.isfinite(off).all() and np.isfinite(off_rate).all()):
-                off[:] = off_rate[:] = 0.0  # no usable measurement: resume on the paused set point
-            nb = blend_ticks(off, self.peak_speed, self.peak_accel, dt)
-            ns = ramp_ticks(tangent, self.peak_accel, rate0, nb, dt)
+                off[:] = off_rate[:] = 0.0  # no usable measurement: resume on the plan's set point
+            nb = blend_ticks(off, self.peak_speed, self.peak_accel, rate0, dt)
+            ns = ramp_ticks(traj.vel, self.peak_accel, rate0, nb, dt)
             self.blend.start(tick, off, off_rate, nb, dt)
         else:
             assert isinstance(self.blend, CartesianResumeBlend)
-            np.matmul(x.J_inv, traj.twist, out=self._qd_plan)
-            rate0 = _along(x.qd, self._qd_plan)
-            np.matmul(x.J, x.qd, out=self._rate_meas)
-            # Position [m] and orientation (R_meas = Rot(φ) R_plan, φ in world axes [rad]) offsets.
-            np.subtract(x.T[:3, 3], traj.T[:3, 3], out=off[:3])
-            np.matmul(x.T[:3, :3], traj.T[:3, :3].T, out=self._R_off)
-            so3_log(self._R_off, out=off[3:])
+            np.matmul(self.inputs.J, self.inputs.qd, out=self._rate_meas)
             np.multiply(traj.twist, rate0, out=off_rate)
             np.subtract(self._rate_meas, off_rate, out=off_rate)
             if not (np.isfinite(off).all() and np.isfinite(off_rate).all()):
@@ -325,10 +339,34 @@ class ServoTaskDecompositionNode(Node):
             self._off_norms[1] = angle
             self._plan_speeds[0] = float(np.linalg.norm(traj.twist[:3]))
             self._plan_speeds[1] = float(np.linalg.norm(traj.twist[3:]))
-            nb = blend_ticks(self._off_norms, self.peak_speed, self.peak_accel, dt)
+            nb = blend_ticks(self._off_norms, self.peak_speed, self.peak_accel, rate0, dt)
             ns = ramp_ticks(self._plan_speeds, self.peak_accel, rate0, nb, dt)
             self.blend.start(tick, off[:3], off_rate[:3], axis, angle, float(axis @ w_rel), nb, dt)
         pc.resume(tick, ns, rate0)
+
+    def _offsets_along(self, s: float) -> float:
+        """Sample the plan at time ``s`` [s] (derivatives with respect to s), fill ``_off`` with measured -
+        plan (joint [rad or m]; Cartesian [position m; rotation vector rad, world axes: R_meas =
+        Rot(φ) R_plan]) and ``_qd_plan`` with the plan's joint-space tangent; return the Gauss-Newton step
+        [s] along the tangent toward the measured state (0 where the plan rests)."""
+        traj, x, off, qd_plan = self.trajectory, self.inputs, self._off, self._qd_plan
+        traj.sample(s)
+        if isinstance(traj, JointTrajectory):
+            np.subtract(x.q, traj.pos, out=off)
+            qd_plan[:] = traj.vel
+            dq = off
+        else:
+            np.subtract(x.T[:3, 3], traj.T[:3, 3], out=off[:3])
+            np.matmul(x.T[:3, :3], traj.T[:3, :3].T, out=self._R_off)
+            so3_log(self._R_off, out=off[3:])
+            np.matmul(x.J_inv, traj.twist, out=qd_plan)
+            np.matmul(x.J_inv, off, out=self._dq)  # the pose offset in joint space (small offsets)
+            dq = self._dq
+        t2 = float(qd_plan @ qd_plan)
+        if not t2 > 1e-12:
+            return 0.0
+        step = float(dq @ qd_plan) / t2
+        return step if math.isfinite(step) else 0.0
 
     def _hold_reason(self, src: int) -> HoldReason:
         if not (self.kin.published and self.dyn.published):
@@ -377,6 +415,7 @@ class ServoTaskDecompositionNode(Node):
         if self._restore_at_first_cycle:  # restarted without a readable plan time: see _restore_plan_clock
             self._restore_at_first_cycle = False
             self.plan_clock.hold_at(src * self.dt)
+            self._last_running_src = src
         reason = self._hold_reason(src)
         self._plan(src, running=reason == HoldReason.NONE)
         self._job_assignment()
