@@ -7,10 +7,11 @@ Each servo tick, triggered by the kinematics support's publication for the newes
 - **planning** (§2.4.2): the set point z_d, ż_d, z̈_d and jerk at the plan's own time, published on
   ``td.setpoint`` (the dynamics support computes τ_model from it). The plan's time follows the sample
   ticks but stops while the executor holds (:mod:`nasrem.td.plan_clock`): the plan pauses with the arm
-  and, on resume, continues from the held state: the set point starts at the measured state, blends
-  back onto the paused point of the path (:mod:`nasrem.td.resume_blend`) while the plan's speed ramps up
-  again, both within the plan's own peak speed and acceleration. The path is then continued, late by
-  the hold (plus half the ramp). The plan's time is in ``td.setpoint`` (``plan_time_s``, ``plan_rate``)
+  and, on resume, continues from the held state: from the point of the path nearest the arm ahead of
+  where it paused, with the set point starting at the measured state and blending back onto the path
+  (:mod:`nasrem.td.resume_blend`) while the plan's speed ramps up again from the arm's, within the
+  plan's own peak speed and acceleration. The path is then continued, late by about the hold (less the
+  arm's coast along the path, plus the ramp's missing speed). The plan's time is in ``td.setpoint`` (``plan_time_s``, ``plan_rate``)
   every cycle; a restarted executor reads it back in ``configure`` and starts paused there, so its first
   running cycle resumes the plan from the measured state instead of jumping to where the run's clock is.
   A run's length is not extended by its holds: the run ends at its duration with the plan that much
