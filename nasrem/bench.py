@@ -25,8 +25,9 @@ median with the spread of the repeats. The sections:
   ``ratios.lateness_p99_vs_cyclictest`` (against the Python loop when cyclictest is missing).
 * ``world_model``: :func:`nasrem.wm.bench.measure_world_model`: per-call costs of FK, Jacobian,
   inverses, RNEA, CRBA, Coriolis, gravity and Λ for the PUMA and the Panda next to bare Pinocchio.
-* ``viewer``: real-time runs with the Rerun viewer on (``save`` to a temporary file) and off,
-  alternating, when :func:`nasrem.run.run` takes ``rerun``; otherwise reported as not measured.
+* ``viewer``: real-time runs with the Rerun viewer on (``save`` to a temporary file) and off, in
+  alternating order: per servo-chain node the lateness p99, compute p99 and misses, the
+  sensor-to-torque p99, and the viewer's own cycle cost.
 
 ``goals`` compares each figure with the issue's goal. ``--quick`` keeps the whole run under a minute.
 """
@@ -36,7 +37,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
-import inspect
 import json
 import math
 import multiprocessing
@@ -66,6 +66,7 @@ from nasrem.records import build_layout
 from nasrem.runtime import rt
 from nasrem.runtime.control import supervisor_record_spec
 from nasrem.runtime.node import Node, NodeContext
+from nasrem.runtime.rt import CpuLatencyRequest
 from nasrem.runtime.schedule import Schedule
 from nasrem.runtime.spec import NodeSpec
 from nasrem.runtime.stats import CycleStats, stats_record_name, stats_record_spec
@@ -535,30 +536,41 @@ def bench_spinning_handoff(n: int) -> dict[str, float]:
     return {"p50_us": round(_pct(lat, 50), 2), "p99_us": round(_pct(lat, 99), 2), "samples": int(lat.size)}
 
 
+def _gds_vs_pipe(n: int) -> dict[str, float]:
+    """One repeat: ``n`` GDS hand-offs and ``n`` Pipe round trips of the same payload [µs]."""
+    from nasrem.gds.bench import bench_gds_handoff, bench_pipe
+
+    g = bench_gds_handoff(n)
+    p = bench_pipe(n)
+    return {
+        "gds_handoff_us_p50": g["gds_handoff_ns"]["p50"] / 1e3,
+        "gds_handoff_us_p99": g["gds_handoff_ns"]["p99"] / 1e3,
+        "gds_rtt_us_p50": g["gds_rtt_ns"]["p50"] / 1e3,
+        "pipe_rtt_us_p50": p["pipe_rtt_ns"]["p50"] / 1e3,
+        "pipe_handoff_us_p50": p["pipe_handoff_ns"]["p50"] / 1e3,
+        "ratio": g["gds_handoff_ns"]["p50"] / p["pipe_rtt_ns"]["p50"],
+    }
+
+
 def bench_gds(n: int, repeats: int) -> dict[str, Any]:
     """GDS hand-off (one way, to a blocked reader) vs ``multiprocessing.Pipe`` round trip, repeated."""
-    from nasrem.gds.bench import bench_gds_handoff, bench_pipe, bench_write_read
+    from nasrem.gds.bench import bench_write_read
 
     runs = []
-    for _ in range(repeats):
-        g = bench_gds_handoff(n)
-        p = bench_pipe(n)
-        runs.append(
-            {
-                "gds_handoff_us_p50": g["gds_handoff_ns"]["p50"] / 1e3,
-                "gds_handoff_us_p99": g["gds_handoff_ns"]["p99"] / 1e3,
-                "gds_rtt_us_p50": g["gds_rtt_ns"]["p50"] / 1e3,
-                "pipe_rtt_us_p50": p["pipe_rtt_ns"]["p50"] / 1e3,
-                "pipe_handoff_us_p50": p["pipe_handoff_ns"]["p50"] / 1e3,
-                "ratio": g["gds_handoff_ns"]["p50"] / p["pipe_rtt_ns"]["p50"],
-            }
-        )
+    # Under the same PM-QoS request as a run holds (servo.cpu_dma_latency_us = 0): both the futex
+    # hand-off and the Pipe wake a blocked process, and a halted vCPU makes either slower alike.
+    latency = CpuLatencyRequest(0)
+    with latency:
+        held = latency.held
+        for _ in range(repeats):
+            runs.append(_gds_vs_pipe(n))
     wr = bench_write_read(5000)
     spin = bench_spinning_handoff(n)
     return {
         "gds_handoff_spinning_reader_us": spin,
         "ratio_spinning_reader": round(spin["p50_us"] / statistics.median([r["pipe_rtt_us_p50"] for r in runs]), 4),
         "samples_per_repeat": n,
+        "cpu_dma_latency_held": held,
         "runs": [{k: round(v, 3) for k, v in r.items()} for r in runs],
         "ratio": _spread([r["ratio"] for r in runs]),
         "gds_handoff_us_p50": _spread([r["gds_handoff_us_p50"] for r in runs]),
@@ -808,54 +820,73 @@ def bench_realtime(
 
 
 # -- the viewer ------------------------------------------------------------------------------------
+def _viewer_run_figures(s: dict[str, Any]) -> dict[str, Any]:
+    """What one real-time run says about the viewer's cost: per servo-chain node (and the arm) the
+    wake-up lateness p99 [µs], compute p99 [µs] and misses; the sensor-to-torque p99; the viewer's own work."""
+    nodes = s["nodes"]
+    out: dict[str, Any] = {
+        "executor_lateness_p99_us": nodes["executor"]["lateness_us"]["p99"],
+        "executor_miss_rate": nodes["executor"]["miss_rate"],
+        "sensor_to_torque_p99_us": (s["latency_us"]["sensor_to_torque"] or {}).get("p99"),
+        "chain": {
+            n: {
+                "lateness_p99_us": nodes[n]["lateness_us"]["p99"],
+                "compute_p99_us": nodes[n]["compute_us"]["p99"],
+                "misses": nodes[n]["misses"],
+            }
+            for n in ("arm", *SERVO_CHAIN)
+            if n in nodes
+        },
+    }
+    if "viewer" in nodes:
+        v = nodes["viewer"]
+        out["viewer_node"] = {
+            "cycles": v["cycles"],
+            "compute_p50_us": v["compute_us"]["p50"],
+            "compute_p99_us": v["compute_us"]["p99"],
+        }
+    return out
+
+
 def bench_viewer(cfg: dict[str, Any], duration_s: float, repeats: int) -> dict[str, Any]:
-    """Real-time runs with the viewer saving to a temporary file and without it, alternating."""
+    """Real-time runs with the viewer saving to a temporary file and without it, ``repeats`` off/on
+    pairs in alternating order (off-on, on-off, ...) so a slow drift of a shared machine hits both."""
     from nasrem.run import run
+    from nasrem.viewer.rerun_mode import parse_rerun_option
 
     if duration_s <= 0:
         return {"measured": False, "note": "skipped in --quick"}
-    if "rerun" not in inspect.signature(run).parameters:
-        return {
-            "measured": False,
-            "note": "nasrem.run.run does not take a viewer yet (rerun=...); scripts/bench_viewer.py measures "
-            "it by adding the viewer node itself",
-        }
-    from nasrem.viewer.rerun_mode import parse_rerun_option
-
     runs: dict[str, list[dict[str, Any]]] = {"off": [], "on": []}
     with tempfile.TemporaryDirectory(prefix="nasrem-bench-") as tmp:
-        for _ in range(repeats):
-            for mode_name in ("off", "on"):
-                mode = parse_rerun_option("off" if mode_name == "off" else f"save:{tmp}/")
+        for r in range(repeats):
+            order = ("off", "on") if r % 2 == 0 else ("on", "off")
+            for mode_name in order:
                 c = copy.deepcopy(cfg)
                 c["clock"] = "realtime"
-                viewer_kwargs: dict[str, Any] = {"rerun": mode}
-                s = run(c, duration_s, quiet=True, **viewer_kwargs)
-                ex = s["nodes"]["executor"]
-                runs[mode_name].append(
-                    {
-                        "executor_lateness_p99_us": ex["lateness_us"]["p99"],
-                        "executor_miss_rate": ex["miss_rate"],
-                        "sensor_to_torque_p99_us": (s["latency_us"]["sensor_to_torque"] or {}).get("p99"),
-                    }
-                )
+                mode = parse_rerun_option("off" if mode_name == "off" else f"save:{tmp}/")
+                s = run(c, duration_s, quiet=True, rerun=mode)
+                if s["exit_code"]:
+                    raise NasremError(f"viewer {mode_name} run failed: {s.get('stop_reason')}")
+                runs[mode_name].append(_viewer_run_figures(s))
 
     def med(mode: str, key: str) -> float:
         return statistics.median([r[key] for r in runs[mode] if r[key] is not None])
 
+    def med_chain(mode: str, node: str, key: str) -> float:
+        return statistics.median([r["chain"][node][key] for r in runs[mode]])
+
+    keys = ("executor_lateness_p99_us", "executor_miss_rate", "sensor_to_torque_p99_us")
+    views = [r["viewer_node"] for r in runs["on"] if "viewer_node" in r]
     return {
         "measured": True,
         "duration_s": duration_s,
         "runs": runs,
-        "executor_lateness_p99_us": {
-            "off": med("off", "executor_lateness_p99_us"),
-            "on": med("on", "executor_lateness_p99_us"),
+        **{k: {"off": med("off", k), "on": med("on", k)} for k in keys},
+        "chain": {
+            n: {k: {"off": med_chain("off", n, k), "on": med_chain("on", n, k)} for k in runs["off"][0]["chain"][n]}
+            for n in runs["off"][0]["chain"]
         },
-        "executor_miss_rate": {"off": med("off", "executor_miss_rate"), "on": med("on", "executor_miss_rate")},
-        "sensor_to_torque_p99_us": {
-            "off": med("off", "sensor_to_torque_p99_us"),
-            "on": med("on", "sensor_to_torque_p99_us"),
-        },
+        "viewer_compute_p50_us": statistics.median([v["compute_p50_us"] for v in views]) if views else None,
     }
 
 
@@ -948,6 +979,27 @@ def _f(x: Any, fmt: str = ".3g") -> str:
     return format(x, fmt) if isinstance(x, int | float) else str(x)
 
 
+def format_viewer(v: dict[str, Any]) -> list[str]:
+    """The viewer on/off comparison of :func:`bench_viewer` as text lines."""
+    if not v.get("measured"):
+        return [f"viewer cost: not measured ({v.get('note')})"]
+    lines = [
+        f"viewer off -> on ({v['duration_s']} s runs, {len(v['runs']['on'])} pairs, medians): executor "
+        f"lateness p99 {v['executor_lateness_p99_us']['off']:.0f} -> {v['executor_lateness_p99_us']['on']:.0f} "
+        f"us, misses {100 * v['executor_miss_rate']['off']:.2f} -> {100 * v['executor_miss_rate']['on']:.2f} %, "
+        f"sensor-to-torque p99 {_f(v['sensor_to_torque_p99_us']['off'], '.0f')} -> "
+        f"{_f(v['sensor_to_torque_p99_us']['on'], '.0f')} us; the viewer's cycle p50 "
+        f"{_f(v['viewer_compute_p50_us'], '.0f')} us",
+    ]
+    for n, c in v["chain"].items():
+        lines.append(
+            f"  {n:<11} lateness p99 {c['lateness_p99_us']['off']:6.0f} -> {c['lateness_p99_us']['on']:6.0f} us"
+            f"  compute p99 {c['compute_p99_us']['off']:6.0f} -> {c['compute_p99_us']['on']:6.0f} us"
+            f"  misses {c['misses']['off']:5.0f} -> {c['misses']['on']:5.0f}"
+        )
+    return lines
+
+
 def format_report(r: dict[str, Any]) -> str:
     """The report as text tables, with the machine it ran on."""
     m = r["machine"]
@@ -968,6 +1020,11 @@ def format_report(r: dict[str, Any]) -> str:
             f"ratio {k['ratio']:5.2f}  (+ runtime bookkeeping {k['runtime_bookkeeping_us']:.1f} us: "
             f"{k['ratio_with_bookkeeping']:.2f}); {ok}"
         )
+        if "bare_lapack_us" in k:
+            lines.append(
+                f"  {'':<10} the same LAPACK calls as the node, bare: {k['bare_lapack_us']:.1f} us "
+                f"(node / that {k['ratio_vs_bare_lapack']:.2f}: reading, copying, publishing)"
+            )
         if k.get("breakdown"):
             b = k["breakdown"]
             lines.append(
@@ -986,7 +1043,8 @@ def format_report(r: dict[str, Any]) -> str:
     g = r["gds"]
     lines += [
         "",
-        "GDS vs multiprocessing.Pipe (p50 per repeat, median [min..max]):",
+        "GDS vs multiprocessing.Pipe (p50 per repeat, median [min..max]; PM-QoS CPU latency request "
+        f"{'held' if g.get('cpu_dma_latency_held') else 'not held'}):",
         f"  GDS hand-off {_f(g['gds_handoff_us_p50']['median'])} us [{_f(g['gds_handoff_us_p50']['min'])}.."
         f"{_f(g['gds_handoff_us_p50']['max'])}], Pipe round trip {_f(g['pipe_rtt_us_p50']['median'])} us; "
         f"ratio {_f(g['ratio']['median'])} [{_f(g['ratio']['min'])}..{_f(g['ratio']['max'])}]; "
@@ -1044,17 +1102,7 @@ def format_report(r: dict[str, Any]) -> str:
     for name, entry in wm["robots"].items():
         cells = ", ".join(f"{row['term']} {row['nasrem_ns']:.0f}/{row['bare_ns']:.0f}" for row in entry["rows"])
         lines.append(f"  {name} ({entry['dof']} DOF): {cells}")
-    v = r["viewer"]
-    if v.get("measured"):
-        lines += [
-            "",
-            f"viewer on/off ({v['duration_s']} s runs): executor lateness p99 "
-            f"{v['executor_lateness_p99_us']['off']:.0f}"
-            f" -> {v['executor_lateness_p99_us']['on']:.0f} us, misses {100 * v['executor_miss_rate']['off']:.2f}"
-            f" -> {100 * v['executor_miss_rate']['on']:.2f} %",
-        ]
-    else:
-        lines += ["", f"viewer cost: not measured ({v.get('note')})"]
+    lines += ["", *format_viewer(r["viewer"])]
     lines += ["", "goals (issue 8):"]
     for gl in r["goals"]:
         state = "met " if gl["met"] else ("MISS" if gl["met"] is False else "n/a ")

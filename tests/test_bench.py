@@ -23,7 +23,9 @@ from nasrem.bench import (
     bench_lockstep,
     bench_node_cycles,
     bench_realtime,
+    bench_viewer,
     evaluate_goals,
+    format_viewer,
     parse_cyclictest,
 )
 from nasrem.config import load_config
@@ -143,3 +145,19 @@ def test_bench_command_line_errors_exit_2_with_one_line(args: list[str], fragmen
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.slow
+def test_viewer_cost_is_measured_side_by_side() -> None:
+    before = my_segments()
+    v = bench_viewer(load_config(PUMA), 1.5, 1)
+    assert my_segments() == before
+    assert v["measured"] and len(v["runs"]["off"]) == len(v["runs"]["on"]) == 1
+    assert "viewer_node" in v["runs"]["on"][0] and "viewer_node" not in v["runs"]["off"][0]
+    assert v["runs"]["on"][0]["viewer_node"]["cycles"] > 0
+    assert set(v["chain"]) == {"arm", *SERVO_CHAIN}
+    for figures in v["chain"].values():
+        assert set(figures) == {"lateness_p99_us", "compute_p99_us", "misses"}
+    text = "\n".join(format_viewer(v))
+    assert "viewer off -> on" in text and "executor" in text
+    assert bench_viewer(load_config(PUMA), 0.0, 1) == {"measured": False, "note": "skipped in --quick"}
