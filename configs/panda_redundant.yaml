@@ -19,6 +19,10 @@ td:
     kp_cartesian: 400           # [1/s²]
     kv_cartesian: 40            # [1/s]
     k_posture: 20               # [1/s²] null-space posture (damping 2√k)
+  # Safe-hold damping per joint [N m s/rad]: the default 20 on every joint saturates the wrist's 12 N m
+  # at 0.6 rad/s (joint 7 sat at its limit in a hold at ~1.6 rad/s and SP's comparators tripped on
+  # resume); scaled down on the light wrist joints, the hold and the resume are clean.
+  hold: {kv: [20, 20, 20, 20, 4, 4, 2]}
   trajectory:
     space: cartesian
     # xyz [m] + rpy [rad] of the tool in the world frame

@@ -18,6 +18,10 @@ td:
     pd_kp: [600, 600, 600, 600, 250, 150, 50]    # [N m/rad] joint servo of the rate command
     pd_kv: [50, 50, 50, 50, 20, 12, 4]            # [N m s/rad]
     k_posture_rate: 2.0         # [1/s] null-space posture
+  # Safe-hold damping per joint [N m s/rad]: the default 20 on every joint saturates the wrist's 12 N m
+  # at 0.6 rad/s (joint 7 sat at its limit in a hold at ~1.6 rad/s and SP's comparators tripped on
+  # resume); scaled down on the light wrist joints, the hold and the resume are clean.
+  hold: {kv: [20, 20, 20, 20, 4, 4, 2]}
   trajectory:
     space: cartesian
     waypoints:

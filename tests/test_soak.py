@@ -339,7 +339,7 @@ def test_nothing_else_crashes_no_torque_over_its_limit_tracking_recovers_and_shm
     assert soak["rss_anon_growth_ratio"] is not None and soak["rss_anon_growth_ratio"] < 1.5
 
 
-# -- behaviour that is wrong in code this module does not own --------------------------------------
+# -- the arm's watchdog and the executor's resume (were strict xfails until both were fixed) ------
 @pytest.mark.slow
 def test_arm_stops_applying_a_dead_executors_command_within_20_cycles(soak: dict[str, Any]) -> None:
     f = fault(soak, "kill:executor@27")
@@ -353,31 +353,11 @@ def test_resuming_after_a_hold_does_not_rush_the_arm_back_to_the_plan(soak: dict
     assert all(v <= lim for v, lim in zip(tr["peak_speed_rad_s"], limit, strict=True)), tr
 
 
-def test_sp_velocity_estimate_is_not_kicked_when_sp_misses_samples() -> None:
-    from nasrem.bench import InProcessNodeSet  # the real arm and SP nodes on a real segment, no processes
-
-    with InProcessNodeSet(load_config(PUMA), "lockstep", names=("arm", "sp")) as ns:
-        hw, js = ns.gds.reader("hw.sensors"), ns.gds.reader("sp.joint_state")
-        h, j = hw.new_value(), js.new_value()
-
-        def velocity_error() -> float:
-            hw.read(h)
-            js.read(j)
-            assert int(h["tick"]) == int(j["src_tick"])
-            return float(abs(j["qd"] - h["qd_true"]).max())
-
-        for k in range(200):  # the unpowered arm starts to fall: joint 2 reaches about 1 rad/s
-            ns.step(k)
-        before = velocity_error()
-        ns.step(200, only={"arm"})  # SP misses two samples
-        ns.step(201, only={"arm"})
-        ns.step(202)
-        after = velocity_error()
-    assert before < 0.01
-    assert after < 0.05, f"SP's velocity estimate is {after:.3g} rad/s off after two skipped samples"
-
-
-def test_sp_velocity_estimate_is_not_kicked_when_the_arm_skips_a_tick() -> None:
+# -- SP across missed samples (in process: the real arm and SP nodes on a real segment) -----------
+def _sp_velocity_error_after(gap: str) -> tuple[float, float]:
+    """SP's velocity error [rad/s] against the plant's true velocity after 200 ticks of the unpowered arm
+    falling (joint 2 reaches about 1 rad/s), then after a gap: ``sp`` (SP misses two samples) or
+    ``arm`` (the arm was late: tick 200 skipped while its plant advanced one period)."""
     from nasrem.bench import InProcessNodeSet
 
     with InProcessNodeSet(load_config(PUMA), "lockstep", names=("arm", "sp")) as ns:
@@ -393,7 +373,19 @@ def test_sp_velocity_estimate_is_not_kicked_when_the_arm_skips_a_tick() -> None:
         for k in range(200):
             ns.step(k)
         before = velocity_error()
-        ns.step(201)  # the arm was late: tick 200 skipped, its plant advanced one period
-        after = velocity_error()
+        if gap == "sp":
+            ns.step(200, only={"arm"})
+            ns.step(201, only={"arm"})
+            ns.step(202)
+        else:
+            ns.step(201)
+        return before, velocity_error()
+
+
+@pytest.mark.parametrize(
+    ("gap", "what"), [("sp", "two skipped samples"), ("arm", "the arm skipped a tick")], ids=["sp-misses", "arm-skips"]
+)
+def test_sp_velocity_estimate_is_not_kicked_by_a_gap(gap: str, what: str) -> None:
+    before, after = _sp_velocity_error_after(gap)
     assert before < 0.01
-    assert after < 0.05, f"SP's velocity estimate is {after:.3g} rad/s off after the arm skipped a tick"
+    assert after < 0.05, f"SP's velocity estimate is {after:.3g} rad/s off after {what}"

@@ -370,3 +370,24 @@ def test_teleoperation_set_point_is_the_operators_after_a_hold() -> None:
                 assert np.allclose(ex.inputs.T_d, o["T_0"], atol=1e-12)
                 assert np.allclose(ex.inputs.xd_d, o["xd_0"], atol=1e-12)
     assert held >= 290
+
+
+@pytest.mark.parametrize(("kv", "clean"), [(None, True), ([20.0] * 7, False)], ids=["config", "uniform-20"])
+def test_panda_hold_and_resume_stay_within_the_wrist_torque_limits(kv: list[float] | None, clean: bool) -> None:
+    """configs/panda_redundant.yaml holds with less damping on the light wrist joints: a hold at speed
+    and the resume saturate no joint and SP rejects no reading. The uniform default (20 N m s/rad on
+    every joint) demands more than the wrist's 12 N m: the check fails without the config's gains."""
+    cfg = _lockstep("panda_redundant.yaml")
+    if kv is not None:
+        cfg["td"]["hold"]["kv"] = kv
+    with InProcessNodeSet(cfg, "lockstep") as ns:
+        js = ns.gds.reader("sp.joint_state")
+        v = js.new_value()
+        rejected = 0
+        for k in range(4500):  # hold over 1.6..2.1 s: the arm moves fastest mid-segment
+            ns.step(k, only={s.name for s, _, _ in ns.nodes} - {"kinematics"} if 1600 <= k < 2100 else None)
+            js.read(v)
+            rejected += int(not v["valid"].all())
+        _, ex = _executor(ns)
+        saturated = ex.executor.saturation_cycles
+    assert (saturated == 0 and rejected == 0) == clean, (saturated, rejected)
