@@ -11,9 +11,10 @@ Each servo tick, triggered by the kinematics support's publication for the newes
   where it paused, with the set point starting at the measured state and blending back onto the path
   (:mod:`nasrem.td.resume_blend`) while the plan's speed ramps up again from the arm's, within the
   plan's own peak speed and acceleration. The path is then continued, late by about the hold (less the
-  arm's coast along the path, plus the ramp's missing speed). The plan's time is in ``td.setpoint`` (``plan_time_s``, ``plan_rate``)
-  every cycle; a restarted executor reads it back in ``configure`` and starts paused there, so its first
-  running cycle resumes the plan from the measured state instead of jumping to where the run's clock is.
+  arm's coast along the path, plus the ramp's missing speed). The plan's time is in ``td.setpoint``
+  (``plan_time_s``, ``plan_rate``) every cycle; a restarted executor reads it back in ``configure``
+  and starts paused there, so its first running cycle resumes the plan from the measured state
+  instead of jumping to where the run's clock is.
   A run's length is not extended by its holds: the run ends at its duration with the plan that much
   less advanced (the lag is ``td.setpoint`` tick x period - ``plan_time_s``),
 - **executor** (§2.4.3): checks that its inputs are fresh (SP's state, the kinematics of that state,
