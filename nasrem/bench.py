@@ -227,8 +227,9 @@ class InProcessNodeSet:
         return done
 
     def _due(self, schedule: Schedule, tick: int) -> bool:
-        t = tick * self.base_ns
-        return t >= schedule.phase_ns and (t - schedule.phase_ns) % schedule.period_ns == 0
+        """Whether a node runs at ``tick``, on the lockstep grid (a sub-tick phase rounds down)."""
+        period, phase = schedule.period_ns // self.base_ns, schedule.phase_ns // self.base_ns
+        return tick >= phase and (tick - phase) % period == 0
 
     def step(self, tick: int, timed: bool = False, only: set[str] | None = None) -> None:
         """Run every node due at ``tick`` once (``only``: just these nodes, e.g. to make one miss)."""

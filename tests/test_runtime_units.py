@@ -94,11 +94,62 @@ def test_deadlocking_plan_is_refused() -> None:
 
 def test_realtime_clock_counts_skipped_ticks_as_misses() -> None:
     clock = RealTimeClock(Schedule(MS, 200_000), MS, epoch_ns=0)
-    clock._j = 5
+    clock._j = clock._window = 5
     assert clock.finish(5 * MS + 900_000) == 0 and clock._j == 6  # ended before deadline 6
     assert clock.deadline_ns(6) == 6 * MS + 200_000
+    clock._window = 6
     assert clock.finish(8 * MS + 500_000) == 2 and clock._j == 9  # deadlines 7 and 8 skipped
+    clock._window = 9
     assert clock.finish(9 * MS + 200_000) == 0 and clock._j == 10  # exactly on the deadline is on time
+    # A cycle that caught up (tick 12 started in window 11, see RealTimeClock) is judged by its window.
+    clock._j, clock._window = 12, 11
+    assert clock.finish(12 * MS) == 0 and clock._j == 13
+    clock._j, clock._window = 14, 13
+    assert clock.finish(14 * MS + 500_000) == 1 and clock._j == 15  # deadline 14 passed: a miss
+
+
+def test_a_data_triggered_clock_catches_up_after_late_data_instead_of_lagging_a_period() -> None:
+    """The upstream publishes 0.6 ms into each 2 ms window; one sample comes late, 0.1 ms into the next
+    window, just before the next sample. The stage must process every later sample on arrival (not a
+    period later, at the next window's start), one tick ahead of its window, without a miss."""
+    import threading
+    import time
+
+    period = 2 * MS
+    lay = Layout(records=[RecordSpec("up.x", np.dtype([("k", "<i8")]), "up")])
+    with GlobalDataSystem.create(lay, process="up") as gds:
+        w = gds.writer("up.x")
+        r = gds.reader("up.x")
+        epoch = time.monotonic_ns() + 20 * MS
+        late = 4  # sample 4 is published 1.5 ms late, in the window of sample 5
+
+        def upstream() -> None:
+            for k in range(12):
+                t = epoch + k * period + (period + 100_000 if k == late else 600_000)
+                sleep_until(t)
+                w.value["k"] = k
+                w.publish(k)
+
+        th = threading.Thread(target=upstream)
+        th.start()
+        clock = RealTimeClock(Schedule(period), period, epoch_ns=epoch, wake_on=[r], spin_ns=0)
+        clock.start()
+        seen: list[tuple[int, int, int]] = []  # (data k, the window the stage ran in, misses)
+        v = r.new_value()
+        while not seen or seen[-1][0] < 11:
+            assert clock.wait()
+            meta = r.read(v)
+            k = int(v["k"]) if meta.seq else -1
+            window = (time.monotonic_ns() - epoch) // period + 1  # the grid window it runs in
+            misses = clock.finish(time.monotonic_ns())
+            if clock.early and k >= 0:
+                seen.append((k, window, misses))
+        th.join()
+    after = [s for s in seen if s[0] > late]
+    assert [s[0] for s in after] == list(range(late + 1, 12))  # every later sample, once each
+    # Sample k is published in window k + 1 and processed there (lagging: in window k + 2).
+    assert [w for _, w, _ in after] == [k + 1 for k, _, _ in after], seen
+    assert all(m == 0 for _, _, m in after), seen
 
 
 def test_realtime_clock_sleeps_to_absolute_deadlines() -> None:

@@ -31,8 +31,19 @@ class RealTimeClock:
     Each wait sleeps with an absolute ``clock_nanosleep`` until ``spin_ns`` before the deadline and
     busy-waits the rest. With ``wake_on`` readers it instead blocks on their futexes (timeout: the
     same deadline) and starts the cycle as soon as *all* of them have published since the previous
-    cycle, but never before the previous deadline. A cycle that ends after the next deadline makes the
-    clock skip to the first grid point still ahead; every skipped tick is a deadline miss.
+    cycle, at most one period before the cycle's own window ``[D - period, D]`` opens. A cycle that
+    ends after the deadline following its window's makes the clock skip to the first grid point still
+    ahead; every skipped tick is a deadline miss.
+
+    Why one period early: the data usually arrives a fixed time into the window (the upstream's
+    deadline plus its compute). When it is late once, past the window's end, the cycle that window
+    owed times out and the late data is processed in the next window; the following sample then
+    arrives while that window's cycle is already done. Holding it to the next window's start (as a
+    "never before the previous deadline" rule does) delays every later sample by nearly a period, and
+    the chain stays in that phase until another disturbance: measured here as a second mode of the
+    sensor-to-torque latency at ~1.1 ms in ~14 % of the samples. Catching up instead runs the
+    cycle on arrival; its tick is then one grid point ahead of its window, and its misses are counted
+    from the window it ran in (:meth:`finish`), so they are judged as strictly as an on-time cycle's.
 
     Lateness is wake time - deadline, or, for an early (data-triggered) wake-up, wake time - the
     newest ``t_ns`` among the ``wake_on`` records (the upstream's scheduled tick time if it publishes
@@ -59,6 +70,7 @@ class RealTimeClock:
         self._spin_ns = spin_ns
         self._stop = stop
         self._j = 0
+        self._window = 0  # grid index of the window the current cycle started in (j, or j-1 if early)
         #: Base tick of the current cycle.
         self.tick = -1
         #: Scheduled time of the current cycle (its deadline) [ns, monotonic].
@@ -80,6 +92,7 @@ class RealTimeClock:
         """Begin at the first grid point not in the past."""
         now = time.monotonic_ns()
         self._j = max(0, -(-(now - self.epoch_ns - self.phase_ns) // self.period_ns))
+        self._window = self._j
         for i, r in enumerate(self._wake_on):
             s = r.seq()
             self._last_seq[i] = s - (s & 1)
@@ -97,7 +110,8 @@ class RealTimeClock:
         D = self.deadline_ns(self._j)
         early = False
         if self._wake_on:
-            if self._j > 0 and not self._sleep_until(D - self.period_ns, 0):
+            # At most one window early (catching up, see the class docstring); never further ahead.
+            if self._j > 1 and not self._sleep_until(D - 2 * self.period_ns, 0):
                 return False
             early = True
             for i, r in enumerate(self._wake_on):
@@ -127,7 +141,9 @@ class RealTimeClock:
             for i, r in enumerate(self._wake_on):
                 s = r.seq()
                 self._last_seq[i] = s - (s & 1)
+            self._window = self._j - 1 if early and now < D - self.period_ns else self._j
         else:
+            self._window = self._j
             if not self._sleep_until(D, self._spin_ns):
                 return False
             self.lateness_ns = time.monotonic_ns() - D
@@ -139,14 +155,15 @@ class RealTimeClock:
         return True
 
     def finish(self, end_ns: int) -> int:
-        """Close the cycle that ended at ``end_ns``; returns the number of deadlines missed."""
-        nxt = self.deadline_ns(self._j + 1)
-        if end_ns <= nxt:
+        """Close the cycle that ended at ``end_ns``; returns the number of deadlines missed: the grid
+        points after the one following the cycle's window that passed before it ended."""
+        w = self._window
+        if end_ns <= self.deadline_ns(w + 1):
             self._j += 1
             return 0
         m = -(-(end_ns - self.epoch_ns - self.phase_ns) // self.period_ns)
-        misses = m - (self._j + 1)
-        self._j = m
+        misses = m - (w + 1)
+        self._j = max(self._j + 1, m)
         return misses
 
     def slack_ns(self, now_ns: int) -> int:

@@ -38,9 +38,12 @@ class Schedule:
     Attributes:
         period_ns: cycle period [ns]; a multiple of the run's base period (the servo tick).
         phase_ns: offset of the node's grid from the run's epoch [ns], ``0 <= phase_ns < period_ns``.
-            In lockstep the node runs at base ticks k with ``k * base ≡ phase (mod period)``.
+            In real time it may fall between base ticks (e.g. half a servo period: a slow node then
+            runs while the servo chain is idle); in lockstep the node runs at base ticks k with
+            ``k ≡ phase_ns // base (mod period / base)``.
         wake_on: real time only: records that end the wait early once *all* of them have published
-            since the previous cycle (never before the previous deadline, never after this one).
+            since the previous cycle (at most one period before this cycle's window, never after its
+            deadline: see :class:`nasrem.runtime.clock.RealTimeClock`).
         inputs: lockstep only: the records the node reads, as :class:`Input` (or ``(record, lag)``
             pairs). Every record a node reads must be listed for lockstep runs to be deterministic.
     """
