@@ -7,9 +7,10 @@ through the whole run; prints the same summary as ``nasrem soak`` and writes its
 
 The run is cut into 60 s blocks. Every block starts with the sensor faults (a 10 ms NaN on joint 2,
 a 0.5 rad spike on joint 3, a 0.5 s wrist dropout: no restarts), at mid-segment times of the
-trajectory where the arm moves steadily; blocks spread evenly over the run also get one process
-fault 30 s in (kill or stop of a node), which then has 30 s to recover before the next block. At most
-three restarts per node: the supervisor's restart budget is three per node over the whole run.
+trajectory where the arm moves steadily; every block also gets one process fault 30 s in (kill or
+stop of a node, in turn from :data:`PROCESS_FAULTS`), which then has 30 s to recover before the next
+block. The supervisor's restart budget is per time window (3 per node in 60 s), so a node may be
+killed again and again over the run; a 30-minute soak has 30 process faults and 90 sensor faults.
 Exit code: 0 when every safety check passed, 1 when one failed, 2 for a bad command line.
 """
 
@@ -29,8 +30,9 @@ from nasrem.soak import repeat_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK_S = 60.0
-#: Process faults in order; ``stop`` ones carry their length. Restarts per node: kinematics 3
-#: (two kills and a hang beyond the 1 s timeout), executor 2, dynamics 1, sp 1, coordinator 1.
+#: Process faults, taken in turn, one per block; ``stop`` ones carry their length. Per round of ten:
+#: restarts of kinematics 3 (two kills and a hang beyond the 1 s timeout), executor 2, dynamics 1,
+#: sp 1, coordinator 1; the short stops are noticed without a restart.
 PROCESS_FAULTS = [
     "kill:kinematics",
     "stop:dynamics:0.6",
@@ -73,10 +75,8 @@ def schedule(config: str, duration_s: float) -> list[str]:
             if t is not None and t < duration_s - 5:
                 faults.append(text.format(t=round(t, 3)))
     usable = [b for b in range(blocks) if b * BLOCK_S + 30.0 < duration_s - 30]
-    n = min(len(PROCESS_FAULTS), len(usable))
-    for i in range(n):
-        b = usable[round(i * (len(usable) - 1) / max(n - 1, 1))] if n > 1 else usable[0]
-        kind, target, *arg = PROCESS_FAULTS[i].split(":")
+    for b, fault in zip(usable, itertools.cycle(PROCESS_FAULTS), strict=False):
+        kind, target, *arg = fault.split(":")
         faults.append(f"{kind}:{target}@{b * BLOCK_S + 30.0:g}" + (f":{arg[0]}" if arg else ""))
     return faults
 

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from nasrem.errors import RuntimeFault
+from nasrem.errors import ConfigError, RuntimeFault
 from nasrem.gds import Layout, RecordSpec, clean_orphans, find_orphans
 from nasrem.gds.proc import process_alive
 from nasrem.runtime import NodeSpec, RestartPolicy, Schedule, Supervisor
@@ -103,7 +103,7 @@ def test_crashed_killed_and_hung_nodes_are_restarted() -> None:
         text = "\n".join(messages)
         assert "node crash exited with code 1 (RuntimeError in cycle at tick" in text
         assert "node killed was killed by SIGKILL; restarting" in text
-        assert "node hung hung (no heartbeat for" in text and "(restart 1/2)" in text
+        assert "node hung hung (no heartbeat for" in text and "(restart 1/2 in 60 s, 1 in the run)" in text
         time.sleep(0.2)
         assert all(n.alive for n in sup.poll().nodes)
         assert process_names(sup, ["crash", "killed", "hung"]) == ["crash", "killed", "hung"]
@@ -115,6 +115,42 @@ def test_crashed_killed_and_hung_nodes_are_restarted() -> None:
         assert sup.exit_code == 0
     finally:
         sup.close()
+
+
+def test_restart_budget_is_counted_over_a_window(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Failures spread out are restarted every time; more than the budget within one window is fatal.
+    (No processes: the supervisor's restart decision alone, on a fake clock.)"""
+    import nasrem.runtime.supervisor as supervisor_module
+
+    policy = RestartPolicy(max_restarts=2, restart_window_s=10.0, backoff_s=0.1, backoff_factor=2.0)
+    spec = NodeSpec("n", COUNTER, {"record": "n.tick"}, Schedule(5 * MS), policy)
+    messages: list[str] = []
+    sup = Supervisor(counters(["n"]), [spec], log=messages.append)
+    h = sup._handle("n")
+    now = [0]
+    monkeypatch.setattr(supervisor_module.time, "monotonic_ns", lambda: now[0])
+
+    def fail_at(t_s: float) -> float | None:
+        """Fail at t [s]; the restart delay [s], or None if the failure was fatal."""
+        now[0] = int(t_s * 1e9)
+        sup._failed(h, "node n crashed")
+        if sup._fault is not None:
+            return None
+        assert h.restart_at_ns is not None
+        return (h.restart_at_ns - now[0]) / 1e9
+
+    for k in range(6):  # every 7 s: never more than one other restart in any 10 s
+        assert fail_at(7.0 * k) is not None
+    assert h.restarts == 6 and fail_at(43.0) == pytest.approx(0.2)  # second in its window: backed off
+    assert fail_at(44.0) is None  # a third within 10 s: a crash loop
+    assert sup._fault == "node n crashed; restart limit 2 in 10 s reached"
+    assert "(restart 2/2 in 10 s, 7 in the run)" in messages[-1]
+    with pytest.raises(ConfigError, match="restart_window_s"):
+        RestartPolicy(restart_window_s=0.0)
+    whole_run = RestartPolicy(max_restarts=1, restart_window_s=None)
+    h.spec = NodeSpec("n", COUNTER, {"record": "n.tick"}, Schedule(5 * MS), whole_run)
+    h.restart_times_ns, sup._fault = [0], None
+    assert fail_at(1e6) is None  # None: one restart over the whole run, however long ago
 
 
 @pytest.mark.slow

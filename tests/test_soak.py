@@ -167,6 +167,29 @@ def test_soak_command_line_errors_exit_2_with_one_line(args: list[str], fragment
     assert nasrem_segments() == before
 
 
+def test_long_soak_schedule_fits_the_restart_budget() -> None:
+    """scripts/soak_long.py: a process fault in every 60 s block, sensor faults in every block, and no
+    node restarted more often than the supervisor's windowed budget allows (3 in 60 s)."""
+    import importlib.util
+
+    from nasrem.runtime.spec import RestartPolicy
+
+    spec = importlib.util.spec_from_file_location("soak_long", ROOT / "scripts" / "soak_long.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    faults = [parse_fault(f) for f in module.schedule(str(PUMA), 1800.0)]
+    process = [f for f in faults if f.is_process]
+    assert len(process) == 29 and len(faults) - len(process) == 90
+    policy = RestartPolicy()
+    assert policy.restart_window_s is not None
+    for node in {f.target for f in process}:
+        times = sorted(f.at_s for f in process if f.target == node)
+        for i, t in enumerate(times):
+            in_window = [u for u in times[: i + 1] if t - u < policy.restart_window_s]
+            assert len(in_window) <= policy.max_restarts, (node, times)
+
+
 # -- the soak --------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def soak() -> dict[str, Any]:

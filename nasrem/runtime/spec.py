@@ -20,8 +20,13 @@ class RestartPolicy:
     """What the supervisor does when a node process dies or hangs.
 
     Attributes:
-        max_restarts: restarts allowed over the run; one more failure is fatal. 0 = never restart.
-        backoff_s: delay before the first restart [s]; multiplied by ``backoff_factor`` each time.
+        max_restarts: restarts allowed within any ``restart_window_s``; one more failure in that window
+            is fatal (a crash loop). 0 = never restart.
+        restart_window_s: the window the budget is counted over [s]; None: the whole run. A node that
+            fails now and then over a long run is restarted every time; one that fails again and again
+            stops the run.
+        backoff_s: delay before the first restart of a window [s]; multiplied by ``backoff_factor`` for
+            each further restart in the same window.
         backoff_factor: growth of the delay between successive restarts.
         hang_periods: a RUNNING node whose heartbeat is older than this many periods is hung...
         hang_min_s: ...but never sooner than this [s] (lockstep uses this alone).
@@ -29,6 +34,7 @@ class RestartPolicy:
     """
 
     max_restarts: int = 3
+    restart_window_s: float | None = 60.0
     backoff_s: float = 0.2
     backoff_factor: float = 2.0
     hang_periods: int = 200
@@ -38,6 +44,8 @@ class RestartPolicy:
     def __post_init__(self) -> None:
         if self.max_restarts < 0 or self.backoff_s < 0 or self.backoff_factor < 1:
             raise ConfigError("restart", "max_restarts and backoff_s must be >= 0, backoff_factor >= 1")
+        if self.restart_window_s is not None and not self.restart_window_s > 0:
+            raise ConfigError("restart", f"restart_window_s must be > 0 or None, got {self.restart_window_s}")
         if self.hang_periods < 1 or self.hang_min_s <= 0 or self.startup_timeout_s <= 0:
             raise ConfigError("restart", "hang_periods >= 1, hang_min_s > 0, startup_timeout_s > 0")
 

@@ -115,6 +115,7 @@ class _Handle:
         self.process: Any = None
         self.started_ns = 0
         self.restarts = 0
+        self.restart_times_ns: list[int] = []  # when each restart was decided, for the windowed budget
         self.restart_at_ns: int | None = None
         self.finished = False
         self.exitcode: int | None = None
@@ -421,16 +422,28 @@ class Supervisor:
 
     def _failed(self, h: _Handle, reason: str) -> None:
         policy = h.spec.restart_policy
-        if h.restarts >= policy.max_restarts:
+        now = time.monotonic_ns()
+        window = policy.restart_window_s
+        if window is not None:  # forget restarts older than the window
+            h.restart_times_ns = [t for t in h.restart_times_ns if now - t < window * 1e9]
+        recent = len(h.restart_times_ns)
+        per = "" if window is None else f" in {window:g} s"
+        if recent >= policy.max_restarts:
             limit = (
-                "no restarts allowed" if policy.max_restarts == 0 else f"restart limit {policy.max_restarts} reached"
+                "no restarts allowed"
+                if policy.max_restarts == 0
+                else f"restart limit {policy.max_restarts}{per} reached"
             )
             self._fault = f"{reason}; {limit}"
             return
-        delay = policy.backoff_for(h.restarts)
-        h.restart_at_ns = time.monotonic_ns() + int(delay * 1e9)
+        delay = policy.backoff_for(recent)
+        h.restart_at_ns = now + int(delay * 1e9)
+        h.restart_times_ns.append(now)
         h.restarts += 1
-        self._log(f"{reason}; restarting in {delay:.2g} s (restart {h.restarts}/{policy.max_restarts})")
+        self._log(
+            f"{reason}; restarting in {delay:.2g} s (restart {recent + 1}/{policy.max_restarts}{per}, "
+            f"{h.restarts} in the run)"
+        )
         self._publish_supervisor()
 
     def _finished(self, h: _Handle) -> bool:
