@@ -256,4 +256,4 @@ class ViewerNode(Node):
                 self.rec.flush(timeout_sec=5.0)
             with contextlib.suppress(Exception):
                 self.rec.disconnect()  # finalises a file sink (footer), stops a gRPC server
-        print(f"nasrem viewer: {self.message}", file=sys.stderr, flush=True)
+        # Where the recording is was said at start-up; `nasrem run` repeats it under the summary.
