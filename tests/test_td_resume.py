@@ -245,11 +245,21 @@ HOLD_AT = 1625  # mid-segment of configs/puma.yaml: the arm moves at up to 1.7 r
 HOLD_TICKS = 1000
 
 
+def _hold_on_late_kinematics(ns: InProcessNodeSet) -> None:
+    """Make the executor hold on late kinematics (leaving the kinematics node out of a tick makes it hold
+    after 3 ticks) although configs/puma.yaml's joint-space computed torque does not use them: these
+    tests are about the resume after a hold, whatever its cause, and the dynamics support keeps running
+    through it as it did in the runs the bounds come from."""
+    _, ex = _executor(ns)
+    ex.needs_kinematics = True
+
+
 def test_after_a_hold_the_plan_continues_from_where_it_paused_at_the_plans_speed() -> None:
     cfg = _lockstep("puma.yaml")
     plan = make_trajectory(cfg)
     assert isinstance(plan, JointTrajectory)
     with InProcessNodeSet(cfg, "lockstep") as ns:
+        _hold_on_late_kinematics(ns)
         tr = _Trace(ns)
         for k in range(HOLD_AT + HOLD_TICKS + 3000):
             tr.step(k, {"kinematics"} if HOLD_AT <= k < HOLD_AT + HOLD_TICKS else None)
@@ -295,6 +305,7 @@ def test_a_short_hold_costs_no_slowdown() -> None:
     the plan resumes where the arm is along the path at its full rate, hardly late at all."""
     cfg = _lockstep("puma.yaml")
     with InProcessNodeSet(cfg, "lockstep") as ns:
+        _hold_on_late_kinematics(ns)
         tr = _Trace(ns)
         for k in range(HOLD_AT + 1000):
             tr.step(k, {"kinematics"} if HOLD_AT <= k < HOLD_AT + 5 else None)

@@ -46,6 +46,21 @@ ALGORITHM_IDS = {
     "resolved_rate": 5,
 }
 ALGORITHM_NAMES = {v: k for k, v in ALGORITHM_IDS.items()}
+#: The servo algorithms whose control law reads the kinematics support's outputs (T, J, J_inv, N in C_z).
+CARTESIAN_ALGORITHMS = frozenset({"operational_space", "resolved_rate"})
+
+
+def uses_kinematics(algorithm: str, cartesian_plan: bool) -> bool:
+    """Whether the executor's command depends on the kinematics support (``wm.kinematics``).
+
+    It does for a Cartesian law (:data:`CARTESIAN_ALGORITHMS`) and for a Cartesian plan whatever the law
+    (friction at the planned joint rate J_inv ẋ_d, the resume's pose offset and measured twist J θ̇, a
+    Cartesian operator set point blended into T_d). A joint-space law on a joint-space plan (pd,
+    pd_gravity, computed_torque, feedforward; an operator's set point then comes in joint space too)
+    reads only SP's θ, θ̇ and the dynamics terms: the kinematics record only feeds ``hist.servo`` (x,
+    manipulability), so its age is no reason to hold.
+    """
+    return cartesian_plan or algorithm in CARTESIAN_ALGORITHMS
 
 
 class Mode(IntEnum):
@@ -159,7 +174,7 @@ class ServoExecutor:
 
     @property
     def cartesian(self) -> bool:
-        return self.algorithm in ("operational_space", "resolved_rate")
+        return self.algorithm in CARTESIAN_ALGORITHMS
 
     def compute(self, x: ServoInputs, hold_reason: HoldReason) -> np.ndarray:
         """τ_act [N m] for this cycle (also in ``self.tau``); holds when ``hold_reason`` is not NONE."""

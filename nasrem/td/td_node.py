@@ -17,8 +17,10 @@ Each servo tick, triggered by the kinematics support's publication for the newes
   instead of jumping to where the run's clock is.
   A run's length is not extended by its holds: the run ends at its duration with the plan that much
   less advanced (the lag is ``td.setpoint`` tick x period - ``plan_time_s``),
-- **executor** (§2.4.3): checks that its inputs are fresh (SP's state, the kinematics of that state,
-  the dynamics no older than ``wm.stale_after_periods`` of their period) and that SP reports no fault;
+- **executor** (§2.4.3): checks that its inputs are fresh (SP's state, the dynamics no older than
+  ``wm.stale_after_periods`` of their period, and the kinematics of that state where the command uses
+  them: a Cartesian law or plan, see :func:`nasrem.td.executor.uses_kinematics`) and that SP reports
+  no fault;
   computes τ_act with the configured servo algorithm or holds safely, publishes ``td.command`` (to the
   arm and back to the WM) and appends the servo sample to ``hist.servo``.
 """
@@ -37,7 +39,7 @@ from nasrem.initial import coordinate_system, initial_configuration, make_trajec
 from nasrem.records import CZ_KINDS, OP_ALGORITHMS
 from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
-from nasrem.td.executor import ALGORITHM_IDS, HoldReason, Mode, ServoExecutor, ServoInputs
+from nasrem.td.executor import ALGORITHM_IDS, HoldReason, Mode, ServoExecutor, ServoInputs, uses_kinematics
 from nasrem.td.plan_clock import PlanClock
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory
 from nasrem.td.resume_blend import CartesianResumeBlend, JointResumeBlend, blend_ticks, ramp_ticks
@@ -85,6 +87,8 @@ class ServoTaskDecompositionNode(Node):
         self._qd_friction = np.zeros(n)
         self.trajectory: JointTrajectory | CartesianTrajectory = make_trajectory(cfg)
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
+        # Whether the kinematics' age is a reason to hold (the algorithm can change while running).
+        self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
         # Resuming after a hold: the blend back onto the path and the speed ramp are sized from the
         # plan's own peak rates (joint: per joint; Cartesian: [linear, angular]).
         peak_v, peak_a = self.trajectory.peak_rates()
@@ -232,6 +236,7 @@ class ServoTaskDecompositionNode(Node):
                 raise ConfigError(key, "the trajectory cannot change while running")
             td = new["td"]
             self.executor.set_algorithm(td["servo_algorithm"], td["gains"])
+            self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
             if td["posture"] is not None:
                 self.executor.posture[:] = td["posture"]
             self._fill_params(new)
@@ -371,11 +376,16 @@ class ServoTaskDecompositionNode(Node):
         return step if math.isfinite(step) else 0.0
 
     def _hold_reason(self, src: int) -> HoldReason:
-        if not (self.kin.published and self.dyn.published):
+        """Why the executor holds for sample ``src`` (NONE: it runs its control law). The kinematics'
+        absence or age counts only where the command depends on them (``needs_kinematics``, see
+        :func:`~nasrem.td.executor.uses_kinematics`): a joint-space law runs on with older ones, which
+        then only make ``hist.servo``'s x and manipulability older (``kinematics_age_ticks`` says how)."""
+        kin = self.needs_kinematics
+        if not self.dyn.published or (kin and not self.kin.published):
             return HoldReason.NO_DATA
         if self.state.meta.status == Status.ERROR or bool(self._st.fault):
             return HoldReason.SENSOR_FAULT
-        if src - int(self._kin.src_tick) > self.stale_state:
+        if kin and src - int(self._kin.src_tick) > self.stale_state:
             return HoldReason.STALE_KINEMATICS
         if src - int(self._dyn.src_tick) > self.stale_dynamics:
             return HoldReason.STALE_DYNAMICS
@@ -454,7 +464,7 @@ class ServoTaskDecompositionNode(Node):
         h.tau_avd[:] = x.tau_avd
         h.mode[...] = e.mode
         h.hold_reason[...] = e.hold_reason
-        h.x[:] = x.T[:3, 3]
+        h.x[:] = x.T[:3, 3] if self.kin.published else np.nan  # a joint-space law may run before any kinematics
         h.x_d[:] = x.T_d[:3, 3] if not self.joint_space else np.nan  # joint space: FK(q_d) offline
         h.e_x[:] = e.e_x
         dyn_src = int(self._dyn.src_tick) if self.dyn.published else None

@@ -11,14 +11,19 @@ Which support serves which algorithm:
 ==================  ====================================================================
 algorithm           supports
 ==================  ====================================================================
-pd                  kinematics, dynamics (g only feeds the safe hold)
-pd_gravity          kinematics, dynamics
-computed_torque     kinematics, dynamics
-feedforward         kinematics, dynamics, τ_model
+pd                  kinematics (j), dynamics (g only feeds the safe hold)
+pd_gravity          kinematics (j), dynamics
+computed_torque     kinematics (j), dynamics
+feedforward         kinematics (j), dynamics, τ_model
 operational_space   kinematics, inverse, dynamics, operational space
 resolved_rate       kinematics, inverse, dynamics
 (any, obstacles)    + avoidance
 ==================  ====================================================================
+
+(j) On a joint-space plan these laws do not use the kinematics (:func:`nasrem.td.executor.uses_kinematics`):
+the support stays active for ``hist.servo`` (x, manipulability), but the executor does not hold on
+its age, so ``wm.activation`` turns ``STALE`` for an unhealthy kinematics support only where the
+executor's command depends on it (the ``healthy`` bits still say which supports are fresh).
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from nasrem.records import (
 )
 from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
-from nasrem.td.executor import ALGORITHM_IDS, ALGORITHM_NAMES
+from nasrem.td.executor import ALGORITHM_IDS, ALGORITHM_NAMES, uses_kinematics
 
 SUPPORTS_OF = {
     "pd": SUPPORT_KINEMATICS | SUPPORT_DYNAMICS,
@@ -96,6 +101,7 @@ class CoordinatorNode(Node):
             (SUPPORT_AVOIDANCE, ctx.gds.reader("wm.avoidance"), stale * dyn_ticks + self.period_ticks(ctx)),
         ]
         self.algorithm = cfg["td"]["servo_algorithm"]
+        self.cartesian_plan = cfg["td"]["trajectory"]["space"] != "joint"
         self.n_obstacles = len(cfg["obstacles"])
         self.cfg = cfg
         self.inbox = RequestInbox(ctx.gds, "wm.ack")
@@ -119,7 +125,9 @@ class CoordinatorNode(Node):
         v["active"] = active
         v["healthy"] = healthy
         v["obstacles"] = self.n_obstacles
-        unhealthy = active & SUPPORT_KINEMATICS & ~healthy
+        # The executor holds on stale kinematics only where its command uses them: say STALE for the same.
+        needed = SUPPORT_KINEMATICS if uses_kinematics(self.algorithm, self.cartesian_plan) else 0
+        unhealthy = active & needed & ~healthy
         self.out.publish(
             tick, Status.STALE if (tick >= 0 and unhealthy) else Status.OK, None if self.realtime else t_ns
         )
@@ -141,6 +149,7 @@ class CoordinatorNode(Node):
         if self.params.poll():
             self.algorithm = ALGORITHM_NAMES[int(self.params.value["algorithm"])]
             self.out.value["cz_kind"] = self.params.value["cz_kind"]
+            self.cartesian_plan = int(self.params.value["space"]) != 0
         if self.obstacles.poll():
             self.n_obstacles = int(self.obstacles.value["count"])
         self._publish(tick, t_ns)
