@@ -135,6 +135,9 @@ SCHEMA: dict[str, Any] = {
         "payload": {
             "estimate": Field("bool", False, "estimate the tool payload online from τ_act (§2.4.3, adaptive control)"),
             "forgetting": _f(0.995, "recursive least squares forgetting factor per dynamics period", 0.5, 1.0),
+            "filter_hz": _f(
+                5.0, "cutoff of the low-pass on the payload regressor and torque [Hz] (< 1 / (2 period_s))", 0.1, 100.0
+            ),
         },
     },
     "td": {

@@ -313,16 +313,24 @@ def _round(x: float | None, digits: int = 6) -> float | None:
 
 
 def _payload_summary(gds: GlobalDataSystem, cfg: dict[str, Any]) -> dict[str, Any] | None:
-    if not cfg["wm"]["payload"]["estimate"]:
+    """The dynamics support's payload estimate at the end of the run next to the plant's payload (tool frame)."""
+    p = cfg["wm"]["payload"]
+    if not p["estimate"]:
         return None
     r = gds.reader("wm.dynamics")
     v = r.new_value()
     r.read(v)
+    mass, com = float(v["payload_mass_kg"]), np.array(v["payload_com_m"], dtype=float)
+    plant_mass, plant_com = cfg["plant"]["payload_mass_kg"], np.array(cfg["plant"]["payload_com_m"], dtype=float)
     return {
-        "estimated_mass_kg": round(float(v["payload_mass_kg"]), 4),
-        "estimated_com_m": [round(float(x), 4) for x in v["payload_com_m"]],
-        "plant_mass_kg": cfg["plant"]["payload_mass_kg"],
+        "estimated_mass_kg": round(mass, 4),
+        "estimated_com_m": [round(float(x), 4) for x in com],
+        "plant_mass_kg": plant_mass,
         "plant_com_m": cfg["plant"]["payload_com_m"],
+        "mass_error_kg": round(mass - plant_mass, 4),
+        "com_error_m": round(float(np.linalg.norm(com - plant_com)), 4),
+        "filter_hz": p["filter_hz"],
+        "forgetting": p["forgetting"],
     }
 
 

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.initial import coordinate_system, initial_configuration
@@ -23,7 +24,7 @@ from nasrem.wm.kinematics import CoordinateSystem
 from nasrem.wm.nodes.common import cz_from_params, robot_for_cz
 from nasrem.wm.nodes.coordinator_node import supports_for
 from nasrem.wm.opspace import OperationalSpaceSupport
-from nasrem.wm.payload import PayloadEstimator
+from nasrem.wm.payload import PayloadEstimator, PayloadRegressorFilter
 from nasrem.wm.robot import Robot
 
 
@@ -42,16 +43,25 @@ class DynamicsNode(Node):
         self.activation = LatestValue(ctx.gds.reader("wm.activation"))
         self.out = ctx.gds.writer("wm.dynamics")
         self.active = 0
-        # Adaptive-control support (§2.4.3): τ_act and the state of every servo cycle since the last
-        # period, from the executor's history, feed a recursive least-squares payload estimate.
+        # Adaptive-control support (§2.4.3): τ_act and SP's θ, θ̇ of every servo sample since the last
+        # period, from the executor's history (TD → WM), feed a recursive least-squares payload estimate.
         self.payload: PayloadEstimator | None = None
         if cfg["wm"]["payload"]["estimate"]:
-            self.payload = PayloadEstimator(
-                self.robot, forgetting=cfg["wm"]["payload"]["forgetting"], estimate_inertia=False
-            )
+            p = cfg["wm"]["payload"]
+            nyquist_hz = 0.5 / cfg["wm"]["dynamics"]["period_s"]
+            if p["filter_hz"] >= nyquist_hz:
+                raise ConfigError(
+                    "wm.payload.filter_hz",
+                    f"{p['filter_hz']} Hz must be below {nyquist_hz:g} Hz: the estimator takes one filtered "
+                    "sample per dynamics period (wm.dynamics.period_s)",
+                )
+            self.payload = PayloadEstimator(self.robot, forgetting=p["forgetting"], estimate_inertia=False)
             self.servo_hist = ctx.gds.ring_reader("hist.servo", start="now")
             self.servo_buf = self.servo_hist.new_buffer(256)
-            self.servo_dt = 1.0 / cfg["servo"]["rate_hz"]
+            self.payload_filter = PayloadRegressorFilter(
+                self.robot, 1.0 / cfg["servo"]["rate_hz"], p["filter_hz"], max_block=len(self.servo_buf)
+            )
+            self._last_src = -2  # the newest sample fed to the filter (-2: none)
         self.opspace: OperationalSpaceSupport | None = None
         self._build_opspace(coordinate_system(self.robot, cfg))
         # The terms at the initial configuration, before the first cycle: the executor has a g(θ) to
@@ -69,20 +79,32 @@ class DynamicsNode(Node):
         self.opspace = OperationalSpaceSupport(robot_for_cz(self.cfg, cz), frame="tool", reference=reference)
 
     def _estimate_payload(self, v: Any) -> None:
-        """One RLS step per dynamics period from the servo cycles since the last one: the mean state and
-        torque over the window, θ̈ from the change of θ̇ across it (a single-sample θ̈ is all noise)."""
-        n, _lost = self.servo_hist.read_new(self.servo_buf)
-        if n < 3 or self.payload is None:
+        """Feed the filter every servo sample since the last period, then one RLS step from its newest
+        filtered regressor (see :class:`nasrem.wm.payload.PayloadRegressorFilter`)."""
+        n, lost = self.servo_hist.read_new(self.servo_buf)
+        if self.payload is None or n == 0:
             return
         w = self.servo_buf[:n]
-        ok = w["mode"] == Mode.RUNNING
-        if not ok.all():
-            return  # holds and switches are not the motion the model explains
-        qd = w["qd"]
-        qdd = (qd[-1] - qd[0]) / ((n - 1) * self.servo_dt)
-        self.payload.update(w["q"].mean(axis=0), qd.mean(axis=0), qdd, w["tau"].mean(axis=0))
-        v["payload_mass_kg"] = self.payload.mass_kg
-        v["payload_com_m"][:] = self.payload.com_m
+        # A break in the samples restarts the filter: a sample the executor did not run its control law
+        # on (holds and switches are not the motion the model explains), or a gap in the sample ticks
+        # (lost samples, a missed servo cycle), across which θ̇ differences are not θ̈.
+        src = w["src_tick"]
+        fresh = np.empty(n, dtype=bool)
+        fresh[0] = lost == 0 and src[0] == self._last_src + 1
+        np.equal(np.diff(src), 1, out=fresh[1:])
+        running = w["mode"] == Mode.RUNNING
+        self._last_src = int(src[-1])
+        start = 0
+        if not (fresh.all() and running.all()):
+            self.payload_filter.reset()
+            last_gap = int(np.flatnonzero(~fresh)[-1]) if not fresh.all() else 0
+            last_stop = int(np.flatnonzero(~running)[-1]) + 1 if not running.all() else 0
+            start = max(last_gap, last_stop)
+        w = w[start:]
+        if len(w) and self.payload_filter.add(w["q"], w["qd"], w["tau"]):
+            self.payload.update_regressor(self.payload_filter.Y, self.payload_filter.y)
+            v["payload_mass_kg"] = self.payload.mass_kg
+            v["payload_com_m"][:] = self.payload.com_m
 
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.params.poll():
