@@ -79,6 +79,7 @@ class ArmNode(Node):
         self.cmd_meta = ReadMeta()
         self._cmd = FieldViews(self.cmd)
         self._finite = np.zeros(self.dof, dtype=bool)
+        self._all_finite = bytes([1]) * self.dof  # the bytes of an all-True bool array (see _take_command)
         #: The applied command's torque [N m] and source sample (tick).
         self.tau_cmd = np.zeros(self.dof)
         self.cmd_src = _NO_COMMAND
@@ -96,6 +97,7 @@ class ArmNode(Node):
         self._sample_ticks = np.full(self.timeout_cycles + 1, _NO_COMMAND, dtype=np.int64)
         self._newer = np.zeros(self.timeout_cycles + 1, dtype=bool)
         self._samples = 0  # samples published so far (the index of the next one)
+        self._last_sample_tick = _NO_COMMAND  # the newest published sample's tick (ticks only grow)
         self._cmd_index = 0  # index of the applied command's source sample
         v = self.sensors.value
         v["sensor_ids"][:] = self.arm.sensor_ids
@@ -117,12 +119,19 @@ class ArmNode(Node):
         self.last_seen_seq = meta.seq
         c = self._cmd
         src = int(c.src_tick)
-        if src <= self.cmd_src or not np.isfinite(c.tau, out=self._finite).all():
+        if src <= self.cmd_src:
+            return
+        # All finite, compared as bytes: .all() goes through numpy's Python-level wrappers.
+        np.isfinite(c.tau, out=self._finite)
+        if self._finite.tobytes() != self._all_finite:
             return
         self.tau_cmd[:] = c.tau
         self.cmd_src = src
-        np.greater(self._sample_ticks, src, out=self._newer)
-        self._cmd_index = self._samples - 1 - int(np.count_nonzero(self._newer))
+        if src >= self._last_sample_tick:  # steady state: computed from the newest sample, none newer
+            self._cmd_index = self._samples - 1
+        else:
+            np.greater(self._sample_ticks, src, out=self._newer)
+            self._cmd_index = self._samples - 1 - int(np.count_nonzero(self._newer))
         if self.realtime:
             self.latency_ns = meta.t_ns - int(c.t_sample_ns)
 
@@ -182,6 +191,7 @@ class ArmNode(Node):
         v.cmd_age_cycles[...] = self.cmd_age
         self.sensors.publish(tick, Status.OK, t_sample_ns)
         self._sample_ticks[self._samples % len(self._sample_ticks)] = tick
+        self._last_sample_tick = tick
         self._samples += 1
         if tick < 0:
             return
@@ -197,5 +207,5 @@ class ArmNode(Node):
         s.cmd_tick[...] = cmd_tick  # braking: the arm's own tick
         s.drive_state[...] = state
         s.latency_ns[...] = self.latency_ns  # of the command taken at this tick
-        s.saturated[...] = arm.saturated.any()
+        s.saturated[...] = arm.any_saturated
         self.hist.append(self.sample)

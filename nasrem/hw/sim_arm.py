@@ -137,6 +137,8 @@ class SimulatedArm:
         self.gauges = np.zeros(N_GAUGES)
         self.wrench_true = np.zeros(6)
         self.saturated = np.zeros(self.dof, dtype=bool)
+        #: Whether any joint saturated in the last step (``saturated.any()``).
+        self.any_saturated = False
         self.saturation_count = 0
         self.sensor_ids = np.array(
             [sensor_id(SENSOR_JOINT_POSITION, options.manipulator, i + 1) for i in range(self.dof)]
@@ -158,6 +160,11 @@ class SimulatedArm:
         self._qfrc_applied, self._actuator_force = d.qfrc_applied, d.actuator_force
         self._force = d.sensordata[self._adr_force : self._adr_force + 3]
         self._torque = d.sensordata[self._adr_torque : self._adr_torque + 3]
+        self._wrench_force, self._wrench_torque = self.wrench_true[:3], self.wrench_true[3:]
+        self._clipped = np.zeros(self.dof, dtype=bool)
+        # An all-False bool array's bytes: ``a.tobytes() != _no_flags`` is a.any() without numpy's
+        # Python-level wrappers (array_equal, any: microseconds a step on arrays this small).
+        self._no_flags = bytes(self.dof)
         self._neg_limits = -self.torque_limits
         self._neg_bias = -self.coulomb_bias
         self._inv_smoothing = 1.0 / options.coulomb_smoothing_rad_s
@@ -171,12 +178,12 @@ class SimulatedArm:
     @property
     def q(self) -> np.ndarray:
         """True joint positions [rad or m] (evaluation only)."""
-        return self.data.qpos
+        return self._qpos
 
     @property
     def qd(self) -> np.ndarray:
         """True joint velocities (evaluation only)."""
-        return self.data.qvel
+        return self._qvel
 
     @property
     def time_s(self) -> float:
@@ -201,14 +208,18 @@ class SimulatedArm:
         lim, applied = self.torque_limits, self.tau_applied
         np.minimum(tau_cmd, lim, out=applied)
         np.maximum(applied, self._neg_limits, out=applied)
-        if applied[0] != tau_cmd[0] or not np.array_equal(applied, tau_cmd):
+        # Clipping changed something (NaN != NaN: a NaN command counts as changed).
+        np.not_equal(applied, tau_cmd, out=self._clipped)
+        if self._clipped.tobytes() != self._no_flags:
             np.greater(np.abs(tau_cmd), lim, out=self.saturated)
-            if self.saturated.any():
+            self.any_saturated = bool(self.saturated.any())
+            if self.any_saturated:
                 self.saturation_count += 1
             if not np.isfinite(applied).all():
                 applied[:] = 0.0  # a real amplifier would trip; never integrate NaN
-        else:
+        elif self.any_saturated:
             self.saturated[:] = False
+            self.any_saturated = False
         self._ctrl[:] = applied
         # Asymmetric Coulomb remainder: a constant torque -bias while moving, whichever the direction
         # (T_c(sign θ̇) = sym·sign θ̇ + bias), faded in through zero speed: -bias |tanh(θ̇ / smoothing)|.
@@ -272,8 +283,8 @@ class SimulatedArm:
             self.qd_meas += o.velocity_noise_std * noise[:n]
             self.tau_meas += o.torque_noise_std * noise[n : 2 * n]
         # MuJoCo's force/torque sensors: what the last link exerts on the tool body, in the tool frame.
-        self.wrench_true[:3] = self._force
-        self.wrench_true[3:] = self._torque
+        self._wrench_force[:] = self._force
+        self._wrench_torque[:] = self._torque
         self.wrist.gauges_from_wrench(self.wrench_true, out=self.gauges)
         if noise is not None and self.opt.gauge_noise_std > 0:
             self.gauges += self.opt.gauge_noise_std * noise[2 * n :]

@@ -150,6 +150,13 @@ class ServoExecutor:
         self._tau_posture = np.zeros(dof)
         self._b = np.zeros(dof)
         self._tmp = np.zeros(dof)
+        self._neg_limits = -self.torque_limits
+        self._abs = np.zeros(dof)
+        self._blend_step = np.zeros(dof)
+        self._over = np.zeros(dof, dtype=bool)
+        # An all-False bool array's bytes: ``a.tobytes() != _no_flags`` is a.any() without numpy's
+        # Python-level reduction wrappers (a few µs a cycle on arrays this small).
+        self._no_flags = bytes(dof)
         self.mode = Mode.STARTING
         self.hold_reason = HoldReason.NO_DATA
         self.saturation_cycles = 0
@@ -188,20 +195,26 @@ class ServoExecutor:
             self.mode = Mode.RUNNING
             self.hold_reason = HoldReason.NONE
             self._control(x)
-        np.add(self.tau_demand, x.tau_avd, out=self.tau_demand)
-        key = (self.algorithm_id, int(self.mode))
+        demand, lim = self.tau_demand, self.torque_limits
+        np.add(demand, x.tau_avd, out=demand)
+        key = (self.algorithm_id, self.mode)
         if self._have_last and key != self._last_key and self.blend_cycles:
-            np.subtract(self._last_demand, self.tau_demand, out=self._blend_offset)
+            np.subtract(self._last_demand, demand, out=self._blend_offset)
             self._blend_left = self.blend_cycles
         self._last_key = key
         if self._blend_left > 0:
-            self.tau_demand += self._blend_offset * (self._blend_left / self.blend_cycles)
+            np.multiply(self._blend_offset, self._blend_left / self.blend_cycles, out=self._blend_step)
+            demand += self._blend_step
             self._blend_left -= 1
-        self._last_demand[:] = self.tau_demand
+        self._last_demand[:] = demand
         self._have_last = True
-        if np.any(np.abs(self.tau_demand) > self.torque_limits):
+        np.abs(demand, out=self._abs)
+        np.greater(self._abs, lim, out=self._over)
+        if self._over.tobytes() != self._no_flags:
             self.saturation_cycles += 1
-        np.clip(self.tau_demand, -self.torque_limits, self.torque_limits, out=self.tau)
+        # Clipped to [-lim, lim] (np.clip's result, without its wrapper and the -lim temporary).
+        np.minimum(demand, lim, out=self.tau)
+        np.maximum(self.tau, self._neg_limits, out=self.tau)
         return self.tau
 
     def _control(self, x: ServoInputs) -> None:

@@ -63,7 +63,12 @@ class _PiecewiseQuintic:
         self._knots = [float(x) for x in self.t_knots]
         self._basis = np.zeros((4, 6))
         self._basis[0, 0], self._basis[1, 1], self._basis[2, 2], self._basis[3, 3] = 1.0, 1.0, 2.0, 6.0
+        # The basis' time-dependent entries, flat (row-major) indices: one fancy-index store per call
+        # instead of fourteen item stores.
+        self._basis_flat = self._basis.reshape(-1)
+        self._basis_index = np.array([1, 2, 3, 4, 5, 8, 9, 10, 11, 15, 16, 17, 22, 23])
         self._out = np.zeros((4, points.shape[1]))
+        self._rows = tuple(self._out)  # views of p, v, a, j (made once)
 
     def eval(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
         if t <= self.t_knots[0]:
@@ -81,17 +86,17 @@ class _PiecewiseQuintic:
         t2 = tau * tau
         t3 = t2 * tau
         t4 = t3 * tau
-        B = self._basis
-        B[0, 1], B[0, 2], B[0, 3], B[0, 4], B[0, 5] = tau, t2, t3, t4, t4 * tau
-        B[1, 2], B[1, 3], B[1, 4], B[1, 5] = 2 * tau, 3 * t2, 4 * t3, 5 * t4
-        B[2, 3], B[2, 4], B[2, 5] = 6 * tau, 12 * t2, 20 * t3
-        B[3, 4], B[3, 5] = 24 * tau, 60 * t2
-        out = self._out
-        np.matmul(B, self.coeffs[i], out=out)
-        pos[:] = out[0]
-        vel[:] = out[1]
-        acc[:] = out[2]
-        jerk[:] = out[3]
+        # The rows: [1, τ, τ², τ³, τ⁴, τ⁵], [0, 1, 2τ, 3τ², 4τ³, 5τ⁴], [0, 0, 2, 6τ, 12τ², 20τ³],
+        # [0, 0, 0, 6, 24τ, 60τ²].
+        self._basis_flat[self._basis_index] = (
+            tau, t2, t3, t4, t4 * tau, 2 * tau, 3 * t2, 4 * t3, 5 * t4, 6 * tau, 12 * t2, 20 * t3, 24 * tau, 60 * t2
+        )  # fmt: skip
+        np.matmul(self._basis, self.coeffs[i], out=self._out)
+        p, v, a, j = self._rows
+        pos[:] = p
+        vel[:] = v
+        acc[:] = a
+        jerk[:] = j
 
 
 def _sample_times(t_knots: np.ndarray, per_segment: int) -> np.ndarray:

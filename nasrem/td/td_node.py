@@ -141,7 +141,15 @@ class ServoTaskDecompositionNode(Node):
         self._kin = FieldViews(self.kin.value)
         self._dyn = FieldViews(self.dyn.value)
         self._cmd = FieldViews(self.command_out.value)
+        self._sp = FieldViews(self.setpoint_out.value)
         self._hist = FieldViews(self.sample)
+        # Sub-array views made once too (slicing builds a new array object each time).
+        self._x_meas = self.inputs.T[:3, 3]
+        self._x_plan = self.inputs.T_d[:3, 3]
+        self._hist.x_d[:] = np.nan  # joint space: FK(q_d) offline; a Cartesian plan writes it every cycle
+        # A request on cmd.request is looked for only when its sequence moved (see _serve_request).
+        self._requests = self.inbox.requests.reader
+        self._requests_seq = -1
         self._fill_params(cfg)
         self.params_out.publish(-1, Status.OK, ctx.clock.now_ns())
         self.plan_clock, restored_tick = self._restore_plan_clock(g, dim)
@@ -229,7 +237,13 @@ class ServoTaskDecompositionNode(Node):
 
     # ---- run-time changes -------------------------------------------------------------------------
     def _serve_request(self, tick: int) -> None:
-        """``nasrem set td.*``: validate against the schema, apply, answer on ``td.ack``."""
+        """``nasrem set td.*``: validate against the schema, apply, answer on ``td.ack``. Nothing to do
+        (and no closure to build) while ``cmd.request``'s sequence stands still: the inbox reads it
+        when it moves, so an odd (being written) sequence is retried once it changes again."""
+        seq = self._requests.seq()
+        if seq == self._requests_seq:
+            return
+        self._requests_seq = seq
 
         def apply(new: dict[str, Any], key: str, value: Any) -> str:
             if key.startswith("td.trajectory"):
@@ -237,6 +251,8 @@ class ServoTaskDecompositionNode(Node):
             td = new["td"]
             self.executor.set_algorithm(td["servo_algorithm"], td["gains"])
             self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
+            if self.kin.published:  # this cycle's control may need the terms the last copy skipped
+                self._copy_kinematics()
             if td["posture"] is not None:
                 self.executor.posture[:] = td["posture"]
             self._fill_params(new)
@@ -249,7 +265,7 @@ class ServoTaskDecompositionNode(Node):
         """Planning: the set point at the plan's time for sample ``tick`` into ``td.setpoint`` and the
         executor's inputs. ``running``: the executor runs its control law this cycle (False: it holds,
         and the plan stands still; None: before the first cycle, the clock as configured)."""
-        traj, x, sp, pc = self.trajectory, self.inputs, self.setpoint_out.value, self.plan_clock
+        traj, x, sp, pc = self.trajectory, self.inputs, self._sp, self.plan_clock
         if running is None:
             pass
         elif not running:
@@ -260,9 +276,9 @@ class ServoTaskDecompositionNode(Node):
             pc.advance(tick)
             self._last_running_src = tick
         traj.sample(pc.s)
-        sp["tick"] = tick
-        sp["plan_time_s"] = pc.s
-        sp["plan_rate"] = pc.rate
+        sp.tick[...] = tick
+        sp.plan_time_s[...] = pc.s
+        sp.plan_rate[...] = pc.rate
         if isinstance(traj, JointTrajectory):
             pc.scale(traj.vel, traj.acc, traj.jerk)
             if self.blend.active:
@@ -271,7 +287,7 @@ class ServoTaskDecompositionNode(Node):
             x.q_d[:] = traj.pos
             x.qd_d[:] = traj.vel
             x.qdd_d[:] = traj.acc
-            sp["jerk_d"][:] = traj.jerk
+            sp.jerk_d[:] = traj.jerk
         else:
             pc.scale(traj.twist, traj.accel, traj.jerk)
             if self.blend.active:
@@ -280,13 +296,13 @@ class ServoTaskDecompositionNode(Node):
             x.T_d[:] = traj.T
             x.xd_d[:] = traj.twist
             x.xdd_d[:] = traj.accel
-            sp["T_d"][:] = traj.T
-            sp["xd_d"][:] = traj.twist
-            sp["xdd_d"][:] = traj.accel
-            sp["xjerk_d"][:] = traj.jerk
-        sp["q_d"][:] = x.q_d
-        sp["qd_d"][:] = x.qd_d
-        sp["qdd_d"][:] = x.qdd_d
+            sp.T_d[:] = traj.T
+            sp.xd_d[:] = traj.twist
+            sp.xdd_d[:] = traj.accel
+            sp.xjerk_d[:] = traj.jerk
+        sp.q_d[:] = x.q_d
+        sp.qd_d[:] = x.qd_d
+        sp.qdd_d[:] = x.qdd_d
 
     def _resume(self, tick: int) -> None:
         """The first running cycle after a hold (or of a restarted executor): where on the plan to go
@@ -375,6 +391,16 @@ class ServoTaskDecompositionNode(Node):
         step = float(dq @ qd_plan) / t2
         return step if math.isfinite(step) else 0.0
 
+    def _copy_kinematics(self) -> None:
+        """The kinematics record's terms into the executor's inputs: T always (``hist.servo``'s x), the
+        Jacobian, its inverse and null-space projector only where the command uses them."""
+        x, k = self.inputs, self._kin
+        x.T[:] = k.T
+        if self.needs_kinematics:
+            x.J[:] = k.J
+            x.J_inv[:] = k.J_inv
+            x.N_kin[:] = k.N
+
     def _hold_reason(self, src: int) -> HoldReason:
         """Why the executor holds for sample ``src`` (NONE: it runs its control law). The kinematics'
         absence or age counts only where the command depends on them (``needs_kinematics``, see
@@ -406,11 +432,7 @@ class ServoTaskDecompositionNode(Node):
         x.q[:] = st.q
         x.qd[:] = st.qd
         if self.kin.poll():
-            k = self._kin
-            x.T[:] = k.T
-            x.J[:] = k.J
-            x.J_inv[:] = k.J_inv
-            x.N_kin[:] = k.N
+            self._copy_kinematics()
         if self.dyn.poll():  # every dynamics period: copy the terms only when they changed
             d = self._dyn
             x.A[:] = d.A
@@ -464,16 +486,19 @@ class ServoTaskDecompositionNode(Node):
         h.tau_avd[:] = x.tau_avd
         h.mode[...] = e.mode
         h.hold_reason[...] = e.hold_reason
-        h.x[:] = x.T[:3, 3] if self.kin.published else np.nan  # a joint-space law may run before any kinematics
-        h.x_d[:] = x.T_d[:3, 3] if not self.joint_space else np.nan  # joint space: FK(q_d) offline
+        if not self.joint_space:
+            h.x_d[:] = self._x_plan  # joint space: NaN, set in configure
         h.e_x[:] = e.e_x
-        dyn_src = int(self._dyn.src_tick) if self.dyn.published else None
-        kin_src = int(self._kin.src_tick) if self.kin.published else None
-        h.dynamics_age_ticks[...] = -1 if dyn_src is None else src - dyn_src
-        h.kinematics_age_ticks[...] = -1 if kin_src is None else src - kin_src
-        if kin_src is not None:
-            h.manipulability[...] = self._kin.manipulability
-            h.damping[...] = self._kin.damping
+        h.dynamics_age_ticks[...] = src - int(self._dyn.src_tick) if self.dyn.published else -1
+        if self.kin.published:
+            k = self._kin
+            h.x[:] = self._x_meas
+            h.kinematics_age_ticks[...] = src - int(k.src_tick)
+            h.manipulability[...] = k.manipulability
+            h.damping[...] = k.damping
+        else:  # a joint-space law may run before any kinematics
+            h.x[:] = np.nan
+            h.kinematics_age_ticks[...] = -1
         self.hist.append(self.sample)
 
 
