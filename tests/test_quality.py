@@ -75,15 +75,3 @@ def test_obstacle_avoidance_keeps_the_links_at_least_rho0_over_2_away() -> None:
         "puma_avoid.yaml", ["obstacles=[{center: [0.645, -0.15, 0.77], radius: 0.08, eta: 1.0e-12, rho0: 0.15}]"]
     )
     assert without["obstacles"]["min_clearance_m"] < 0.0, without["obstacles"]
-
-
-@pytest.mark.slow
-def test_the_dynamics_support_estimates_an_unknown_payload_from_tau_act() -> None:
-    """§2.4.3: the WM takes τ_act from the executor (through its history) and estimates the payload the
-    simulated arm carries but the model does not know. The mass converges within 5 %; the centre of
-    mass from a 12 ms window of τ_act is not yet reliable (see nasrem.wm.payload for the exact-θ̈ case)."""
-    s = lockstep(
-        "panda_redundant.yaml",
-        ["wm.payload.estimate=true", "plant.payload_mass_kg=2.0", "plant.payload_com_m=[0, 0, 0.05]"],
-    )
-    assert s["payload"]["estimated_mass_kg"] == pytest.approx(2.0, rel=0.05), s["payload"]

@@ -4,6 +4,10 @@ From SP's newest joint state: A (with rotor inertia), C (b = C θ̇), g and the 
 τ_model at TD's newest set point when feedforward control is active; A′ = Λ, b′ = μ, g′ = p, J̄ and the
 null-space torque projector in C_z when operational-space control is active. Published on
 ``wm.dynamics`` with the tick of the state they were computed from, so the executor knows their age.
+
+With ``wm.payload.estimate`` (adaptive-control support, §2.4.3): the payload's mass and centre of mass
+from every servo sample since the last period in the executor's history ``hist.servo`` (SP's θ, θ̇ and the
+τ_act the executor sent; never the plant's true state), see :class:`nasrem.wm.payload.PayloadRegressorFilter`.
 """
 
 from __future__ import annotations
