@@ -18,7 +18,7 @@ from nasrem.bench import InProcessNodeSet
 from nasrem.config import load_config
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.initial import make_trajectory
-from nasrem.records import OP_ALGORITHMS
+from nasrem.records import DRIVE_BRAKING, OP_ALGORITHMS
 from nasrem.runtime.node import NodeContext
 from nasrem.td.executor import Mode
 from nasrem.td.plan_clock import PlanClock, smoothstep
@@ -402,3 +402,34 @@ def test_panda_hold_and_resume_stay_within_the_wrist_torque_limits(kv: list[floa
         _, ex = _executor(ns)
         saturated = ex.executor.saturation_cycles
     assert (saturated == 0 and rejected == 0) == clean, (saturated, rejected)
+
+
+def test_after_the_arm_braked_for_a_stalled_executor_the_plan_goes_on_from_the_arm() -> None:
+    """The executor gets no cycle for 300 ticks (the chain stalled: the arm's watchdog brakes after 20),
+    then runs again: the plan goes on as after a hold, from the measured state within the plan's peak
+    speed, instead of jumping 300 ms ahead and driving the braked arm back at the torque limit."""
+    cfg = _lockstep("puma.yaml")
+    plan = make_trajectory(cfg)
+    assert isinstance(plan, JointTrajectory)
+    stall = range(HOLD_AT, HOLD_AT + 300)
+    with InProcessNodeSet(cfg, "lockstep") as ns:
+        tr = _Trace(ns)
+        hw = ns.gds.reader("hw.sensors")
+        h = hw.new_value()
+        braked = 0
+        for k in range(HOLD_AT + 2500):
+            tr.step(k, {"executor"} if k in stall else None)
+            hw.read(h)
+            braked += int(h["drive_state"]) == DRIVE_BRAKING
+        _, ex = _executor(ns)
+        saturation = ex.executor.saturation_cycles
+    assert braked >= len(stall) - cfg["plant"]["command_timeout_cycles"] - 1
+    back = stall.stop  # the executor's first cycle after the stall
+    t_plan = tr.col("plan_time_s")
+    last = t_plan[stall.start - 1]
+    assert last < t_plan[back] <= last + (len(stall) + 1) * DT
+    assert np.allclose(tr.rows[back]["q_d"], tr.rows[back]["q"], atol=1e-12)  # from the measured state
+    v_plan = plan.peak_rates()[0]
+    assert np.all(np.abs(tr.col("qd_d", back)).max(axis=0) <= v_plan + 1e-9)
+    assert np.all(np.abs(tr.col("qd_true", back)).max(axis=0) <= 1.05 * v_plan)
+    assert saturation == 0

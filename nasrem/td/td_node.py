@@ -116,6 +116,9 @@ class ServoTaskDecompositionNode(Node):
         stale = cfg["wm"]["stale_after_periods"]
         self.stale_state = max(1, math.ceil(stale))
         self.dyn_period_ticks = max(1, round(cfg["wm"]["dynamics"]["period_s"] / self.dt))
+        # The drives' watchdog: a gap in our commands longer than this and the arm braked meanwhile.
+        self.drive_timeout_ticks = int(cfg["plant"]["command_timeout_cycles"])
+        self._plan_ran = False  # whether this process has run the plan yet (the gap rule needs a last cycle)
         self.stale_dynamics = math.ceil(stale * self.dyn_period_ticks)
         self.uses_avoidance = bool(cfg["obstacles"])
         # Records.
@@ -271,10 +274,16 @@ class ServoTaskDecompositionNode(Node):
         elif not running:
             pc.pause()
         else:
+            if not pc.paused and self._plan_ran and tick - self._last_running_src > self.drive_timeout_ticks:
+                # No command from us for longer than the drives' watchdog (the chain stalled, e.g. a
+                # restart starving the CPUs): the arm braked meanwhile, as in a hold. Go on as after
+                # one, from the measured state, instead of jumping to where the plan's clock got.
+                pc.pause()
             if pc.paused:
                 self._resume(tick)
             pc.advance(tick)
             self._last_running_src = tick
+            self._plan_ran = True
         traj.sample(pc.s)
         sp.tick[...] = tick
         sp.plan_time_s[...] = pc.s
