@@ -45,7 +45,7 @@ NODES = ["arm", "sp", "coordinator", "kinematics", "dynamics", "executor"]
 #: The sensor faults fall mid-segment of the trajectory (its knots are at 0.5 + 2.25 k s), where the
 #: arm moves steadily; at a velocity reversal the friction compensation steps whatever the readings.
 FAULTS = [
-    "kill:kinematics@3",
+    "kill:dynamics@3",  # computed torque needs the dynamics terms: the executor holds until they are back
     "stop:dynamics@11:0.6",
     "sensor-nan:joint2@12.9",
     "sensor-spike:joint3@15.1:0.5:0.003",
@@ -228,13 +228,14 @@ def test_soak_summary_has_the_issue_fields(soak: dict[str, Any]) -> None:
 def test_killed_support_process_is_restarted_and_the_executor_holds_until_its_data_is_fresh(
     soak: dict[str, Any],
 ) -> None:
-    f = fault(soak, "kill:kinematics@3")
+    f = fault(soak, "kill:dynamics@3")
     sup, ex = f["supervisor"], f["executor"]
     assert sup["restarted"] and sup["pid_after"] != sup["pid_before"]
     assert sup["running_again_after_s"] is not None
-    # The executor noticed within its stale limit (3 cycles + the injection's poll granularity) ...
-    assert ex["held"] and "stale_kinematics" in ex["hold_reasons"]
-    assert ex["first_hold_after_s"] <= 0.01
+    # The executor noticed within its stale limit (3 dynamics periods of 12 ms, one more of phase,
+    # and the injection's poll granularity) ...
+    assert ex["held"] and "stale_dynamics" in ex["hold_reasons"]
+    assert ex["first_hold_after_s"] <= 0.06
     # ... held through the restart, never ran on stale kinematics, and resumed once they were fresh
     # again (a freshly started process may be late for its first cycles: the executor holds again
     # for those, so it may resume a little later).
@@ -266,7 +267,8 @@ def test_process_hung_beyond_the_timeout_is_killed_and_restarted(soak: dict[str,
     sup, ex = f["supervisor"], f["executor"]
     assert sup["restarted"], f  # the supervisor's hang timeout is 1 s
     assert 0.9 <= sup["noticed_after_s"] <= 1.5
-    assert ex["held"] and sup["running_on_stale_data_cycles"] == 0
+    # Joint-space computed torque does not use the kinematics: the executor runs on, no hold for them.
+    assert not ex["held"], ex
     assert f["recovered"], f
 
 
@@ -353,7 +355,8 @@ def test_nothing_else_crashes_no_torque_over_its_limit_tracking_recovers_and_shm
     checks = soak["checks"]
     assert checks["run_completed"]["ok"], soak["stop_reason"]
     assert checks["no_unexpected_restart"]["ok"], checks["no_unexpected_restart"]
-    assert soak["nodes"]["kinematics"]["restarts"] == 2 and soak["nodes"]["executor"]["restarts"] == 1
+    restarts = {n: soak["nodes"][n]["restarts"] for n in ("kinematics", "dynamics", "executor")}
+    assert restarts == {"kinematics": 1, "dynamics": 1, "executor": 1}, restarts
     assert soak["safety"]["torque_limit_violations"] == 0
     not_recovered = [f["fault"] for f in soak["faults"] if not f["recovered"]]
     assert not not_recovered, not_recovered
@@ -371,7 +374,7 @@ def test_arm_stops_applying_a_dead_executors_command_within_20_cycles(soak: dict
 
 @pytest.mark.slow
 def test_resuming_after_a_hold_does_not_rush_the_arm_back_to_the_plan(soak: dict[str, Any]) -> None:
-    tr = fault(soak, "kill:kinematics@3")["tracking"]
+    tr = fault(soak, "kill:dynamics@3")["tracking"]
     limit = [1.5 * max(v, 0.2) for v in tr["commanded_peak_speed_rad_s"]]
     assert all(v <= lim for v, lim in zip(tr["peak_speed_rad_s"], limit, strict=True)), tr
 
