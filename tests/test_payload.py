@@ -29,6 +29,23 @@ def panda():
     return nasrem.load_robot("panda")
 
 
+# The excitation of both plant simulations: every joint on its own sine about Q_HOME, tracked by PD
+# with gravity compensation.
+Q_HOME = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+AMP = np.array([0.5, 0.4, 0.5, 0.4, 0.6, 0.5, 0.8])
+W = 2 * np.pi * np.array([0.3, 0.45, 0.35, 0.5, 0.55, 0.4, 0.6])  # [rad/s]
+PHASE = np.arange(7.0)
+KP = np.array([400, 400, 400, 300, 100, 100, 50.0])
+KV = 2 * np.sqrt(KP) * np.array([1.5, 1.5, 1.0, 1.0, 0.3, 0.3, 0.2])
+
+
+def _drive(panda, d, t: float) -> None:
+    """Set the plant's control to track the excitation at time ``t`` [s]."""
+    q_d = Q_HOME + AMP * np.sin(W * t + PHASE)
+    qd_d = AMP * W * np.cos(W * t + PHASE)
+    d.ctrl[:] = KP * (q_d - d.qpos) + KV * (qd_d - d.qvel) + panda.gravity(d.qpos)
+
+
 def run_plant(panda, estimator, T_change=3.0, T_end=6.0, update_every=2):
     """Simulate, feed the estimator, return the estimates just before the change and at the end."""
     mass, com = FIRST
@@ -36,13 +53,7 @@ def run_plant(panda, estimator, T_change=3.0, T_end=6.0, update_every=2):
     d = mujoco.MjData(m)
     h = m.opt.timestep
     bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
-    q_home = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
-    amp = np.array([0.5, 0.4, 0.5, 0.4, 0.6, 0.5, 0.8])
-    w = 2 * np.pi * np.array([0.3, 0.45, 0.35, 0.5, 0.55, 0.4, 0.6])
-    phase = np.arange(7.0)
-    Kp = np.array([400, 400, 400, 300, 100, 100, 50.0])
-    Kv = 2 * np.sqrt(Kp) * np.array([1.5, 1.5, 1.0, 1.0, 0.3, 0.3, 0.2])
-    d.qpos[:] = q_home + amp * np.sin(phase)
+    d.qpos[:] = Q_HOME + AMP * np.sin(PHASE)
     rng = np.random.default_rng(0)
     before = None
     for k in range(round(T_end / h)):
@@ -52,9 +63,7 @@ def run_plant(panda, estimator, T_change=3.0, T_end=6.0, update_every=2):
             m.body_mass[bid] = SECOND[0]
             m.body_ipos[bid] = SECOND[1]
             m.body_inertia[bid] = 1e-6 * SECOND[0]
-        q_d = q_home + amp * np.sin(w * t + phase)
-        qd_d = amp * w * np.cos(w * t + phase)
-        d.ctrl[:] = Kp * (q_d - d.qpos) + Kv * (qd_d - d.qvel) + panda.gravity(d.qpos)
+        _drive(panda, d, t)
         mujoco.mj_forward(m, d)
         q, qd, tau = d.qpos.copy(), d.qvel.copy(), d.qfrc_actuator.copy()
         mujoco.mj_step(m, d)
@@ -175,19 +184,11 @@ def _plant_samples(panda, seconds: float = 6.0):
     m = load_plant(panda.description, MjcfOptions(payload_mass_kg=mass, payload_com_m=tuple(com)))
     d = mujoco.MjData(m)
     h = m.opt.timestep
-    q_home = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
-    amp = np.array([0.5, 0.4, 0.5, 0.4, 0.6, 0.5, 0.8])
-    w = 2 * np.pi * np.array([0.3, 0.45, 0.35, 0.5, 0.55, 0.4, 0.6])
-    phase = np.arange(7.0)
-    Kp = np.array([400, 400, 400, 300, 100, 100, 50.0])
-    Kv = 2 * np.sqrt(Kp) * np.array([1.5, 1.5, 1.0, 1.0, 0.3, 0.3, 0.2])
-    d.qpos[:] = q_home + amp * np.sin(phase)
+    d.qpos[:] = Q_HOME + AMP * np.sin(PHASE)
     steps = round(seconds / h)
     q, qd, tau = np.zeros((3, steps, 7))
     for k in range(steps):
-        t = k * h
-        d.ctrl[:] = Kp * (q_home + amp * np.sin(w * t + phase) - d.qpos)
-        d.ctrl[:] += Kv * (amp * w * np.cos(w * t + phase) - d.qvel) + panda.gravity(d.qpos)
+        _drive(panda, d, k * h)
         mujoco.mj_forward(m, d)
         q[k], qd[k], tau[k] = d.qpos, d.qvel, d.qfrc_actuator  # the torque applied (the motors clip ctrl)
         mujoco.mj_step(m, d)
