@@ -211,11 +211,18 @@ class InProcessNodeSet:
                 area = self.layout.area(rec)
                 if area.spec.writer == s.name:
                     writer[rec] = s.name
+        # After the writers of its lag-0 inputs, and after the readers of its own records that want the
+        # previous tick's value (lag >= 1: they must read before it overwrites), as in lockstep.
         deps = {
             s.name: {writer[i.record] for i in s.schedule.inputs if i.lag_ticks == 0 and writer.get(i.record)}
-            - {s.name}
             for s in specs
         }
+        for s in specs:
+            for i in s.schedule.inputs:
+                if i.lag_ticks >= 1 and writer.get(i.record) in deps:
+                    deps[writer[i.record]].add(s.name)
+        for s in specs:
+            deps[s.name].discard(s.name)
         done: list[NodeSpec] = []
         pending = list(specs)
         while pending:

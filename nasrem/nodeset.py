@@ -18,6 +18,7 @@ from nasrem.errors import ConfigError
 from nasrem.runtime.rt import RtOptions
 from nasrem.runtime.schedule import Input, Schedule
 from nasrem.runtime.spec import NodeSpec, RestartPolicy
+from nasrem.td.executor import uses_kinematics
 
 FACTORIES = {
     "arm": "nasrem.hw.arm_node:ArmNode",
@@ -56,9 +57,20 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     rt_slow = RtOptions(cpus=affinity, priority=(prio - 1) if prio > 1 else None)
     policy = RestartPolicy()
     obstacles = bool(cfg["obstacles"])
-    executor_inputs = [Input("sp.joint_state", 0), Input("wm.kinematics", 0), Input("wm.dynamics", 0)]
+    # The servo chain is arm -> SP -> executor -> arm. The executor waits for the kinematics of the
+    # same sample only where its command uses them (a Cartesian law or plan); a joint-space law starts
+    # on SP's state and the kinematics support runs after it (woken by the command), so the 1 kHz chain
+    # does not carry the kinematics' wake-up and work. The slow supports (dynamics, avoidance) run beside
+    # the chain: in lockstep the executor takes their terms one tick after the state they came from, as
+    # in real time, where it never waits for them.
+    exec_kin = uses_kinematics(cfg["td"]["servo_algorithm"], cfg["td"]["trajectory"]["space"] != "joint")
+    executor_inputs = [
+        Input("sp.joint_state", 0),
+        Input("wm.kinematics", 0 if exec_kin else 1),
+        Input("wm.dynamics", 1),
+    ]
     if obstacles:
-        executor_inputs.append(Input("wm.avoidance", 0))
+        executor_inputs.append(Input("wm.avoidance", 1))
     op_ns = ticks_of(1.0 / cfg["operator"]["rate_hz"], servo, "operator.rate_hz") * servo
     prim_ns = ticks_of(1.0 / cfg["prim"]["rate_hz"], servo, "prim.rate_hz") * servo
     teleop = cfg["operator"]["algorithm"] != "autonomous"
@@ -72,10 +84,14 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
         "prim": Schedule(prim_ns, 0),
         # The coordinator monitors the supports: in lockstep it sees them at its own tick, not ahead.
         "coordinator": Schedule(coord, 0, inputs=coordinator_inputs),
-        "dynamics": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 1)]),
+        "dynamics": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 0)]),
         "avoidance": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("l2.obstacles", 0)]),
-        "kinematics": Schedule(servo, 0, wake_on=["sp.joint_state"], inputs=[Input("sp.joint_state", 0)]),
-        "executor": Schedule(servo, 0, wake_on=["wm.kinematics"], inputs=executor_inputs),
+        "kinematics": Schedule(
+            servo, 0, wake_on=["sp.joint_state" if exec_kin else "td.command"], inputs=[Input("sp.joint_state", 0)]
+        ),
+        "executor": Schedule(
+            servo, 0, wake_on=["wm.kinematics" if exec_kin else "sp.joint_state"], inputs=executor_inputs
+        ),
         "sp": Schedule(servo, 0, wake_on=["hw.sensors"], inputs=[Input("hw.sensors", 0)]),
         "arm": Schedule(servo, 0, inputs=[Input("td.command", 1)]),
     }

@@ -83,10 +83,15 @@ def test_in_process_node_set_steps_every_node_and_cleans_up() -> None:
 
 
 def test_in_process_node_set_orders_nodes_after_their_inputs() -> None:
+    # joint-space computed torque: arm -> SP -> executor, the supports after it (tests/test_servo_chain.py)
     with InProcessNodeSet(load_config(PUMA)) as ns:
         order = [spec.name for spec, _, _ in ns.nodes]
+    assert order.index("arm") < order.index("sp") < order.index("executor") < order.index("kinematics")
+    assert order.index("executor") < order.index("dynamics")
+    # a Cartesian law waits for the kinematics of the same sample
+    with InProcessNodeSet(load_config(PUMA.parent / "puma_cartesian.yaml")) as ns:
+        order = [spec.name for spec, _, _ in ns.nodes]
     assert order.index("arm") < order.index("sp") < order.index("kinematics") < order.index("executor")
-    assert order.index("dynamics") < order.index("executor")
 
 
 @pytest.mark.slow

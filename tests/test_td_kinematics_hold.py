@@ -69,9 +69,12 @@ def test_joint_space_computed_torque_runs_on_through_late_kinematics_unchanged()
     assert np.array_equal(late["tau"], ref["tau"])
     # What the record says is older, and says so: the age grows through the window, x stands still.
     lo, hi = STARVE
-    assert late["kin_age"][hi - 1] == hi - lo and ref["kin_age"][hi - 1] == 0
-    assert np.array_equal(late["x"][hi - 1], late["x"][lo - 1])
-    assert not np.array_equal(ref["x"][hi - 1], ref["x"][lo - 1])
+    # The reference's kinematics are one tick old (a joint-space law's chain runs them after the
+    # executor, tests/test_servo_chain.py), so the window's first tick still records those of tick
+    # lo - 1, the last computed.
+    assert late["kin_age"][hi - 1] == hi - lo and ref["kin_age"][hi - 1] == 1
+    assert np.array_equal(late["x"][hi - 1], late["x"][lo])
+    assert not np.array_equal(ref["x"][hi - 1], ref["x"][lo])
     # The coordinator sees the kinematics unhealthy but, as the executor does not hold on it, does not
     # report the activation STALE.
     window = slice(lo + 20, hi)

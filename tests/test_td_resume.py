@@ -290,7 +290,10 @@ def test_after_a_hold_the_plan_continues_from_where_it_paused_at_the_plans_speed
     assert saturation == 0
     err = np.abs(tr.col("q_d", resume) - tr.col("q_true", resume)).max(axis=1)
     before = np.abs(tr.col("q_d", 0, first) - tr.col("q_true", 0, first)).max()
-    assert err.max() <= max(4 * before, 2e-3), (err.max(), before)
+    # The blend back onto the path peaks 70 ms after the resume: 2.56 mrad measured (1.99 while lockstep
+    # gave the executor the dynamics and kinematics of the very tick they were computed at, not one
+    # tick later as in real time); a bad resume was ~2 rad off
+    assert err.max() <= max(4 * before, 3e-3), (err.max(), before)
     # The path is then continued, late by the hold and half the ramp: the plan's time runs at the run's
     # rate again, and the set point is the plan's at that time.
     assert np.diff(t_plan[-500:]) == pytest.approx(DT, abs=1e-12)

@@ -120,9 +120,6 @@ class SensoryProcessingNode(Node):
             self._joint.sensor_ids[:] = raw.sensor_ids[: 3 * j.n]
             self._ids_copied = True
         j.process(raw.counts, raw.qd, raw.tau, gap)
-        self.wrist.process(raw.gauges)
-        if self.wrist.valid:
-            self.last_wrist_good = src
         stamp = None if self.realtime else t_ns
         v = self._joint
         v.src_tick[...] = src
@@ -135,6 +132,10 @@ class SensoryProcessingNode(Node):
         v.fault[...] = j.fault
         v.rejections_total[...] = j.rejections_total
         self.joint_out.publish(src, Status.ERROR if j.fault else Status.OK, stamp)
+        # The wrist after the joints: the servo chain (the executor) starts on the joint state.
+        self.wrist.process(raw.gauges)
+        if self.wrist.valid:
+            self.last_wrist_good = src
         w = self._wrist
         wrist_fresh = self.last_wrist_good >= 0 and src - self.last_wrist_good <= self.dropout_ticks
         w.src_tick[...] = src

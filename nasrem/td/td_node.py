@@ -468,7 +468,6 @@ class ServoTaskDecompositionNode(Node):
             np.matmul(x.J_inv, x.xd_d, out=self._qd_friction)
             self.friction_model.compute(self._qd_friction, x.friction)
         realtime_stamp = None if self.realtime else t_ns
-        self.setpoint_out.publish(src, Status.OK, realtime_stamp)
         e = self.executor
         tau = e.compute(x, reason)
         c = self._cmd
@@ -480,6 +479,7 @@ class ServoTaskDecompositionNode(Node):
         c.hold_reason[...] = e.hold_reason
         c.algorithm[...] = e.algorithm_id
         self.command_out.publish(src, Status.OK if e.mode == Mode.RUNNING else Status.STALE, realtime_stamp)
+        self.setpoint_out.publish(src, Status.OK, realtime_stamp)  # after the command the arm waits for
         self._record(src, tick)
 
     def _record(self, src: int, tick: int) -> None:
