@@ -61,6 +61,7 @@ class _PiecewiseQuintic:
             for i in range(len(durations))
         ]
         self._knots = [float(x) for x in self.t_knots]
+        self._coeff_stack = np.stack(self.coeffs)  # (segments, 6, dof), for positions()
         self._basis = np.zeros((4, 6))
         self._basis[0, 0], self._basis[1, 1], self._basis[2, 2], self._basis[3, 3] = 1.0, 1.0, 2.0, 6.0
         # The basis' time-dependent entries, flat (row-major) indices: one fancy-index store per call
@@ -97,6 +98,18 @@ class _PiecewiseQuintic:
         vel[:] = v
         acc[:] = a
         jerk[:] = j
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """Positions at many times at once, (n, dof) for t of shape (n,) [s]: what :meth:`eval` gives
+        one by one (the monitor's tracking reference; not for the cycle: it allocates)."""
+        t = np.asarray(t, dtype=float)
+        i = np.clip(np.searchsorted(self.t_knots, t, side="right") - 1, 0, len(self.coeffs) - 1)
+        tau = t - self.t_knots[i]
+        powers = tau[:, None] ** np.arange(6)
+        out = np.einsum("nk,nkd->nd", powers, self._coeff_stack[i])
+        out[t <= self.t_knots[0]] = self.points[0]  # as eval(): at rest outside the plan
+        out[t >= self.t_knots[-1]] = self.points[-1]
+        return out
 
 
 def _sample_times(t_knots: np.ndarray, per_segment: int) -> np.ndarray:
@@ -135,6 +148,10 @@ class JointTrajectory:
     def sample(self, t: float) -> None:
         """Fill ``pos``, ``vel`` [/s], ``acc`` [/s²], ``jerk`` [/s³] at time t [s]."""
         self._pq.eval(t, self.pos, self.vel, self.acc, self.jerk)
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """θ_d at many times t [s] at once, (n, dof) [rad] (allocates: for monitors, not the cycle)."""
+        return self._pq.positions(t)
 
     def peak_rates(self, per_segment: int = 500) -> tuple[np.ndarray, np.ndarray]:
         """Per joint the plan's peak |θ̇_d| [rad/s or m/s] and |θ̈_d| [/s²], sampled ``per_segment``
