@@ -79,13 +79,18 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     coordinator_inputs = [Input("wm.kinematics", 0), Input("wm.dynamics", 0)]
     if obstacles:
         coordinator_inputs.append(Input("wm.avoidance", 0))
+    # The slow nodes run half a servo period after the tick, when the chain (~250 µs from the arm's
+    # sample) is done: at the tick itself they took a core from it (in real time the dynamics,
+    # operator or coordinator overlapped 42/29/22 % of the samples slower than 400 µs; s2t p99
+    # 613 -> 517 µs, 6 pairs). In lockstep a sub-tick phase rounds down: no change there.
+    slow_phase = servo // 2
     schedules = {
-        "operator": Schedule(op_ns, 0),
-        "prim": Schedule(prim_ns, 0),
+        "operator": Schedule(op_ns, slow_phase),
+        "prim": Schedule(prim_ns, slow_phase),
         # The coordinator monitors the supports: in lockstep it sees them at its own tick, not ahead.
-        "coordinator": Schedule(coord, 0, inputs=coordinator_inputs),
-        "dynamics": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 0)]),
-        "avoidance": Schedule(dyn, 0, inputs=[Input("sp.joint_state", 0), Input("l2.obstacles", 0)]),
+        "coordinator": Schedule(coord, slow_phase, inputs=coordinator_inputs),
+        "dynamics": Schedule(dyn, slow_phase, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 0)]),
+        "avoidance": Schedule(dyn, slow_phase, inputs=[Input("sp.joint_state", 0), Input("l2.obstacles", 0)]),
         "kinematics": Schedule(
             servo, 0, wake_on=["sp.joint_state" if exec_kin else "td.command"], inputs=[Input("sp.joint_state", 0)]
         ),

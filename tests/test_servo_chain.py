@@ -83,3 +83,13 @@ def test_lockstep_executor_sees_the_kinematics_its_chain_implies(config: str, ag
     # joint law: the kinematics of the previous sample (the first: of the arm's initial one); Cartesian:
     # this sample's
     np.testing.assert_array_equal(ages, np.full(len(ages), age))
+
+
+def test_slow_nodes_run_in_the_chains_idle_half_period() -> None:
+    sched, plan = specs_and_plan("puma_avoid.yaml")
+    servo = sched["arm"].period_ns
+    for name in ("dynamics", "avoidance", "coordinator", "operator", "prim"):
+        assert sched[name].phase_ns == servo // 2, name
+        assert plan.nodes[name].phase == 0, name  # lockstep: the sub-tick phase rounds down
+    for name in ("arm", "sp", "kinematics", "executor"):
+        assert sched[name].phase_ns == 0, name
