@@ -11,7 +11,8 @@ median with the spread of the repeats. The sections:
   (frame Jacobian, placement, J Jᵀ, determinant, solve, projector), alternating in rounds. The
   bare result is checked against the node's. → ``ratios.wm_kinematics_vs_pinocchio``.
 * ``node_cycles``: every node of the run configured in this process on one segment and stepped in
-  lockstep order (no processes, no waiting): the Python work each servo-rate node does per cycle.
+  lockstep order (no processes, no waiting): the Python work each servo-rate node does per cycle;
+  once back to back and once paced at the servo rate (sleeping between ticks as the run does).
 * ``gds``: :mod:`nasrem.gds.bench`: a writer-to-blocked-reader hand-off through the global data
   system next to a ``multiprocessing.Pipe`` round trip of the same payload. →
   ``ratios.gds_handoff_vs_pipe``.
@@ -456,14 +457,21 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
 
 
 # -- per-node cycle cost in process ----------------------------------------------------------------
-def bench_node_cycles(cfg: dict[str, Any], ticks: int, warmup: int = 300) -> dict[str, Any]:
-    """Per-node cycle time [µs] of the whole node set stepped in this process (lockstep order)."""
+def _step_node_set(cfg: dict[str, Any], ticks: int, warmup: int, paced: bool) -> tuple[dict[str, Any], int]:
+    """Step the node set in this process; ``paced``: at the servo rate (sleeping to each tick's
+    absolute time between steps, as the real-time run's nodes do), else back to back.
+    Returns per-node cycle times and the wall time of the measured ticks [ns]."""
+    period = servo_period_ns(cfg)
     with InProcessNodeSet(cfg, "lockstep") as ns:
         for k in range(warmup):
             ns.step(k)
         t0 = time.perf_counter_ns()
+        next_ns = time.monotonic_ns() + period
         for k in range(warmup, warmup + ticks):
             ns.step(k, timed=True)
+            if paced:
+                rt.sleep_until(next_ns, 0)
+                next_ns += period
         wall = time.perf_counter_ns() - t0
         out: dict[str, Any] = {}
         for name, t in ns.times.items():
@@ -475,10 +483,24 @@ def bench_node_cycles(cfg: dict[str, Any], ticks: int, warmup: int = 300) -> dic
                     "p99_us": round(_pct(a, 99), 2),
                     "mean_us": round(float(a.mean()), 2),
                 }
+    return out, wall
+
+
+def bench_node_cycles(cfg: dict[str, Any], ticks: int, warmup: int = 300) -> dict[str, Any]:
+    """Per-node cycle time [µs] of the whole node set stepped in this process (lockstep order), back to
+    back and paced at the servo rate (the same work with the real-time run's idle time between ticks,
+    with the PM-QoS request the runs hold): how much of a node's cost in the multi-process run is the
+    idle gap itself (on a VM the core's caches and predictors are not ours while we sleep), not the
+    processes."""
+    out, wall = _step_node_set(cfg, ticks, warmup, paced=False)
+    want = cfg["servo"]["cpu_dma_latency_us"]
+    with CpuLatencyRequest(None if want < 0 else want):
+        paced, _ = _step_node_set(cfg, ticks, warmup, paced=True)
     chain = [out[n]["p50_us"] for n in SERVO_CHAIN if n in out]
     return {
         "ticks": ticks,
         "nodes": out,
+        "paced_p50_us": {n: v["p50_us"] for n, v in paced.items()},
         "servo_chain_p50_us": round(sum(chain), 2),
         "one_process_ticks_per_s": round(ticks / (wall / 1e9), 1),
     }
@@ -952,6 +974,7 @@ def run_bench(
         "realtime_max_node": max(chain.values()),
         "in_process_per_node": {n: report["node_cycles"]["nodes"][n]["p50_us"] for n in SERVO_CHAIN},
         "in_process_max_node": max(report["node_cycles"]["nodes"][n]["p50_us"] for n in SERVO_CHAIN),
+        "in_process_paced_per_node": {n: report["node_cycles"]["paced_p50_us"][n] for n in SERVO_CHAIN},
     }
     report["goals"] = evaluate_goals(report)
     report["elapsed_s"] = round(time.monotonic() - t_start, 1)
@@ -1041,9 +1064,12 @@ def format_report(r: dict[str, Any]) -> str:
             )
     nc = r["node_cycles"]
     lines += ["", f"per-node cycle cost, whole node set stepped in one process ({nc['ticks']} ticks) [us]:"]
-    lines.append(f"  {'node':<12}{'p50':>8}{'p99':>8}{'mean':>8}")
+    lines.append(f"  {'node':<12}{'p50':>8}{'p99':>8}{'mean':>8}   p50 paced at the servo rate")
+    paced = nc.get("paced_p50_us", {})
     for name, v in nc["nodes"].items():
-        lines.append(f"  {name:<12}{v['p50_us']:>8.1f}{v['p99_us']:>8.1f}{v['mean_us']:>8.1f}")
+        lines.append(
+            f"  {name:<12}{v['p50_us']:>8.1f}{v['p99_us']:>8.1f}{v['mean_us']:>8.1f}   {_f(paced.get(name), '.1f'):>8}"
+        )
     lines.append(
         f"  servo chain (sp + kinematics + executor) p50 {nc['servo_chain_p50_us']:.1f} us; "
         f"one process would step {nc['one_process_ticks_per_s']:.0f} ticks/s"
@@ -1104,6 +1130,12 @@ def format_report(r: dict[str, Any]) -> str:
     lines.append(
         "  servo-side compute p50 in the run [us]: "
         + ", ".join(f"{n} {_f(v['median'], '.0f')}" for n, v in rt_["servo_compute_p50_us"].items())
+    )
+    sp50 = r["servo_python_us_p50"]
+    back, paced = sp50["in_process_per_node"], sp50.get("in_process_paced_per_node", {})
+    lines.append(
+        "  the same in one process, back to back / paced at the servo rate [us]: "
+        + ", ".join(f"{n} {_f(back[n], '.0f')}/{_f(paced.get(n), '.0f')}" for n in SERVO_CHAIN)
     )
     wm = r["world_model"]
     lines += ["", "world-model terms, ns per call (median), nasrem / bare Pinocchio:"]

@@ -79,6 +79,8 @@ def test_in_process_node_set_steps_every_node_and_cleans_up() -> None:
         assert r["nodes"][name]["cycles"] == 120
     assert r["nodes"]["dynamics"]["cycles"] == 10  # every 12 ms
     assert r["servo_chain_p50_us"] > 0
+    # the second pass, paced at the servo rate, measured the same nodes
+    assert set(r["paced_p50_us"]) == set(r["nodes"]) and all(v > 0 for v in r["paced_p50_us"].values())
     assert my_segments() == before
 
 
