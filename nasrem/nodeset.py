@@ -92,7 +92,10 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
         "dynamics": Schedule(dyn, slow_phase, inputs=[Input("sp.joint_state", 0), Input("td.setpoint", 0)]),
         "avoidance": Schedule(dyn, slow_phase, inputs=[Input("sp.joint_state", 0), Input("l2.obstacles", 0)]),
         "kinematics": Schedule(
-            servo, 0, wake_on=["sp.joint_state" if exec_kin else "td.command"], inputs=[Input("sp.joint_state", 0)]
+            servo,
+            0,
+            wake_on=["sp.joint_state" if exec_kin else "td.command"],
+            inputs=[Input("sp.joint_state", 0), Input("sp.wrist", 0)],  # the wrench too
         ),
         "executor": Schedule(
             servo, 0, wake_on=["wm.kinematics" if exec_kin else "sp.joint_state"], inputs=executor_inputs
