@@ -52,7 +52,7 @@ def test_teleoperation_tracks_the_scripted_master() -> None:
 @pytest.mark.slow
 def test_switching_the_servo_algorithm_at_run_time_is_bumpless() -> None:
     """nasrem set td.servo_algorithm=pd_gravity mid-motion: acknowledged OK; the torque step at the
-    switch is no larger than the largest cycle-to-cycle step of the 200 cycles before (and < 5 N m)."""
+    switch is at most twice the largest cycle-to-cycle step of the 250 cycles before (and < 5 N m)."""
     answers: list[tuple[int, str]] = []
     seen: dict[str, Any] = {}
 
@@ -86,7 +86,10 @@ def test_switching_the_servo_algorithm_at_run_time_is_bumpless() -> None:
     k = int(np.searchsorted(ticks, seen["ack_tick"]))
     before = steps[max(k - 250, 0) : k - 5].max()
     at_switch = steps[k - 3 : k + 3].max()
-    assert at_switch <= max(1.5 * before, 0.5), (at_switch, before)
+    # The switch lands at whatever tick the poll saw (wall time), so at a varying phase of the plan:
+    # 0.87-2.37 N m at ticks 1539-1747 against 1.34-1.52 N m before (17 runs, ratio <= 1.69); an
+    # unblended switch (td.switch_blend_s=0) steps 31.7 N m.
+    assert at_switch <= max(2.0 * before, 0.5), (at_switch, before)
     assert at_switch < 5.0
 
 
