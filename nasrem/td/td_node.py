@@ -1,6 +1,7 @@
 """The Servo Task Decomposition process (§2.4): job assignment, planning and the executor.
 
-Each servo tick, triggered by the kinematics support's publication for the newest sample:
+Each servo tick, triggered by SP's joint state (a joint-space law on a joint plan) or by the kinematics
+support's publication for the newest sample (a Cartesian law or plan; :mod:`nasrem.nodeset`):
 
 - **job assignment** (§2.4.1): with Op_algorithm ``autonomous`` the set points come from the planner
   (teleoperation and shared control are the operator's, see ``op.params``),
@@ -479,7 +480,7 @@ class ServoTaskDecompositionNode(Node):
         c.hold_reason[...] = e.hold_reason
         c.algorithm[...] = e.algorithm_id
         self.command_out.publish(src, Status.OK if e.mode == Mode.RUNNING else Status.STALE, realtime_stamp)
-        self.setpoint_out.publish(src, Status.OK, realtime_stamp)  # after the command the arm waits for
+        self.setpoint_out.publish(src, Status.OK, realtime_stamp)  # after td.command, which the chain waits for
         self._record(src, tick)
 
     def _record(self, src: int, tick: int) -> None:
