@@ -238,52 +238,35 @@ class RunMonitor:
         self, ticks: np.ndarray, q_true: np.ndarray, q_ref: np.ndarray | None, x_ref: np.ndarray | None
     ) -> None:
         """Tracking errors of the plant's true state against a reference: the planner at each sample's
-        time (autonomous), or the set point job assignment actually commanded (teleoperation, shared)."""
-        if q_ref is None and isinstance(self.trajectory, JointTrajectory):
-            self._evaluate_joint_plan(ticks, q_true)
-        else:
-            self._evaluate_per_sample(ticks, q_true, q_ref, x_ref)
+        time (autonomous), or the set point job assignment actually commanded (teleoperation, shared).
 
-    def _evaluate_per_sample(
-        self, ticks: np.ndarray, q_true: np.ndarray, q_ref: np.ndarray | None, x_ref: np.ndarray | None
-    ) -> None:
-        """:meth:`_evaluate` one sample at a time (a Cartesian plan; an operator's set points)."""
-        traj, n = self.trajectory, len(ticks)
-        joint = isinstance(traj, JointTrajectory)
-        err = np.empty(n)
-        cart = np.empty(n)
-        for i in range(n):
-            T_true = self.kin_true.update_pose(q_true[i])
-            if q_ref is None:
-                traj.sample(int(ticks[i]) / self.rate_hz)
-                qr = traj.pos if isinstance(traj, JointTrajectory) else None
-                xr = None if isinstance(traj, JointTrajectory) else traj.T[:3, 3]
-            else:
-                qr = q_ref[i] if joint else None
-                xr = None if joint or x_ref is None else x_ref[i]
-            if qr is not None:
-                err[i] = np.abs(qr - q_true[i]).max()
-                xr = self.kin_des.update_pose(qr)[:3, 3]
-            cart[i] = np.linalg.norm(xr - T_true[:3, 3]) if xr is not None else np.nan
-        if joint:
+        A joint-space reference is handled for all samples at once but for the forward kinematics: the
+        monitor runs in the supervisor beside the servo chain on the same cores, and its bursts (~1.5 ms
+        per 50 ms poll sample by sample) showed in the chain's latency tail."""
+        traj = self.trajectory
+        if isinstance(traj, JointTrajectory):
+            ref = traj.positions(ticks / self.rate_hz) if q_ref is None else q_ref
+            err = np.abs(ref - q_true).max(axis=1)
+            gap = np.empty((len(ticks), 3))
+            for i in range(len(ticks)):
+                gap[i] = self.kin_des.update_pose(ref[i])[:3, 3]
+                gap[i] -= self.kin_true.update_pose(q_true[i])[:3, 3]
             self.joint_err.add(ticks, err)
             self.last_error_rad = float(err[-1])
-        self.cart_err.add(ticks, cart)
-
-    def _evaluate_joint_plan(self, ticks: np.ndarray, q_true: np.ndarray) -> None:
-        """:meth:`_evaluate` for a joint plan, vectorized but for the forward kinematics: the monitor runs
-        in the supervisor beside the servo chain on the same cores, and its bursts (~1.5 ms per 50 ms
-        poll sample by sample) showed in the chain's latency tail."""
-        assert isinstance(self.trajectory, JointTrajectory)
-        q_ref = self.trajectory.positions(ticks / self.rate_hz)
-        err = np.abs(q_ref - q_true).max(axis=1)
-        gap = np.empty((len(ticks), 3))
+            self.cart_err.add(ticks, np.sqrt(np.einsum("ij,ij->i", gap, gap)))
+            return
+        # A Cartesian plan: the tool position against the plan's (sampled one by one) or the commanded.
+        cart = np.full(len(ticks), np.nan)
         for i in range(len(ticks)):
-            gap[i] = self.kin_des.update_pose(q_ref[i])[:3, 3]
-            gap[i] -= self.kin_true.update_pose(q_true[i])[:3, 3]
-        self.joint_err.add(ticks, err)
-        self.last_error_rad = float(err[-1])
-        self.cart_err.add(ticks, np.sqrt(np.einsum("ij,ij->i", gap, gap)))
+            if q_ref is None:
+                traj.sample(int(ticks[i]) / self.rate_hz)
+                xr = traj.T[:3, 3]
+            elif x_ref is not None:
+                xr = x_ref[i]
+            else:
+                continue
+            cart[i] = np.linalg.norm(xr - self.kin_true.update_pose(q_true[i])[:3, 3])
+        self.cart_err.add(ticks, cart)
 
     def _join(self) -> None:
         """Operator modes: evaluate every tick both rings have delivered, in order."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from nasrem.config import load_config
 from nasrem.run import RunMonitor
@@ -25,7 +26,27 @@ def test_joint_plan_positions_equal_sampling_one_by_one() -> None:
         np.testing.assert_allclose(row, plan.pos, rtol=0, atol=1e-12)
 
 
-def test_vectorized_evaluation_equals_the_per_sample_one() -> None:
+def _per_sample_reference(mon: RunMonitor, ticks: np.ndarray, q_true: np.ndarray, q_ref: np.ndarray | None) -> None:
+    """The monitor's evaluation of a joint-space reference one sample at a time (its previous code)."""
+    plan = mon.trajectory
+    assert isinstance(plan, JointTrajectory)
+    err, cart = np.empty(len(ticks)), np.empty(len(ticks))
+    for i in range(len(ticks)):
+        T_true = mon.kin_true.update_pose(q_true[i])
+        if q_ref is None:
+            plan.sample(int(ticks[i]) / mon.rate_hz)
+            qr = plan.pos
+        else:
+            qr = q_ref[i]
+        err[i] = np.abs(qr - q_true[i]).max()
+        cart[i] = np.linalg.norm(mon.kin_des.update_pose(qr)[:3, 3] - T_true[:3, 3])
+    mon.joint_err.add(ticks, err)
+    mon.last_error_rad = float(err[-1])
+    mon.cart_err.add(ticks, cart)
+
+
+@pytest.mark.parametrize("operator", [False, True], ids=["plan", "operator-set-point"])
+def test_vectorized_evaluation_equals_the_per_sample_one(operator: bool) -> None:
     cfg = load_config(CONFIGS / "puma.yaml")
     robot = Robot.load(cfg["robot"])
     fast, slow = RunMonitor(cfg, robot), RunMonitor(cfg, robot)
@@ -34,9 +55,12 @@ def test_vectorized_evaluation_equals_the_per_sample_one() -> None:
     rng = np.random.default_rng(1)
     for k0 in range(0, 11_000, 1_000):  # polls of a run, through the whole plan and past its end
         ticks = np.arange(k0, k0 + 1_000)
-        q_true = plan.positions(ticks / 1000.0) + rng.normal(0, 2e-3, (1_000, 6))
-        fast._evaluate(ticks, q_true, None, None)
-        slow._evaluate_per_sample(ticks, q_true, None, None)
+        q_plan = plan.positions(ticks / 1000.0)
+        q_true = q_plan + rng.normal(0, 2e-3, (1_000, 6))
+        # the reference: the plan, or (operator modes) the commanded joint set point of each sample
+        q_ref = q_plan + rng.normal(0, 1e-3, (1_000, 6)) if operator else None
+        fast._evaluate(ticks, q_true, q_ref, None)
+        _per_sample_reference(slow, ticks, q_true, q_ref)
     for name in ("joint_err", "cart_err"):
         a, b = getattr(fast, name), getattr(slow, name)
         assert a.count == b.count == 11_000
