@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
 
 from nasrem.sp.joint_processing import (
     REJECT_JUMP,
@@ -15,7 +16,7 @@ from nasrem.sp.joint_processing import (
     FilterParameters,
     JointSensoryProcessing,
     WristSensoryProcessing,
-    design_steady_state_gain,
+    steady_state_gains,
 )
 from nasrem.wm.actuators import ActuatorTransmission
 from nasrem.wm.forces import StrainGaugeWrist, default_gauge_calibration
@@ -224,13 +225,35 @@ def test_filter_kind_none_passes_the_readings_through():
         assert np.allclose(sp.q, sp.q_raw, atol=1e-15) and np.allclose(sp.qd, qd[k], atol=1e-15)
 
 
-def test_the_steady_state_gain_is_the_riccati_solution():
-    """filterpy's recursion to convergence = the discrete algebraic Riccati equation's gain (scipy)."""
+def filterpy_steady_state_gain(dt: float, p: FilterParameters, std_q: float) -> np.ndarray:
+    """filterpy's predict/update recursion iterated until its gain stands still."""
+    kf = KalmanFilter(dim_x=2, dim_z=2)
+    kf.F = np.array([[1.0, dt], [0.0, 1.0]])
+    kf.H = np.eye(2)
+    kf.Q = Q_discrete_white_noise(dim=2, dt=dt, var=p.accel_std_rad_s2**2)
+    kf.R = np.diag([std_q**2, p.velocity_std_rad_s**2])
+    K_prev = np.zeros((2, 2))
+    for _ in range(100_000):
+        kf.predict()
+        kf.update(np.zeros(2))
+        if np.allclose(kf.K, K_prev, rtol=1e-10, atol=1e-15):
+            return np.array(kf.K)
+        K_prev = kf.K.copy()
+    raise AssertionError("filterpy's recursion did not settle")
+
+
+@pytest.mark.parametrize("gap", [1, 2, 7, 16])
+def test_the_steady_state_gain_is_the_riccati_solution(gap: int):
+    """The doubling design = filterpy's recursion to convergence = the discrete algebraic Riccati
+    equation's gain (scipy), at the sample period of a gap of 1 to 16 servo periods (filterpy's recursion
+    settles to 1e-10 relative there; the gains of longer gaps are less well determined by any solver)."""
     p = FilterParameters(accel_std_rad_s2=50.0, velocity_std_rad_s=0.004)
     std_q = 1e-5
-    K = design_steady_state_gain(DT, p, std_q)
-    F = np.array([[1.0, DT], [0.0, 1.0]])
-    Q = Q_discrete_white_noise(dim=2, dt=DT, var=p.accel_std_rad_s2**2)
+    dt = DT * gap
+    K = steady_state_gains(np.array([dt]), p, np.array([std_q]))[0, 0]
+    np.testing.assert_allclose(K, filterpy_steady_state_gain(dt, p, std_q), rtol=1e-8, atol=1e-12)
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Q = Q_discrete_white_noise(dim=2, dt=dt, var=p.accel_std_rad_s2**2)
     R = np.diag([std_q**2, p.velocity_std_rad_s**2])
     P = sla.solve_discrete_are(F.T, np.eye(2), Q, R)  # the predicted (prior) covariance
     K_ref = P @ np.linalg.inv(P + R)

@@ -29,6 +29,7 @@ import scipy.linalg as sla
 from filterpy.kalman import KalmanFilter
 
 from nasrem.sp.joint_processing import (
+    MAX_GAP_PERIODS,
     REJECT_JUMP,
     REJECT_NAN,
     REJECT_RANGE,
@@ -53,14 +54,6 @@ K_T = COUPLING / GEARS[np.newaxis, :]
 QUANT_STD = np.abs(2 * np.pi / (CPR * GEARS)) / np.sqrt(12.0)
 #: A filter slow enough for its closed-form response to be visible (ρ((I - K) F) = 0.905).
 SLOW = FilterParameters(position_std_rad=1e-4, velocity_std_rad_s=0.01, accel_std_rad_s2=20.0)
-
-#: A known SP defect, shown by a strict expected-failure test below (it fails once the defect is fixed).
-FIRST_SAMPLE_DEFECT = (
-    "JointSensoryProcessing starts the state at the first readings, then predicts it a period "
-    "ahead and updates it with the same readings, as if a period had passed: a moving arm's first θ̇ is "
-    "off by K10 θ̇ dt (0.56 θ̇ with the shipped design, 1.8 θ̇ for a 4 ms period) and θ by (1 - K00) θ̇ dt. "
-    "Fixed, set SpecJointModel.predict_first to False."
-)
 
 
 def make_sp(params: FilterParameters | None = None) -> JointSensoryProcessing:
@@ -112,9 +105,10 @@ def reference_gain(params: FilterParameters, position_std: float, dt: float = DT
     return K, (np.eye(2) - K) @ P
 
 
-def joint_gains(params: FilterParameters) -> list[np.ndarray]:
+def joint_gains(params: FilterParameters, gap: int = 1) -> list[np.ndarray]:
+    """Each joint's gain for a sample ``gap`` periods after the last one (the filter at that period)."""
     stds = QUANT_STD if params.position_std_rad is None else np.full(6, params.position_std_rad)
-    return [reference_gain(params, float(s))[0] for s in stds]
+    return [reference_gain(params, float(s), DT * gap)[0] for s in stds]
 
 
 def test_the_doubling_solver_agrees_with_scipy_where_scipy_is_well_conditioned() -> None:
@@ -251,20 +245,19 @@ class SpecJointModel:
 
     - θ from the counts θ = C diag(1/G) 2π c / cpr; a non-finite count makes every joint its motor turns
       unreadable (NaN), and only those;
-    - the first sample starts the state at the readings (0 where unreadable) and, as SP does today, is
-      then predicted a period ahead and updated like any other (see the expected-failure test of the first sample
-      below: once SP takes the first readings as they are, ``predict_first`` becomes False);
+    - the first sample starts the state at the readings (0 where unreadable): no time has passed, so
+      the prediction is the state itself; so does a sample more than ``MAX_GAP_PERIODS`` periods after
+      the last one;
     - each sample: prediction over ``gap`` periods, x⁻ = F(gap dt) x; the reading is rejected (flags)
       when θ or θ̇ is not finite, θ is beyond the limits by more than the margin, |θ - θ⁻| exceeds the
       jump threshold or |θ̇| the velocity limit; a good reading updates x = x⁻ + K (z - x⁻) (filterpy's
-      steady-state update), a rejected one leaves the prediction;
+      steady-state update with the gain of the filter at the period gap dt), a rejected one leaves the
+      prediction;
     - τ passes where finite (else the last good value stays);
     - rejections in a row per joint; ``fault`` while any joint has ``fault_after_cycles`` of them; a
       faulted joint rejected for a jump only (finite, in range, believable speed) restarts at its
       readings (a real offset, not a bad sensor).
     """
-
-    predict_first = True  # SP's first sample today: predicted a period ahead like the others
 
     def __init__(self, params: FilterParameters) -> None:
         self.kfs = []
@@ -283,8 +276,12 @@ class SpecJointModel:
 
     def set_parameters(self, params: FilterParameters) -> None:
         self.p = params
-        for kf, K in zip(self.kfs, joint_gains(params), strict=True):
-            kf.K = K
+        self.gains: dict[int, list[np.ndarray]] = {}
+
+    def gain(self, gap: int) -> list[np.ndarray]:
+        if gap not in self.gains:
+            self.gains[gap] = joint_gains(self.p, gap)
+        return self.gains[gap]
 
     @property
     def q(self) -> np.ndarray:
@@ -300,15 +297,16 @@ class SpecJointModel:
         z_q = joint_of(np.where(dead, 0.0, counts))
         z_q[(K_T[:, dead] != 0).any(axis=1)] = np.nan
         self.q_raw = z_q
-        if not self.initialised:
+        if not self.initialised or gap > MAX_GAP_PERIODS:
             for i, kf in enumerate(self.kfs):
                 kf.x = np.array([[z_q[i] if np.isfinite(z_q[i]) else 0.0], [z_qd[i] if np.isfinite(z_qd[i]) else 0.0]])
             self.initialised = True
-            if not self.predict_first:
-                gap = 0  # no time has passed since the state was read
+            gap = 0  # no time has passed since the state was read
         flags = np.zeros(6, dtype=int)
+        gains = self.gain(max(gap, 1))  # at gap 0 every finite innovation is zero: any gain
         for i, kf in enumerate(self.kfs):
             kf.F = transition(DT * gap)
+            kf.K = gains[i]
             kf.predict_steadystate()
             zq, zv = z_q[i], z_qd[i]
             if not (np.isfinite(zq) and np.isfinite(zv)):
@@ -367,20 +365,25 @@ def corrupted_run(steps: int, seed: int):
             tau[j] = rng.choice([np.nan, np.inf, -np.inf])
         elif event == 7:
             gap = int(rng.integers(2, 5))  # SP missed samples
+        elif event == 8 and rng.random() < 0.2:
+            # SP starved, or paused beyond the filter's horizon. (Gains for gaps of 20-64 periods are
+            # well determined only to ~1e-6 relative, by any solver: the θ̇ column's small entries.)
+            gap = int(rng.choice([rng.integers(5, 17), rng.integers(MAX_GAP_PERIODS + 1, MAX_GAP_PERIODS + 20)]))
         yield counts, qdk, tau, gap
 
 
 def assert_agrees(sp: JointSensoryProcessing, spec: SpecJointModel, step: int) -> None:
-    """Decisions exactly; θ to 1e-12 rad and θ̇ to 1e-9 rad/s (the gains agree to ~1e-11 relative and
-    K10 ~ 800 /s carries θ's differences into θ̇: measured ≤ 3e-14 rad, 4e-12 rad/s on these runs)."""
+    """Decisions exactly; θ to 1e-11 rad and θ̇ to 1e-8 rad/s (the two designs' gains agree to ~1e-12
+    relative for one period, ~1e-8 for 16, and K10 ~ 800 /s carries θ's differences into θ̇: measured
+    ≤ 2e-12 rad, 3e-9 rad/s on these runs, whose gaps of up to 16 periods carry innovations of ~0.02 rad)."""
     where = f"step {step}"
     np.testing.assert_array_equal(sp.reject_flags, spec.flags, err_msg=where)
     np.testing.assert_array_equal(sp.valid, spec.flags == 0, err_msg=where)
     np.testing.assert_array_equal(sp.rejected_in_row, spec.in_row, err_msg=where)
     assert (sp.fault, sp.rejections_total) == (spec.fault, spec.total), where
     np.testing.assert_allclose(sp.q_raw, spec.q_raw, rtol=0, atol=1e-14, err_msg=where)
-    np.testing.assert_allclose(sp.q, spec.q, rtol=0, atol=1e-12, err_msg=where)
-    np.testing.assert_allclose(sp.qd, spec.qd, rtol=0, atol=1e-9, err_msg=where)
+    np.testing.assert_allclose(sp.q, spec.q, rtol=0, atol=1e-11, err_msg=where)
+    np.testing.assert_allclose(sp.qd, spec.qd, rtol=0, atol=1e-8, err_msg=where)
     np.testing.assert_array_equal(sp.tau, spec.tau, err_msg=where)
 
 
@@ -424,13 +427,71 @@ def test_a_first_sample_with_a_dead_channel_follows_the_specification() -> None:
             assert sp.valid.tolist() == [True] * 4 + [False] * 2
 
 
-@pytest.mark.xfail(strict=True, reason=FIRST_SAMPLE_DEFECT)
 def test_the_first_sample_of_a_moving_arm_is_taken_as_read() -> None:
     q, v = np.array([0.1, -0.3, 0.2, 0.5, -0.4, 1.0]), np.array([0.8, -0.5, 0.3, 1.2, -1.0, 0.6])
     sp = make_sp()
     sp.process(counts_of(q, quantise=False), v, np.zeros(6))
     np.testing.assert_allclose(sp.q, q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(sp.qd, v, rtol=0, atol=1e-9)
+
+
+# ---- a starved SP: gaps between processed samples ------------------------------------------------
+def test_the_gain_of_every_gap_makes_the_filters_error_contract_where_the_one_period_gain_diverges() -> None:
+    """The estimation error after a gap of g periods is e⁺ = (I - K) F(g dt) e⁻ (exact readings). With
+    the gain designed for g periods ρ < 1 for every gap up to the horizon; the one-period gain, which SP
+    used over every gap until the overload issue, has ρ > 1 for g = 2 on this file's joint 2 and on a
+    fine encoder (σ_θ = 2.4e-7 rad, the PUMA node set's: K10 ≈ 1/dt, so the velocity correction
+    over-shoots by the factor g: ρ = 2.4 for g = 2, 7.2 for g = 5)."""
+
+    def rho(K: np.ndarray, g: int) -> float:
+        return float(max(abs(np.linalg.eigvals((np.eye(2) - K) @ transition(DT * g)))))
+
+    gains = {g: joint_gains(FilterParameters(), g) for g in range(1, MAX_GAP_PERIODS + 1)}
+    for g, Ks in gains.items():
+        assert max(rho(K, g) for K in Ks) < 1.0, g
+    assert rho(gains[1][1], 2) > 1.1
+    fine = FilterParameters(position_std_rad=2.4e-7)
+    assert rho(joint_gains(fine, 1)[0], 2) > 2.0 and rho(joint_gains(fine, 2)[0], 2) < 1.0
+    sp = make_sp()
+    # SP's design agrees (to 1e-6 relative up to 16 periods; to 1e-4 at the horizon, where the two
+    # solvers, and scipy's, disagree by ~2e-5 on the small entries)
+    for g, rtol in ((1, 1e-9), (2, 1e-8), (9, 1e-6), (16, 1e-6), (MAX_GAP_PERIODS, 1e-4)):
+        for i, K in enumerate(gains[g]):
+            where = f"gap {g}, joint {i + 1}"
+            np.testing.assert_allclose(sp.K_by_gap[g - 1][:, i], K.ravel(), rtol=rtol, err_msg=where)
+
+
+def test_a_starved_sp_tracks_a_moving_arm() -> None:
+    """A smooth motion read every period (quantised counts, measured θ̇ with 0.004 rad/s noise) of which
+    SP processes a random 55 %, gaps of up to 9 periods: θ̇ stays within 0.02 rad/s of the truth and θ
+    within 2 encoder steps (with the one-period gain over each gap θ̇ was off by 2-8 rad/s within 30 ms)."""
+    rng = np.random.default_rng(7)
+    sp = make_sp()
+    t = np.arange(4000) * DT
+    w, a = rng.uniform(1.0, 3.0, 6), rng.uniform(0.2, 0.6, 6)
+    q, qd = a * np.sin(np.outer(t, w)), a * w * np.cos(np.outer(t, w))
+    last, worst_v, worst_q = -1, 0.0, 0.0
+    for k in range(len(t)):
+        if k > 0 and rng.random() < 0.45 and k - last < 9:
+            continue  # SP missed this sample
+        sp.process(counts_of(q[k]), qd[k] + 0.004 * rng.standard_normal(6), np.zeros(6), k - last if last >= 0 else 1)
+        last = k
+        assert sp.valid.all() and not sp.fault, k
+        if k > 100:
+            worst_v = max(worst_v, float(np.abs(sp.qd - qd[k]).max()))
+            worst_q = max(worst_q, float((np.abs(sp.q - q[k]) / (2 * np.pi / (CPR * np.abs(GEARS)))).max()))
+    assert worst_v < 0.02 and worst_q < 2.0, (worst_v, worst_q)
+
+
+def test_after_a_gap_beyond_the_horizon_the_readings_are_taken_as_read() -> None:
+    q, v = np.array([0.1, -0.3, 0.2, 0.5, -0.4, 1.0]), np.array([0.8, -0.5, 0.3, 1.2, -1.0, 0.6])
+    sp = make_sp()
+    for _ in range(50):
+        sp.process(counts_of(np.zeros(6), quantise=False), np.zeros(6), np.zeros(6))
+    sp.process(counts_of(q, quantise=False), v, np.zeros(6), MAX_GAP_PERIODS + 1)
+    assert sp.valid.all() and not sp.reject_flags.any()
+    np.testing.assert_allclose(sp.q, q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sp.qd, v, rtol=0, atol=1e-12)
 
 
 # ---- the comparators on hand-built readings, at their thresholds ------------------------------------

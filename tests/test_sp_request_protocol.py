@@ -12,9 +12,6 @@ The references are the protocol's own words (publish within [start, end], end = 
 k-th sample; the wrist wrench is the mean of the last ``window`` readings, F = R_w (W - W₀), in
 numpy), and for the filter the closed form: exact readings of a constant-velocity motion are tracked
 with zero error by the constant-velocity model, whatever the sample period.
-
-Tests marked ``xfail(strict=True)`` show defects of :mod:`nasrem.sp.sp_node` (see each reason); they
-turn into failures, to be unmarked, once it is fixed.
 """
 
 from __future__ import annotations
@@ -40,18 +37,6 @@ from nasrem.wm.wrist_sensor import wrist_sensor
 
 PUMA = Path(__file__).resolve().parents[1] / "configs" / "puma.yaml"
 Q0 = np.array([0.1, -0.2, 0.3, 0.2, -0.3, 0.4])  # [rad] inside the PUMA's limits
-
-#: Known SP defects, each shown by a strict expected-failure test below (it fails once the defect is fixed).
-RATE_DIVIDER_DEFECT = (
-    "sp_node: the filter's gap counts the samples the rate divider skipped as processed "
-    "(last_sim_ns is updated before the divider test), so it predicts over 1 period where k passed; and "
-    "the gain is designed for one period. With k = 4, exact readings of a 1 rad/s ramp give θ̇ = 3.5 rad/s."
-)
-PAUSE_DEFECT = (
-    "sp_node: samples outside [start, end] still advance last_sim_ns, so after a pause the filter "
-    "predicts over one period: a moving arm's readings are rejected as jumps until the fault (ERROR), "
-    "then re-initialised."
-)
 
 
 class SpBench:
@@ -205,7 +190,6 @@ def test_a_rate_divider_below_one_is_taken_as_one(bench: SpBench, divider: int) 
     assert bench.still(20) == list(range(5, 25))
 
 
-@pytest.mark.xfail(strict=True, reason=RATE_DIVIDER_DEFECT)
 def test_with_a_rate_divider_the_filter_still_tracks_a_ramp_with_zero_error(bench: SpBench) -> None:
     """Exact readings of a constant-velocity motion: the constant-velocity model's estimate converges to
     the truth at any sample period; after 2000 ticks (500 processed samples, ρ((I - K) F) ≤ 0.94 for a
@@ -221,7 +205,6 @@ def test_with_a_rate_divider_the_filter_still_tracks_a_ramp_with_zero_error(benc
     np.testing.assert_allclose(bench.joint_value["q"], Q0 + v * src * bench.dt, rtol=0, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=PAUSE_DEFECT)
 def test_after_a_pause_sp_predicts_over_the_time_it_did_not_look(bench: SpBench) -> None:
     """A window [0, 299] (the start-up transient dies in it), then SP again from tick 400 on: the readings
     of a constant-velocity motion (exact) agree with the prediction over the 101 periods not processed,

@@ -9,9 +9,15 @@ The sub-modules of fig. 4, for a manipulator:
   validity mask and not passed on as good (the prediction stands in for it). Rejections in a row beyond
   ``fault_after_cycles`` turn the joint's status into a fault.
 - **filtering**: a Kalman filter per joint on the state [θ, θ̇] (constant-velocity model with white
-  acceleration, both θ from the encoders and θ̇ measured). Its steady-state gain is designed once with
-  filterpy (iterating the Riccati recursion of ``filterpy.kalman.KalmanFilter`` to convergence) and
-  applied to all joints with a few vector operations per servo cycle.
+  acceleration, both θ from the encoders and θ̇ measured). Its steady-state gains are designed once per
+  WM request, for every gap between processed samples up to :data:`MAX_GAP_PERIODS` servo periods
+  (the discrete algebraic Riccati equation of the filter at that sample period, solved by doubling for
+  all joints and gaps at once, with filterpy's noise model), and applied to all joints with a few
+  vector operations per servo cycle. A sample after a gap of g periods is predicted over g periods and
+  updated with the gain designed for g periods: the one-period gain over a longer gap over-corrects
+  the velocity (with fine encoders K10 ≈ 1/dt, so the velocity error is multiplied by ≈ 1 - g each
+  gap: a starved SP diverged). After a longer gap, or at the first sample, the readings are taken as
+  read (the state restarts from them; the comparators other than the jump still apply).
 - **temporal integration** (wrist only): a moving average of the strain-gauge wrench over a window.
 - detection and spatial integration are null for joint readings (§2.1).
 
@@ -24,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 from nasrem.wm.actuators import ActuatorTransmission
 from nasrem.wm.forces import StrainGaugeWrist
@@ -64,25 +69,53 @@ class FilterParameters:
         )
 
 
-def design_steady_state_gain(
-    dt: float, params: FilterParameters, position_std_rad: float, max_iter: int = 100000
-) -> np.ndarray:
-    """The 2x2 steady-state Kalman gain for state [θ, θ̇] measured as [θ, θ̇], designed with filterpy."""
-    kf = KalmanFilter(dim_x=2, dim_z=2)
-    kf.F = np.array([[1.0, dt], [0.0, 1.0]])
-    kf.H = np.eye(2)
-    kf.Q = Q_discrete_white_noise(dim=2, dt=dt, var=params.accel_std_rad_s2**2)
-    kf.R = np.diag([position_std_rad**2, params.velocity_std_rad_s**2])
-    kf.P = np.eye(2)
-    z = np.zeros(2)
-    K_prev = np.zeros((2, 2))
-    for _ in range(max_iter):
-        kf.predict()
-        kf.update(z)
-        if np.allclose(kf.K, K_prev, rtol=1e-12, atol=1e-15):
-            break
-        K_prev = kf.K.copy()
-    return np.array(kf.K)
+#: The longest gap between processed samples [servo periods] the filter predicts over; after a longer
+#: one (SP paused, or starved) the next readings are taken as read.
+MAX_GAP_PERIODS = 64
+
+
+def steady_state_gains(dts: np.ndarray, params: FilterParameters, position_stds: np.ndarray) -> np.ndarray:
+    """The 2x2 steady-state Kalman gains K[i, j] for state [θ, θ̇] measured as [θ, θ̇] (H = I), for sample
+    period ``dts[i]`` [s] and position noise ``position_stds[j]`` [rad].
+
+    Each is K = P (P + R)⁻¹ with P the prior covariance solving P = F P Fᵀ - F P (P + R)⁻¹ P Fᵀ + Q,
+    F = [1 dt; 0 1], Q filterpy's piecewise white acceleration of variance σ_a², R = diag(σ_θ², σ_θ̇²).
+    Solved for all (dt, σ_θ) at once by the structure-preserving doubling algorithm (Chu, Fan & Lin
+    2005): quadratic convergence, where the Riccati recursion itself (filterpy's predict/update) takes
+    up to 10⁵ steps for a slow filter, and no Schur reordering, which fails for the encoders' tiny σ_θ.
+    """
+    dts = np.asarray(dts, dtype=float)
+    stds = np.asarray(position_stds, dtype=float)
+    m, n = len(dts), len(stds)
+    # Solved in the scaled state x' = S x, S = diag(1/σ_θ, 1/σ_θ̇), where R' = I: with R itself (σ_θ ~
+    # 1e-7 rad) R⁻¹ and Q differ by 20 orders of magnitude and the doubling loses digits.
+    s_q, s_v = 1.0 / stds, 1.0 / params.velocity_std_rad_s  # [n], scalar
+    Q = np.array([Q_discrete_white_noise(dim=2, dt=float(dt), var=params.accel_std_rad_s2**2) for dt in dts])
+    scale = np.empty((n, 2, 2))  # S_i S_j per entry
+    scale[:, 0, 0] = s_q * s_q
+    scale[:, 0, 1] = scale[:, 1, 0] = s_q * s_v
+    scale[:, 1, 1] = s_v * s_v
+    F = np.zeros((m, n, 2, 2))
+    F[..., 0, 0] = F[..., 1, 1] = 1.0
+    F[..., 0, 1] = dts[:, None] * (s_q / s_v)[None, :]  # S F S⁻¹
+    H = Q[:, None] * scale[None]  # S Q S
+    A = np.swapaxes(F, 2, 3).copy()
+    G = np.broadcast_to(np.eye(2), (m, n, 2, 2)).copy()  # R'⁻¹
+    eye = np.eye(2)
+    for _ in range(200):
+        W = np.linalg.inv(eye + G @ H)
+        At = np.swapaxes(A, 2, 3)
+        A, G, H_next = A @ W @ A, G + A @ W @ G @ At, H + At @ H @ W @ A
+        done = np.allclose(H_next, H, rtol=1e-15, atol=0.0)
+        H = 0.5 * (H_next + np.swapaxes(H_next, 2, 3))
+        if done:
+            # K = P (P + R)⁻¹ = S⁻¹ P' (P' + I)⁻¹ S
+            K_scaled = H @ np.linalg.inv(H + eye)
+            K = K_scaled.copy()
+            K[..., 0, 1] *= (s_v / s_q)[None, :]
+            K[..., 1, 0] *= (s_q / s_v)[None, :]
+            return K
+    raise ValueError(f"the filter design did not converge for {params}")
 
 
 class JointSensoryProcessing:
@@ -135,8 +168,6 @@ class JointSensoryProcessing:
         self._high = np.zeros((4, n))
         self._in_bounds = np.zeros((2, 4, n), dtype=bool)  # above the low bound; below the high bound
         self._in_low, self._in_high = self._in_bounds
-        self._gain_q = np.zeros((2, n))  # [K00; K10]: what ν_θ adds to [θ; θ̇]
-        self._gain_qd = np.zeros((2, n))  # [K01; K11]: what ν_θ̇ adds
         self._tmp = np.zeros((2, n))
         self.valid = np.zeros(n, dtype=bool)
         self.reject_flags = np.zeros(n, dtype=np.uint8)
@@ -163,22 +194,40 @@ class JointSensoryProcessing:
         self._low[1], self._high[1] = self._lo_m, self._hi_m
         self._low[2], self._high[2] = -params.max_velocity_rad_s, params.max_velocity_rad_s
         self._low[3], self._high[3] = -big, big
-        # Per-joint gains: the encoder resolution differs per joint (gear ratios).
-        self.K = np.zeros((4, self.n))  # rows K00, K01, K10, K11 of each joint's 2x2 gain
-        for i in range(self.n):
-            std = params.position_std_rad
-            if std is None:
-                step = abs(2 * np.pi / (self.cpr * self.transmission.gear_ratios[i]))
-                std = step / np.sqrt(12.0)
-            K = design_steady_state_gain(self.dt, params, std) if params.kind == "kalman" else np.eye(2)
-            self.K[:, i] = K.ravel()
-        self._gain_q[:] = self.K[[0, 2]]
-        self._gain_qd[:] = self.K[[1, 3]]
+        # Per-joint gains (the encoder resolution differs per joint: gear ratios), per gap [periods].
+        if params.position_std_rad is None:
+            stds = np.abs(2 * np.pi / (self.cpr * self.transmission.gear_ratios)) / np.sqrt(12.0)
+        else:
+            stds = np.full(self.n, params.position_std_rad)
+        gaps = np.arange(1, MAX_GAP_PERIODS + 1)
+        if params.kind == "kalman":
+            K = steady_state_gains(gaps * self.dt, params, stds)  # [gap - 1, joint, 2, 2]
+        else:
+            K = np.broadcast_to(np.eye(2), (len(gaps), self.n, 2, 2))
+        #: Rows K00, K01, K10, K11 of each joint's 2x2 gain, per gap - 1 (K_by_gap[0]: one period).
+        self.K_by_gap = np.ascontiguousarray(K.reshape(len(gaps), self.n, 4).transpose(0, 2, 1))
+        self.K = self.K_by_gap[0]
+        # What ν_θ adds to [θ; θ̇] ([K00; K10]) and what ν_θ̇ adds ([K01; K11]), per gap - 1.
+        self._gains_q = [np.ascontiguousarray(k[[0, 2]]) for k in self.K_by_gap]
+        self._gains_qd = [np.ascontiguousarray(k[[1, 3]]) for k in self.K_by_gap]
+        self._use_gap(1)
+
+    def _use_gap(self, gap: int) -> None:
+        """The gains for a sample ``gap`` periods after the last processed one (no copy: references)."""
+        self._gain_gap = gap
+        self._gain_q = self._gains_q[gap - 1]
+        self._gain_qd = self._gains_qd[gap - 1]
 
     def process(self, counts: np.ndarray, qd_meas: np.ndarray, tau_meas: np.ndarray, gap: int = 1) -> None:
         """One sample; ``gap`` is the number of servo periods since the last processed one (> 1 when SP
-        missed samples: the prediction then spans the whole gap)."""
-        dt = self.dt * max(gap, 1)
+        missed or skipped samples: the prediction then spans the whole gap, with that gap's gain; beyond
+        :data:`MAX_GAP_PERIODS` the readings are taken as read)."""
+        gap = max(gap, 1)
+        if gap > MAX_GAP_PERIODS:
+            self.initialised = False
+        elif gap != self._gain_gap:
+            self._use_gap(gap)
+        dt = self.dt * gap
         self._z_qd[:] = qd_meas
         self._tau_meas[:] = tau_meas
         finite = self._counts_finite
@@ -233,10 +282,11 @@ class JointSensoryProcessing:
             dead = ~self._counts_finite
             self.transmission.counts_to_joint(np.where(dead, 0.0, counts), self.cpr, out=z_q)
             z_q[(self.transmission.matrix[:, dead] != 0.0).any(axis=1)] = np.nan
-        if not self.initialised:
+        if not self.initialised:  # the state starts at the readings: no time has passed since
             self.q[:] = np.where(np.isfinite(z_q), z_q, 0.0)
             self.qd[:] = np.where(np.isfinite(z_qd), z_qd, 0.0)
             self.initialised = True
+            dt = 0.0
         if self._predict_and_check(dt):
             self._update()
             self.tau[:] = tau_meas

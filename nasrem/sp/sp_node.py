@@ -145,15 +145,17 @@ class SensoryProcessingNode(Node):
         src = int(self._raw.tick)
         if meta.seq == 0 or src == self.last_src_tick or not meta.consistent:
             return  # nothing new from the arm (real time: it is late); publish nothing stale as fresh
-        # The time between this sample and the last one processed, in periods, from the plant's own
-        # clock: ticks can jump while the plant advanced one period (a late arm skips a tick number).
-        sim_ns = int(self._raw.sim_time_ns)
-        gap = max(1, round((sim_ns - self.last_sim_ns) / self.period_ns)) if self.last_sim_ns >= 0 else 1
-        self.last_sim_ns = sim_ns
         self.last_src_tick = src
         in_window = src >= self.start_tick and (self.end_tick < 0 or src <= self.end_tick)
         if not in_window or src % self.rate_divider:
             return
+        # The time between this sample and the last one processed, in periods, from the plant's own
+        # clock: ticks can jump while the plant advanced one period (a late arm skips a tick number).
+        # Samples not processed (missed, outside the window, skipped by the rate divider) are part of
+        # the gap the filter predicts over.
+        sim_ns = int(self._raw.sim_time_ns)
+        gap = max(1, round((sim_ns - self.last_sim_ns) / self.period_ns)) if self.last_sim_ns >= 0 else 1
+        self.last_sim_ns = sim_ns
         raw = self._raw
         j = self.joints
         if not self._ids_copied:  # sensor ids travel with the readings (§2.1); fixed for a run
