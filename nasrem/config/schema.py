@@ -64,6 +64,32 @@ SCHEMA: dict[str, Any] = {
             -1,
             10_000,
         ),
+        # The latency supervisor (nasrem.td.overload): a starved servo chain holds the arm.
+        "overload": {
+            "enabled": Field("bool", True, "hold the arm when the servo chain is starved (off: never)"),
+            "window_s": _f(0.5, "window the miss rate is taken over [s]", 0.01, 60.0),
+            "max_miss_rate": _f(
+                0.05, "largest fraction of the window's samples without a command in time before a hold", 0.0, 1.0
+            ),
+            "max_consecutive_misses": Field(
+                "int",
+                None,
+                "most samples in a row without a command in time before a hold [cycles]; default: half "
+                "plant.command_timeout_cycles (the executor holds before the drives brake)",
+                1,
+                100000,
+                nullable=True,
+            ),
+            "max_state_age_s": _f(
+                None,
+                "oldest state a command may be computed from [s]; default: a quarter of the control law's "
+                "delay margin (from its gains), at least two servo periods",
+                0.0,
+                10.0,
+                nullable=True,
+            ),
+            "settle_s": _f(0.5, "the chain healthy for this long before the hold ends [s]", 0.0, 60.0),
+        },
     },
     "plant": {
         "payload_mass_kg": _f(0.0, "payload carried by the simulated arm's tool [kg]", 0.0, 100.0),

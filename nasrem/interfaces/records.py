@@ -88,6 +88,9 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
         "sp.joint_state": _dt(
             [
                 ("src_tick", "i8"),
+                # The arm's sample number: its plant clock in servo periods (sim_time_ns / period). The
+                # tick number jumps when the arm process itself is late; the sample number does not.
+                ("sample", "i8"),
                 ("t_sample_ns", "i8"),
                 ("q", "f8", (n,)),
                 ("qd", "f8", (n,)),
@@ -215,6 +218,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("tau", "f8", (n,)),  # τ_act [N m]
                 ("mode", "u1"),
                 ("hold_reason", "u1"),
+                ("overload", "u1"),  # OVERLOAD_* bits of the latency supervisor in force (0: healthy)
                 ("algorithm", "i4"),
             ]
         ),
@@ -323,6 +327,8 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("tau_avd", "f8", (n,)),
                 ("mode", "u1"),
                 ("hold_reason", "u1"),
+                ("overload", "u1"),  # OVERLOAD_* bits in force
+                ("command_age_ns", "i8"),  # the sample's age when its command was published [ns]
                 ("x_d", "f8", (3,)),  # desired tool position in C_z [m]
                 ("x", "f8", (3,)),  # tool position in C_z [m]
                 ("e_x", "f8", (6,)),

@@ -108,3 +108,20 @@ class HoldReason(IntEnum):
     STALE_DYNAMICS = 3
     SENSOR_FAULT = 4
     NO_DATA = 5
+    OVERLOAD = 6  # the servo chain is starved (td.command's overload bits say how): nasrem.td.overload
+
+
+# td.command / hist.servo overload bits: what the latency supervisor found exceeded.
+OVERLOAD_MISS_RATE = 1 << 0  # samples without a command in time, over the window
+OVERLOAD_CONSECUTIVE = 1 << 1  # samples in a row without a command in time
+OVERLOAD_STATE_AGE = 1 << 2  # a command was to be computed from a state older than the law allows
+OVERLOAD_NAMES = {
+    OVERLOAD_MISS_RATE: "miss_rate",
+    OVERLOAD_CONSECUTIVE: "consecutive_misses",
+    OVERLOAD_STATE_AGE: "state_age",
+}
+
+
+def overload_causes(bits: int) -> list[str]:
+    """The names of the OVERLOAD_* bits set in ``bits``."""
+    return [name for bit, name in OVERLOAD_NAMES.items() if bits & bit]

@@ -13,7 +13,7 @@ import numpy as np
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system
-from nasrem.interfaces.vocabulary import DRIVE_BRAKING, DRIVE_OFF, HoldReason, Mode
+from nasrem.interfaces.vocabulary import DRIVE_BRAKING, DRIVE_OFF, HoldReason, Mode, overload_causes
 from nasrem.td.planner import JointTrajectory, make_trajectory
 from nasrem.wm.avoidance import ObstacleAvoidance, Sphere
 from nasrem.wm.kinematics import CzKinematics
@@ -89,6 +89,11 @@ class RunMonitor:
         self.events: list[dict[str, Any]] = []
         self.last_mode = int(Mode.STARTING)
         self.last_reason = int(HoldReason.NO_DATA)
+        #: The latency supervisor: its bits on the newest servo sample, the holds it made, and the
+        #: oldest sample a command was published for [ns].
+        self.overload_now = 0
+        self.overload_events = 0
+        self.max_command_age_ns = 0
         self.peak_qd = np.zeros(self.dof)
         #: sha256 over every servo sample's commanded torque, in tick order (lockstep: bit-identical runs)
         self.servo_digest = hashlib.sha256()
@@ -156,6 +161,8 @@ class RunMonitor:
         demand = np.abs(s["tau_demand"]) > self.torque_limits
         self.saturation_cycles += int(demand.any(axis=1).sum())
         self.hold_cycles += int((s["mode"] == Mode.HOLD).sum())
+        self.overload_now = int(s["overload"][-1])
+        self.max_command_age_ns = max(self.max_command_age_ns, int(s["command_age_ns"].max()))
         modes, reasons = s["mode"], s["hold_reason"]
         change = np.flatnonzero((modes != np.roll(modes, 1)) | (reasons != np.roll(reasons, 1)))
         for i in change:
@@ -163,15 +170,19 @@ class RunMonitor:
             if m == self.last_mode and r == self.last_reason:
                 continue
             if m == Mode.HOLD or self.last_mode == Mode.HOLD:
-                self.events.append(
-                    {
-                        "tick": int(ticks[i]),
-                        "t_s": round(int(ticks[i]) / self.rate_hz, 4),
-                        "source": "executor",
-                        "event": "hold" if m == Mode.HOLD else "resume",
-                        "reason": HoldReason(r).name.lower() if m == Mode.HOLD else None,
-                    }
-                )
+                event = {
+                    "tick": int(ticks[i]),
+                    "t_s": round(int(ticks[i]) / self.rate_hz, 4),
+                    "source": "executor",
+                    "event": "hold" if m == Mode.HOLD else "resume",
+                    "reason": HoldReason(r).name.lower() if m == Mode.HOLD else None,
+                }
+                if m == Mode.HOLD and r in (HoldReason.OVERLOAD, HoldReason.STALE_STATE):
+                    # what the latency supervisor found exceeded (a stale state trips it too)
+                    event["exceeded"] = overload_causes(int(s["overload"][i])) or ["state_age"]
+                    if self.last_reason not in (HoldReason.OVERLOAD, HoldReason.STALE_STATE) or self.last_mode != m:
+                        self.overload_events += 1
+                self.events.append(event)
             self.last_mode, self.last_reason = m, r
 
     def _on_hw(self, h: np.ndarray) -> None:

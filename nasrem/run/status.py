@@ -7,6 +7,7 @@ import sys
 import time
 from typing import Any
 
+from nasrem.interfaces.vocabulary import overload_causes
 from nasrem.run.goals import live_goals_missed
 from nasrem.run.monitor import RunMonitor
 from nasrem.runtime.supervisor import Health
@@ -33,8 +34,9 @@ class StatusLine:
         events = self.mon.events
         new = events[self.events_shown : self.events_shown + 5]
         for e in new:
+            exceeded = f": {', '.join(e['exceeded'])} exceeded" if e.get("exceeded") else ""
             what = {
-                "hold": f"executor HOLD ({e['reason']})",
+                "hold": f"executor HOLD ({e['reason']}{exceeded})",
                 "resume": "executor resumed",
                 "brake": "arm BRAKING (no fresh command: the drives' watchdog)",
                 "release": "arm released the brake (fresh commands)",
@@ -61,6 +63,8 @@ class StatusLine:
         missed = live_goals_missed(self.goals, joint_max, ex_rate)
         if dead:
             verdict = "DOWN: " + ",".join(dead)
+        elif self.mon.overload_now:
+            verdict = "OVERLOAD: " + ",".join(overload_causes(self.mon.overload_now)) + " (holding)"
         elif missed:
             verdict = "GOALS MISSED: " + "; ".join(missed)
         else:

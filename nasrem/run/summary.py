@@ -99,6 +99,11 @@ def build_summary(
             "saturation_cycles": mon.saturation_cycles,
             "hold_cycles": mon.hold_cycles,
             "arm_brake_cycles": mon.brake_cycles,
+            # The latency supervisor: holds of a starved chain (the run was degraded while they lasted),
+            # and the oldest sample a command was published for.
+            "overload_events": mon.overload_events,
+            "degraded": mon.overload_events > 0,
+            "max_command_age_ms": round(mon.max_command_age_ns / 1e6, 3),
         },
         "obstacles": {
             "count": len(cfg["obstacles"]),
@@ -147,6 +152,12 @@ def print_summary_table(s: dict[str, Any], out: Any = sys.stdout) -> None:
         f"restarts {s['restarts']}",
         file=out,
     )
+    if sf["degraded"]:
+        print(
+            f"  DEGRADED: {sf['overload_events']} overload holds (the servo chain was starved); "
+            f"oldest sample commanded {sf['max_command_age_ms']} ms",
+            file=out,
+        )
     print(
         f"  {'node':12s} {'cycles':>8s} {'misses':>7s} {'miss%':>7s} {'maxrow':>6s} "
         f"{'late p50/p99/max us':>22s} {'compute p50/p99/max us':>24s}",

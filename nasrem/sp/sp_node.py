@@ -164,6 +164,7 @@ class SensoryProcessingNode(Node):
         j.process(raw.counts, raw.qd, raw.tau, gap)
         v = self._joint
         v.src_tick[...] = src
+        v.sample[...] = sim_ns // self.period_ns
         v.t_sample_ns[...] = raw.t_sample_ns
         v.q[:] = j.q
         v.qd[:] = j.qd

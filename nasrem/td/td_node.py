@@ -43,6 +43,7 @@ from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
 from nasrem.td.executor import ServoExecutor, ServoInputs
+from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
 from nasrem.td.plan_clock import PlanClock
 from nasrem.td.plan_resume import PlanResume
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory, make_trajectory
@@ -100,6 +101,13 @@ class ServoTaskDecompositionNode(Node):
             blend_s=td["switch_blend_s"],
         )
         self.robot = robot
+        # The latency supervisor: the chain's misses and the age of the state each command comes from.
+        self.clock = ctx.clock
+        # The joints' inertia at the start for the torque-gain laws' delay margin (a kinematics-only
+        # description has none: 1 kg m² stands in, where only the model-free pd may run anyway).
+        inertia = np.diag(robot.inertia(q0)).copy()
+        self._inertia_q0 = np.where(inertia > 0.0, inertia, 1.0)
+        self.supervisor = OverloadSupervisor(self._overload_limits(cfg))
         # Friction is compensated at the *planned* velocity (J_inv ẋ_d for Cartesian set points): with
         # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal.
         self.friction_model = FrictionModel.of(robot)
@@ -160,6 +168,11 @@ class ServoTaskDecompositionNode(Node):
         self.setpoint_out.publish(restored_tick, Status.OK)
         self.last_src = -2
         self.op_rows = np.ones(6, dtype=bool)
+
+    def _overload_limits(self, cfg: dict[str, Any]) -> OverloadLimits:
+        td = cfg["td"]
+        margin = law_delay_margin_s(td["servo_algorithm"], td["gains"], self._inertia_q0)
+        return OverloadLimits.from_config(cfg, self.dt, margin)
 
     def _restore_plan_clock(self, g: Any, dim: int) -> tuple[PlanClock, int]:
         """The plan's clock and the tick of the set point to publish before the first cycle.
@@ -258,6 +271,7 @@ class ServoTaskDecompositionNode(Node):
                 self._copy_kinematics()
             if td["posture"] is not None:
                 self.executor.posture[:] = td["posture"]
+            self.supervisor.limits = self._overload_limits(new)  # the state-age limit follows the law
             self._fill_params(new)
             self.params_out.publish(tick, Status.OK)
             return f"{key} = {value!r} applied (bumpless over {td['switch_blend_s']} s)"
@@ -375,6 +389,11 @@ class ServoTaskDecompositionNode(Node):
             self.plan_clock.hold_at(src * self.dt)
             self._last_running_src = src
         reason = self._hold_reason(src)
+        sup = self.supervisor
+        if sup.state_too_old(self.clock.now_ns() - int(st.t_sample_ns)) and reason == HoldReason.NONE:
+            reason = HoldReason.STALE_STATE  # never run the law on a state older than its margin allows
+        elif sup.causes and reason == HoldReason.NONE:
+            reason = HoldReason.OVERLOAD
         self._plan(src, running=reason == HoldReason.NONE)
         self._job_assignment()
         if self.joint_space:
@@ -391,12 +410,15 @@ class ServoTaskDecompositionNode(Node):
         c.tau[:] = tau
         c.mode[...] = e.mode
         c.hold_reason[...] = e.hold_reason
+        c.overload[...] = sup.causes
         c.algorithm[...] = e.algorithm_id
         self.command_out.publish(src, Status.OK if e.mode == Mode.RUNNING else Status.STALE)
+        command_age_ns = self.clock.now_ns() - int(st.t_sample_ns)
+        sup.commanded(int(st.sample), command_age_ns)
         self.setpoint_out.publish(src, Status.OK)  # after td.command, which the chain waits for
-        self._record(src, tick)
+        self._record(src, tick, command_age_ns)
 
-    def _record(self, src: int, tick: int) -> None:
+    def _record(self, src: int, tick: int, command_age_ns: int) -> None:
         x, e, h = self.inputs, self.executor, self._hist
         h.tick[...] = tick
         h.src_tick[...] = src
@@ -409,6 +431,8 @@ class ServoTaskDecompositionNode(Node):
         h.tau_avd[:] = x.tau_avd
         h.mode[...] = e.mode
         h.hold_reason[...] = e.hold_reason
+        h.overload[...] = self.supervisor.causes
+        h.command_age_ns[...] = command_age_ns
         if not self.joint_space:
             h.x_d[:] = self._x_plan  # joint space: NaN, set in configure
         h.e_x[:] = e.e_x

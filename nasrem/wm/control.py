@@ -220,3 +220,18 @@ def pose_error(
         out[:3] = R.T @ out[:3]
         out[3:] = R.T @ out[3:]
     return out
+
+
+def pd_delay_margin_s(kp: Gain, kv: Gain, inertia: Gain = 1.0) -> float:
+    """The largest loop delay [s] a PD loop on a mass stays stable with: min over the axes.
+
+    Each axis is ë = -(Kp e + Kv ė)(t - τ) / m, the loop L(s) = (Kv s + Kp) e^{-sτ} / (m s²), with a = Kp/m,
+    b = Kv/m (computed torque and the operational-space law: m = 1, their gains are accelerations per
+    error; the torque-gain laws: m the axis' inertia [kg m²]). |L(jω_c)| = 1 at ω_c² = (b² + √(b⁴ + 4a²))/2,
+    the phase margin there is φ = atan(b ω_c / a), and the loop goes unstable at the delay τ = φ / ω_c.
+    """
+    a = np.atleast_1d(np.asarray(kp, dtype=float) / np.asarray(inertia, dtype=float))
+    b = np.atleast_1d(np.asarray(kv, dtype=float) / np.asarray(inertia, dtype=float))
+    a, b = np.broadcast_arrays(a, b)
+    wc = np.sqrt((b**2 + np.sqrt(b**4 + 4.0 * a**2)) / 2.0)
+    return float(np.min(np.arctan2(b * wc, a) / wc))
