@@ -137,6 +137,12 @@ def _register_set(sub: argparse._SubParsersAction) -> None:
     register(sub)
 
 
+def _register_stop(sub: argparse._SubParsersAction) -> None:
+    from nasrem.run.stopping import register
+
+    register(sub)
+
+
 def _register_teleop(sub: argparse._SubParsersAction) -> None:
     from nasrem.operator.teleop import register
 
@@ -165,6 +171,7 @@ _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_clean,
     _register_inspect,
     _register_set,
+    _register_stop,
     _register_teleop,
     _register_soak,
     _register_bench,

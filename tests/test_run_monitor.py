@@ -67,3 +67,30 @@ def test_vectorized_evaluation_equals_the_per_sample_one(operator: bool) -> None
         assert abs(a.max - b.max) <= 1e-12
         assert abs(a.rms() - b.rms()) <= 1e-12 and abs(a.tail_rms() - b.tail_rms()) <= 1e-12
     assert abs(fast.last_error_rad - slow.last_error_rad) <= 1e-12
+
+
+def _servo_chunk(ticks: np.ndarray, modes: list[int], reasons: list[int], overload: int = 0) -> np.ndarray:
+    from nasrem.interfaces.records import record_dtypes
+
+    s = np.zeros(len(ticks), dtype=record_dtypes(6)["hist.servo"])
+    s["tick"] = s["src_tick"] = ticks
+    s["mode"], s["hold_reason"], s["overload"] = modes, reasons, overload
+    return s
+
+
+def test_a_hold_that_starts_at_the_first_sample_of_a_read_is_an_event() -> None:
+    """The monitor compares each sample with the one before, across reads (a hold that began exactly at
+    a read's first sample and lasted to its end was missed when the first was compared with the last)."""
+    from nasrem.interfaces.vocabulary import OVERLOAD_MISS_RATE, HoldReason, Mode
+
+    cfg = load_config(CONFIGS / "puma.yaml")
+    mon = RunMonitor(cfg, Robot.load(cfg["robot"]))
+    run, hold = int(Mode.RUNNING), int(Mode.HOLD)
+    mon._on_servo(_servo_chunk(np.arange(0, 10), [run] * 10, [0] * 10))
+    mon._on_servo(_servo_chunk(np.arange(10, 20), [hold] * 10, [int(HoldReason.STOPPED)] * 10))
+    assert [(e["tick"], e["event"], e["reason"]) for e in mon.events] == [(10, "hold", "stopped")]
+    assert mon.stopped_tick == 10
+    over = int(HoldReason.OVERLOAD)
+    mon._on_servo(_servo_chunk(np.arange(20, 30), [run] * 5 + [hold] * 5, [0] * 5 + [over] * 5, OVERLOAD_MISS_RATE))
+    assert mon.events[-2]["event"] == "resume" and mon.events[-1]["exceeded"] == ["miss_rate"]
+    assert mon.overload_events == 1 and mon.overload_now == OVERLOAD_MISS_RATE

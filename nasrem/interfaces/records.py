@@ -33,6 +33,7 @@ record                 writer          content (§ of the note)
 ``td.ack`` …           the applier     the status returned for each request (§2): ``td.ack`` (executor),
                                        ``wm.ack`` (coordinator), ``op.ack`` (operator), ``l2.ack`` (prim)
 ``fault.sensor``       ``supervisor``  sensor faults to inject at the arm's readings (soak tests)
+``run.stop``           ``supervisor``  stop the arm on purpose: Ctrl-C, ``nasrem stop [--now]``, teleop's key
 ``hist.hw``            ``arm``         ring: every servo sample of the plant (true state, applied torque, latency)
 ``hist.sp``            ``sp``          ring: raw and filtered readings (§1: histories of the sensor readings)
 ``hist.servo``         ``executor``    ring: every servo cycle's set point, state, torque and mode
@@ -276,6 +277,12 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("rho0", "f8", (MAX_OBSTACLES,)),  # [m] distance of influence
             ]
         ),
+        "run.stop": _dt(
+            [
+                ("kind", "u1"),  # STOP_* of nasrem.interfaces.vocabulary
+                ("source", "S48"),  # who asked: "Ctrl-C (SIGINT)", "nasrem stop", ...
+            ]
+        ),
         "fault.sensor": _dt(
             [
                 ("fault_id", "i8"),
@@ -341,10 +348,15 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
     }
 
 
-#: The records written from outside the node set: ``nasrem set`` (cli), ``nasrem teleop`` and the
-#: soak's fault injection (the supervisor). Every other record's writer is the node that declares it
-#: among its outputs (:meth:`nasrem.runtime.node.Node.declare`).
-EXTERNAL_WRITERS = {"cmd.request": "cli", "op.device": "teleop", "fault.sensor": "supervisor"}
+#: The records written from outside the node set: ``nasrem set`` (cli), ``nasrem teleop``, and the
+#: soak's fault injection and the stop requests (the supervisor). Every other record's writer is the
+#: node that declares it among its outputs (:meth:`nasrem.runtime.node.Node.declare`).
+EXTERNAL_WRITERS = {
+    "cmd.request": "cli",
+    "op.device": "teleop",
+    "fault.sensor": "supervisor",
+    "run.stop": "supervisor",
+}
 
 
 def build_layout(dof: int, writers: Mapping[str, str], extra_records: list[RecordSpec] | None = None) -> Layout:

@@ -109,6 +109,13 @@ class HoldReason(IntEnum):
     SENSOR_FAULT = 4
     NO_DATA = 5
     OVERLOAD = 6  # the servo chain is starved (td.command's overload bits say how): nasrem.td.overload
+    STOPPED = 7  # stopped on purpose (run.stop): held until the processes exit
+
+
+# run.stop kinds: how the supervisor asks the executor to stop the arm.
+STOP_NONE = 0
+STOP_CONTROLLED = 1  # decelerate along the plan within its own peak acceleration, then hold
+STOP_NOW = 2  # hold at once (gravity compensation with damping: the arm brakes within its torque limits)
 
 
 # td.command / hist.servo overload bits: what the latency supervisor found exceeded.

@@ -14,6 +14,7 @@ i / k       +rx / -rx
 j / l       +ry / -ry
 u / o       +rz / -rz
 space       back to the start pose
+x           stop the run: the arm comes to rest and holds (as ``nasrem stop``)
 q           quit
 ==========  =======================
 """
@@ -32,6 +33,7 @@ from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.operator.set_command import live_segment
 from nasrem.requests import attach_as
+from nasrem.runtime.stop_request import request_stop
 
 KEYMAP = {
     "w": (0, 1.0), "s": (0, -1.0), "a": (1, 1.0), "d": (1, -1.0), "r": (2, 1.0), "f": (2, -1.0),
@@ -52,6 +54,8 @@ class KeyboardDevice:
         """Apply one key; False for quit."""
         if key == "q":
             return False
+        if key == "x":
+            return True  # the stop is the caller's (it signals the run)
         if key == " ":
             self.offset[:] = 0.0
         elif key in KEYMAP:
@@ -71,7 +75,8 @@ class KeyboardDevice:
 def cmd_teleop(args: argparse.Namespace) -> int:
     if not sys.stdin.isatty():
         raise UsageError("teleop reads single key presses from a terminal, and stdin is not one: run it in a terminal")
-    gds = attach_as(live_segment(args.segment), "teleop")
+    segment = live_segment(args.segment)
+    gds = attach_as(segment, "teleop")
     device = KeyboardDevice(gds, args.step)
     print(__doc__.split("\n\n", 2)[2].strip() if __doc__ else "", file=sys.stderr)
     fd = sys.stdin.fileno()
@@ -79,6 +84,9 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     try:
         tty.setcbreak(fd)
         while (key := sys.stdin.read(1)) and device.press(key):  # "": the terminal closed
+            if key == "x":
+                sys.stderr.write("\n" + request_stop(segment) + "\n")
+                break
             o = device.offset
             sys.stderr.write(
                 f"\roffset xyz {o[0]:+.3f} {o[1]:+.3f} {o[2]:+.3f} m  rpy {o[3]:+.3f} {o[4]:+.3f} {o[5]:+.3f}"

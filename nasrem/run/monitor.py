@@ -94,6 +94,8 @@ class RunMonitor:
         self.overload_now = 0
         self.overload_events = 0
         self.max_command_age_ns = 0
+        #: The sample at which the executor held for a stop on purpose (run.stop), once it has.
+        self.stopped_tick: int | None = None
         self.peak_qd = np.zeros(self.dof)
         #: sha256 over every servo sample's commanded torque, in tick order (lockstep: bit-identical runs)
         self.servo_digest = hashlib.sha256()
@@ -164,7 +166,10 @@ class RunMonitor:
         self.overload_now = int(s["overload"][-1])
         self.max_command_age_ns = max(self.max_command_age_ns, int(s["command_age_ns"].max()))
         modes, reasons = s["mode"], s["hold_reason"]
-        change = np.flatnonzero((modes != np.roll(modes, 1)) | (reasons != np.roll(reasons, 1)))
+        # Where mode or reason differ from the sample before (the first against the last chunk's).
+        prev_modes = np.concatenate(([self.last_mode], modes[:-1]))
+        prev_reasons = np.concatenate(([self.last_reason], reasons[:-1]))
+        change = np.flatnonzero((modes != prev_modes) | (reasons != prev_reasons))
         for i in change:
             m, r = int(modes[i]), int(reasons[i])
             if m == self.last_mode and r == self.last_reason:
@@ -177,6 +182,8 @@ class RunMonitor:
                     "event": "hold" if m == Mode.HOLD else "resume",
                     "reason": HoldReason(r).name.lower() if m == Mode.HOLD else None,
                 }
+                if m == Mode.HOLD and r == HoldReason.STOPPED and self.stopped_tick is None:
+                    self.stopped_tick = int(ticks[i])
                 if m == Mode.HOLD and r in (HoldReason.OVERLOAD, HoldReason.STALE_STATE):
                     # what the latency supervisor found exceeded (a stale state trips it too)
                     event["exceeded"] = overload_causes(int(s["overload"][i])) or ["state_age"]

@@ -12,6 +12,7 @@ from nasrem.errors import ConfigError
 from nasrem.nodeset import build_node_layout, build_node_specs, servo_period_ns
 from nasrem.run.monitor import RunMonitor
 from nasrem.run.status import StatusLine
+from nasrem.run.stopping import ControlledStop
 from nasrem.run.summary import build_summary
 from nasrem.runtime.rt import CpuLatencyRequest
 from nasrem.runtime.supervisor import Health, Supervisor
@@ -90,6 +91,8 @@ def run(
             sup.start()
             segment = sup.gds.path
             mon.attach(sup.gds)
+            # Ctrl-C, nasrem stop, SIGTERM: the arm comes to rest before the processes stop.
+            sup.controlled_stop = ControlledStop(sup.gds, mon, cfg)
 
             def on_tick(health: Health) -> None:
                 if status is not None:

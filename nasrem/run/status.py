@@ -40,6 +40,8 @@ class StatusLine:
                 "resume": "executor resumed",
                 "brake": "arm BRAKING (no fresh command: the drives' watchdog)",
                 "release": "arm released the brake (fresh commands)",
+                "stop": f"STOP asked by {e['reason']}: "
+                + ("decelerating along the path, then hold" if e.get("kind") == "controlled" else "hold at once"),
             }[e["event"]]
             self.stream.write(("\n" if self.tty else "") + f"t {e['t_s']:.3f} s  {what}\n")
         self.events_shown += len(new)

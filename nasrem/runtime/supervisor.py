@@ -21,7 +21,8 @@ record. A dead process, or a RUNNING one whose heartbeat is older than its polic
 limit; one more failure is fatal. ``PR_SET_PDEATHSIG`` fires when the parent *thread* exits, so call
 ``start()``/``poll()``/``run()`` from a long-lived thread (the main thread).
 
-Stopping: on SIGINT/SIGTERM/SIGHUP (handlers installed by ``start()`` in the main thread), a fatal
+Stopping: on SIGINT/SIGTERM/SIGHUP/SIGUSR1/SIGUSR2 (handlers installed by ``start()`` in the main
+thread; with :attr:`Supervisor.controlled_stop` set, once it says the arm is at rest), a fatal
 fault, the end of ``duration_s``, or the end of a bounded lockstep run, the nodes are stopped in
 reverse start order (SIGTERM, then SIGKILL after ``stop_timeout_s``) and the reason is logged on one
 line. The segment is unlinked by ``close()`` (also at interpreter exit, and by the GDS's own atexit
@@ -226,6 +227,11 @@ class Supervisor:
         self._t0_ns = 0
         self._fault: str | None = None
         self._signal_reason: str | None = None
+        #: The stop signals received so far, in order (SIGINT, SIGTERM, SIGHUP, SIGUSR1, SIGUSR2).
+        self.stop_signals: list[int] = []
+        #: Called at every poll once a stop signal arrived, with the signals so far; returns True when
+        #: the node set may be stopped (e.g. once the arm is at rest). None: stop at the first signal.
+        self.controlled_stop: Callable[[list[int]], bool] | None = None
         self._old_handlers: dict[int, Any] = {}
         self._atexit_registered = False
         #: Segments of dead runs removed by ``start()``.
@@ -553,7 +559,9 @@ class Supervisor:
                 if self._fault is not None:
                     reason, self.exit_code = self._fault, 1
                     break
-                if self._signal_reason is not None:
+                if self._signal_reason is not None and (
+                    self.controlled_stop is None or self.controlled_stop(self.stop_signals)
+                ):
                     reason = self._signal_reason
                     break
                 if health.finished:
@@ -619,12 +627,13 @@ class Supervisor:
 
     # -- signals -----------------------------------------------------------------------------------
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        self.stop_signals.append(signum)
         self._signal_reason = f"{signal.Signals(signum).name} received"
 
     def _install_signal_handlers(self) -> None:
         if not self._handle_signals or threading.current_thread() is not threading.main_thread():
             return
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1, signal.SIGUSR2):
             self._old_handlers[sig] = signal.signal(sig, self._on_signal)
 
     def _restore_signal_handlers(self) -> None:

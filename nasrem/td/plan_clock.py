@@ -16,7 +16,23 @@ z'(s) s⃛.
 
 from __future__ import annotations
 
+import math
+from typing import Protocol
+
 import numpy as np
+
+
+class _Plan(Protocol):
+    def peak_rates(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def controlled_stop_ticks(plan: _Plan, period_s: float) -> int:
+    """How long a controlled stop of ``plan`` takes [servo periods]: the plan's rate falls from 1 to 0
+    with the smoothstep (:meth:`PlanClock.stop`), whose peak s̈ = 1.875 / T adds at most the plan's own
+    peak acceleration to each component's (T = 1.875 max(v_peak / a_peak)); at least 50 ms."""
+    v, a = plan.peak_rates()
+    ratio = np.divide(v, a, out=np.zeros_like(v), where=a > 0)
+    return max(round(0.05 / period_s), math.ceil(1.875 * float(ratio.max(initial=0.0)) / period_s))
 
 
 def smoothstep(tau: float) -> tuple[float, float, float, float]:
@@ -62,6 +78,12 @@ class PlanClock:
         self._ramp_ticks = 0
         self._ramp_s0 = 0.0
         self._ramp_rate0 = 1.0
+        # A controlled stop: ṡ from _stop_rate0 down to 0 over _stop_ticks from _stop_tick.
+        self._stop_tick = 0
+        self._stop_ticks = 0
+        self._stop_s0 = 0.0
+        self._stop_rate0 = 0.0
+        self._stop_anchored = False
         self._tmp = np.zeros(dim)  # the scaling's scratch, one value per component of the plan
 
     @property
@@ -69,10 +91,34 @@ class PlanClock:
         """True while the rate ramps back to 1 after a hold."""
         return self._ramp_ticks > 0
 
+    @property
+    def stopping(self) -> bool:
+        """True while a controlled stop ramps the rate down (:meth:`stop`)."""
+        return self._stop_ticks > 0
+
+    @property
+    def stopped(self) -> bool:
+        """True once a controlled stop has brought the rate to 0 (the clock is then paused)."""
+        return self._stop_ticks < 0
+
+    def stop(self, tick: int, ramp_ticks: int) -> None:
+        """A controlled stop from sample ``tick`` on: ṡ falls from its value at that sample to 0 over
+        ``ramp_ticks`` (>= 1) with the smoothstep (peak |s̈| = 1.875 ṡ₀ / T), then the clock pauses for
+        good. Paused already: stopped at once."""
+        if self.paused:
+            self._stop_ticks = -1
+            return
+        self._stop_tick = tick
+        self._stop_ticks = max(1, ramp_ticks)
+        self._stop_anchored = False
+
     def pause(self) -> None:
-        """The executor holds: s stays where the last running cycle left it, ṡ = 0."""
+        """The executor holds: s stays where the last running cycle left it, ṡ = 0 (a hold in the
+        middle of a controlled stop ends it: stopped where it is)."""
         self.paused = True
         self._ramp_ticks = 0
+        if self._stop_ticks > 0:
+            self._stop_ticks = -1
         self.rate = self.rate_d = self.rate_dd = 0.0
 
     def hold_at(self, s: float) -> None:
@@ -82,7 +128,9 @@ class PlanClock:
 
     def resume(self, tick: int, ramp_ticks: int, rate0: float = 0.0) -> None:
         """Continue from the paused s at sample ``tick``; ṡ goes from ``rate0`` (in [0, 1]) to 1 over
-        ``ramp_ticks`` (>= 1) ticks."""
+        ``ramp_ticks`` (>= 1) ticks. Not after a controlled stop."""
+        if self.stopped:
+            raise RuntimeError("PlanClock.resume after a controlled stop")
         if not self.paused:
             raise RuntimeError("PlanClock.resume without a pause")
         if ramp_ticks < 1:
@@ -97,6 +145,18 @@ class PlanClock:
         """s, ṡ, s̈, s⃛ for sample ``tick`` of a running cycle."""
         if self.paused:
             raise RuntimeError("PlanClock.advance while paused: resume first")
+        if self._stop_ticks > 0 and self._stop_anchored:
+            self._advance_stopping(tick)
+            return
+        self._advance_running(tick)
+        if self._stop_ticks > 0 and tick >= self._stop_tick:
+            # The stop starts from where the clock is at this sample, at its rate there.
+            self._stop_s0, self._stop_rate0 = self.s, self.rate
+            self._stop_tick = tick
+            self._stop_anchored = True
+            self._advance_stopping(tick)
+
+    def _advance_running(self, tick: int) -> None:
         n = self._ramp_ticks
         if n:
             k = tick - self._ramp_tick
@@ -116,6 +176,22 @@ class PlanClock:
         self.s = self._base_s + (tick - self._base_tick) * self.dt
         self.rate = 1.0
         self.rate_d = self.rate_dd = 0.0
+
+    def _advance_stopping(self, tick: int) -> None:
+        n, r0 = self._stop_ticks, self._stop_rate0
+        k = tick - self._stop_tick
+        T = n * self.dt
+        if k >= n:  # at rest on the path: paused for good
+            self.s = self._stop_s0 + T * r0 * 0.5
+            self._stop_ticks = -1
+            self.pause()
+            return
+        big_b, beta, d_beta, dd_beta = smoothstep(k / n)
+        # ṡ = r0 (1 - β), s = s0 + T r0 (τ - B(τ))
+        self.s = self._stop_s0 + T * r0 * (k / n - big_b)
+        self.rate = r0 * (1.0 - beta)
+        self.rate_d = -r0 * d_beta / T
+        self.rate_dd = -r0 * dd_beta / (T * T)
 
     def scale(self, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
         """Time-scale the plan's derivatives with respect to s (in place) into derivatives in time.

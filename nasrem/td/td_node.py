@@ -37,14 +37,24 @@ from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.initial import coordinate_system, initial_configuration
-from nasrem.interfaces.vocabulary import ALGORITHM_IDS, CZ_KINDS, OP_ALGORITHMS, HoldReason, Mode, uses_kinematics
+from nasrem.interfaces.vocabulary import (
+    ALGORITHM_IDS,
+    CZ_KINDS,
+    OP_ALGORITHMS,
+    STOP_CONTROLLED,
+    STOP_NONE,
+    STOP_NOW,
+    HoldReason,
+    Mode,
+    uses_kinematics,
+)
 from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
 from nasrem.td.executor import ServoExecutor, ServoInputs
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
-from nasrem.td.plan_clock import PlanClock
+from nasrem.td.plan_clock import PlanClock, controlled_stop_ticks
 from nasrem.td.plan_resume import PlanResume
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory, make_trajectory
 from nasrem.td.resume_blend import CartesianResumeBlend, JointResumeBlend
@@ -76,7 +86,7 @@ class ServoTaskDecompositionNode(Node):
                 Input("op.params", operator_lag),
                 Input("op.setpoint", operator_lag),
             ],
-            watches=["cmd.request"],
+            watches=["cmd.request", "run.stop"],
             outputs=["td.params", "td.setpoint", "td.command", "td.ack", "hist.servo"],
             wake_on=["wm.kinematics" if kin_first else "sp.joint_state"],
         )
@@ -161,6 +171,12 @@ class ServoTaskDecompositionNode(Node):
         # A request on cmd.request is looked for only when its sequence moved (see _serve_request).
         self._requests = self.inbox.requests.reader
         self._requests_seq = -1
+        # Stopping on purpose (run.stop): looked at only when its sequence moves.
+        self._stop_requests = g.reader("run.stop")
+        self._stop_seq = 0
+        self._stop_value = self._stop_requests.new_value()
+        self.stop_kind = STOP_NONE
+        self._stop_ramp_ticks = controlled_stop_ticks(self.trajectory, self.dt)
         self._fill_params(cfg)
         self.params_out.publish(-1, Status.OK)
         self.plan_clock, restored_tick = self._restore_plan_clock(g, n if self.joint_space else 6)
@@ -173,6 +189,27 @@ class ServoTaskDecompositionNode(Node):
         td = cfg["td"]
         margin = law_delay_margin_s(td["servo_algorithm"], td["gains"], self._inertia_q0)
         return OverloadLimits.from_config(cfg, self.dt, margin)
+
+    def _poll_stop(self, src: int) -> None:
+        """A stop request (run.stop) from the supervisor: a controlled one ramps the plan to rest (in
+        teleoperation and shared control, where the operator drives the set point, it holds at once),
+        ``now`` holds at once. A later ``now`` overrides a controlled stop under way."""
+        seq = self._stop_requests.seq()
+        if seq == self._stop_seq or seq & 1:
+            return
+        meta = self._stop_requests.read(self._stop_value)
+        if not meta.consistent:
+            return
+        self._stop_seq = meta.seq
+        kind = int(self._stop_value["kind"])
+        if kind <= self.stop_kind:
+            return
+        self.stop_kind = kind
+        if kind == STOP_CONTROLLED and self.op_algorithm == OP_ALGORITHMS["autonomous"]:
+            self.plan_clock.stop(src, self._stop_ramp_ticks)
+        elif kind in (STOP_CONTROLLED, STOP_NOW):
+            self.plan_clock.pause()
+            self.plan_clock.stop(src, 1)  # paused: stopped at once
 
     def _restore_plan_clock(self, g: Any, dim: int) -> tuple[PlanClock, int]:
         """The plan's clock and the tick of the set point to publish before the first cycle.
@@ -388,7 +425,8 @@ class ServoTaskDecompositionNode(Node):
             self._restore_at_first_cycle = False
             self.plan_clock.hold_at(src * self.dt)
             self._last_running_src = src
-        reason = self._hold_reason(src)
+        self._poll_stop(src)
+        reason = HoldReason.STOPPED if self.plan_clock.stopped else self._hold_reason(src)
         sup = self.supervisor
         if sup.state_too_old(self.clock.now_ns() - int(st.t_sample_ns)) and reason == HoldReason.NONE:
             reason = HoldReason.STALE_STATE  # never run the law on a state older than its margin allows
