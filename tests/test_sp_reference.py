@@ -29,7 +29,7 @@ import scipy.linalg as sla
 from filterpy.kalman import KalmanFilter
 
 from nasrem.sp.joint_processing import (
-    MAX_GAP_PERIODS,
+    MAX_GAP_S,
     REJECT_JUMP,
     REJECT_NAN,
     REJECT_RANGE,
@@ -53,6 +53,8 @@ K_T = COUPLING / GEARS[np.newaxis, :]
 #: Encoder noise of each joint for the design: one motor count seen at the joint, / √12 (uniform).
 QUANT_STD = np.abs(2 * np.pi / (CPR * GEARS)) / np.sqrt(12.0)
 #: A filter slow enough for its closed-form response to be visible (ρ((I - K) F) = 0.905).
+#: The filter's horizon at this file's 1 kHz: a longer gap restarts it at the readings.
+MAX_GAP_PERIODS = round(MAX_GAP_S / DT)
 SLOW = FilterParameters(position_std_rad=1e-4, velocity_std_rad_s=0.01, accel_std_rad_s2=20.0)
 
 

@@ -54,7 +54,20 @@ SCHEMA: dict[str, Any] = {
     "duration_s": _f(None, "run length [s]; default: the trajectory's own length; 0: until Ctrl-C", 0.0, nullable=True),
     "clock": Field("choice", "realtime", "realtime (wall clock) or lockstep (the arm's time drives)", choices=CLOCKS),
     "servo": {
-        "rate_hz": _f(1000.0, "servo rate [Hz]", 50.0, 4000.0),
+        "rate_hz": _f(
+            1000.0,
+            "servo rate [Hz]; auto: the highest of 1000, 500, 250, 200, 100 Hz the start-up budget fits on "
+            "this host (real time; lockstep runs take 1000)",
+            50.0,
+            4000.0,
+        ),
+        "startup_budget": Field(
+            "bool",
+            True,
+            "before a real-time run enables the arm: refuse to start when the servo chain's measured compute "
+            "does not fit the servo period, or another real-time run shares the cores (off: start anyway; "
+            "the latency supervisor then holds the arm when the chain is starved)",
+        ),
         "cores": Field("vector", None, "CPUs to pin the node set to", nullable=True),
         "realtime_priority": Field("int", 0, "SCHED_FIFO priority of the servo-rate nodes (0: off)", 0, 99),
         "cpu_dma_latency_us": Field(

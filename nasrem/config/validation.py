@@ -181,7 +181,14 @@ def validate(
             raise ConfigError("", "a run configuration must be a mapping")
         if "robot" not in data:
             raise ConfigError("robot", "missing (required)")
+        servo = data.get("servo")
+        rate_auto = isinstance(servo, dict) and servo.get("rate_hz") == "auto"
+        if isinstance(servo, dict) and rate_auto:
+            # checked at the default rate; a real-time run's start-up budget picks the rate
+            data = {**data, "servo": {**servo, "rate_hz": SCHEMA["servo"]["rate_hz"].default}}
         cfg = _validate_tree("", SCHEMA, data)
+        if rate_auto:
+            cfg["servo_rate_auto"] = True
         cfg["obstacles"] = _validate_obstacles(cfg["obstacles"])
         checked = (robot_check or robot_facts)(cfg["robot"])
         facts = RobotFacts(checked) if isinstance(checked, int) else checked

@@ -11,6 +11,7 @@ from typing import Any
 from nasrem.errors import ConfigError
 from nasrem.nodeset import build_node_layout, build_node_specs, servo_period_ns
 from nasrem.run.monitor import RunMonitor
+from nasrem.run.preflight import refuse_shared_cores, startup_budget
 from nasrem.run.status import StatusLine
 from nasrem.run.stopping import ControlledStop
 from nasrem.run.summary import build_summary
@@ -46,6 +47,14 @@ def run(
     ``on_end(supervisor, monitor, summary)`` may add to the summary before the segment is closed.
     ``rerun``: where the live view goes (:func:`nasrem.viewer.parse_rerun_option`); None or off: no viewer.
     """
+    # A real-time run: is the host fast enough and are the cores free? (may set servo.rate_hz: auto)
+    budget = startup_budget(cfg)
+    log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
+    if budget["checked"]:
+        log(
+            f"start-up budget: servo chain {budget['chain_p50_us']:.0f} us per cycle (median, in one process), "
+            f"at most {budget['highest_rate_hz']:.0f} Hz fits; running at {budget['rate_hz']:g} Hz"
+        )
     robot = Robot.load(cfg["robot"])
     layout = build_node_layout(cfg)
     specs = build_node_specs(cfg)
@@ -65,7 +74,6 @@ def run(
         if duration_s <= 0:
             raise ConfigError("--duration", "a lockstep run needs a finite duration")
         max_ticks = round(duration_s * 1e9 / servo_ns) + 1
-    log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
     sup = Supervisor(
         layout,
         specs,
@@ -73,6 +81,7 @@ def run(
         base_period_ns=servo_ns,
         max_ticks=max_ticks,
         log=log,
+        on_created=lambda gds: refuse_shared_cores(cfg, gds.name),  # before any node starts
     )
     mon = RunMonitor(cfg, robot)
     status = StatusLine(mon, status_interval_s) if not quiet else None
@@ -116,6 +125,7 @@ def run(
                     "url": rerun.web_url() if rerun.kind == "serve" else None,
                     "how_to_open": rerun.describe(run_id),
                 }
+            summary["startup_budget"] = budget
             summary["cpu_dma_latency"] = {
                 "requested_us": cpu_latency.latency_us,
                 "held": cpu_latency.held,

@@ -10,7 +10,7 @@ The sub-modules of fig. 4, for a manipulator:
   ``fault_after_cycles`` turn the joint's status into a fault.
 - **filtering**: a Kalman filter per joint on the state [θ, θ̇] (constant-velocity model with white
   acceleration, both θ from the encoders and θ̇ measured). Its steady-state gains are designed once per
-  WM request, for every gap between processed samples up to :data:`MAX_GAP_PERIODS` servo periods
+  WM request, for every gap between processed samples up to :data:`MAX_GAP_S` (in servo periods)
   (the discrete algebraic Riccati equation of the filter at that sample period, solved by doubling for
   all joints and gaps at once, with filterpy's noise model), and applied to all joints with a few
   vector operations per servo cycle. A sample after a gap of g periods is predicted over g periods and
@@ -69,9 +69,10 @@ class FilterParameters:
         )
 
 
-#: The longest gap between processed samples [servo periods] the filter predicts over; after a longer
-#: one (SP paused, or starved) the next readings are taken as read.
-MAX_GAP_PERIODS = 64
+#: The longest gap between processed samples [s] the filter predicts over (64 periods at 1 kHz); after
+#: a longer one (SP paused, or starved) the next readings are taken as read. (A prediction over longer
+#: is no check of a reading, and the steady-state design loses its digits there.)
+MAX_GAP_S = 0.064
 
 
 def steady_state_gains(dts: np.ndarray, params: FilterParameters, position_stds: np.ndarray) -> np.ndarray:
@@ -106,7 +107,7 @@ def steady_state_gains(dts: np.ndarray, params: FilterParameters, position_stds:
         W = np.linalg.inv(eye + G @ H)
         At = np.swapaxes(A, 2, 3)
         A, G, H_next = A @ W @ A, G + A @ W @ G @ At, H + At @ H @ W @ A
-        done = np.allclose(H_next, H, rtol=1e-15, atol=0.0)
+        done = bool(np.all(np.abs(H_next - H) <= 1e-14 * np.abs(H_next)))
         H = 0.5 * (H_next + np.swapaxes(H_next, 2, 3))
         if done:
             # K = P (P + R)⁻¹ = S⁻¹ P' (P' + I)⁻¹ S
@@ -147,6 +148,8 @@ class JointSensoryProcessing:
         params: FilterParameters,
     ) -> None:
         self.dt = dt
+        #: The longest gap [periods] predicted over (MAX_GAP_S).
+        self.max_gap = max(1, int(MAX_GAP_S / dt + 1e-9))
         self.n = n = len(lower)
         self.transmission = transmission
         self.cpr = float(counts_per_rev)
@@ -199,7 +202,7 @@ class JointSensoryProcessing:
             stds = np.abs(2 * np.pi / (self.cpr * self.transmission.gear_ratios)) / np.sqrt(12.0)
         else:
             stds = np.full(self.n, params.position_std_rad)
-        gaps = np.arange(1, MAX_GAP_PERIODS + 1)
+        gaps = np.arange(1, self.max_gap + 1)
         if params.kind == "kalman":
             K = steady_state_gains(gaps * self.dt, params, stds)  # [gap - 1, joint, 2, 2]
         else:
@@ -221,9 +224,9 @@ class JointSensoryProcessing:
     def process(self, counts: np.ndarray, qd_meas: np.ndarray, tau_meas: np.ndarray, gap: int = 1) -> None:
         """One sample; ``gap`` is the number of servo periods since the last processed one (> 1 when SP
         missed or skipped samples: the prediction then spans the whole gap, with that gap's gain; beyond
-        :data:`MAX_GAP_PERIODS` the readings are taken as read)."""
+        :attr:`max_gap` periods (:data:`MAX_GAP_S`) the readings are taken as read)."""
         gap = max(gap, 1)
-        if gap > MAX_GAP_PERIODS:
+        if gap > self.max_gap:
             self.initialised = False
         elif gap != self._gain_gap:
             self._use_gap(gap)
