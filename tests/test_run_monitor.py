@@ -94,3 +94,31 @@ def test_a_hold_that_starts_at_the_first_sample_of_a_read_is_an_event() -> None:
     mon._on_servo(_servo_chunk(np.arange(20, 30), [run] * 5 + [hold] * 5, [0] * 5 + [over] * 5, OVERLOAD_MISS_RATE))
     assert mon.events[-2]["event"] == "resume" and mon.events[-1]["exceeded"] == ["miss_rate"]
     assert mon.overload_events == 1 and mon.overload_now == OVERLOAD_MISS_RATE
+
+
+def test_the_status_line_says_overload_while_it_lasts_and_each_stop_as_it_happens() -> None:
+    """StatusLine on a monitor fed by hand: OVERLOAD with the causes while the newest sample carries
+    them (before the goals), then ok; the hold and a stop request said once each."""
+    import io
+
+    from nasrem.interfaces.vocabulary import OVERLOAD_CONSECUTIVE, HoldReason, Mode
+    from nasrem.run.status import StatusLine
+    from nasrem.runtime.supervisor import Health
+
+    cfg = load_config(CONFIGS / "puma.yaml")
+    mon = RunMonitor(cfg, Robot.load(cfg["robot"]))
+    mon.drain = lambda: None  # type: ignore[method-assign]  # no segment: the test feeds the monitor
+    out = io.StringIO()
+    status = StatusLine(mon, 0.0, stream=out)
+    hold, over = int(Mode.HOLD), int(HoldReason.OVERLOAD)
+    mon._on_servo(_servo_chunk(np.arange(0, 10), [hold] * 10, [over] * 10, OVERLOAD_CONSECUTIVE))
+    mon.events.append({"tick": 10, "t_s": 0.01, "source": "supervisor", "event": "stop", "reason": "nasrem stop",
+                       "kind": "controlled"})  # fmt: skip
+    status(Health(0.0, "RUNNING"))
+    text = out.getvalue()
+    assert "executor HOLD (overload: consecutive_misses exceeded)" in text
+    assert "STOP asked by nasrem stop: decelerating along the path, then hold" in text
+    assert text.strip().endswith("OVERLOAD: consecutive_misses (holding)")
+    mon._on_servo(_servo_chunk(np.arange(10, 20), [int(Mode.RUNNING)] * 10, [0] * 10))
+    status(Health(0.0, "RUNNING"))
+    assert out.getvalue().strip().endswith("ok") and out.getvalue().count("executor HOLD") == 1
