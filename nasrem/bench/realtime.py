@@ -116,6 +116,7 @@ def bench_realtime(
     ``duration_s`` at the servo period, so all three see the same load.
     """
     from nasrem.run import run
+    from nasrem.run.preflight import measure_chain_cost
 
     period_ns = servo_period_ns(cfg)
     loops = max(100, round(duration_s * 1e9 / period_ns * 0.9))
@@ -129,10 +130,14 @@ def bench_realtime(
         with contextlib.suppress(OSError, subprocess.SubprocessError):
             done = subprocess.run(alone_cmd, capture_output=True, text=True, timeout=alone_loops * period_ns / 1e9 + 30)
             alone = parse_cyclictest(done.stdout)
+    # The start-up budget's own measure of this host (the chain's compute in one process), beside the
+    # real-time figures it stands for; the runs themselves start without the budget's verdict.
+    chain = measure_chain_cost(cfg)
     runs = []
     for _ in range(repeats):
         c = copy.deepcopy(cfg)
         c["clock"] = "realtime"
+        c["servo"]["startup_budget"] = False
         started: dict[str, Any] = {}
 
         def on_poll(sup: Supervisor, mon: Any, health: Health, _started: dict[str, Any] = started) -> None:
@@ -178,6 +183,7 @@ def bench_realtime(
                 "cyclictest_error": ct_error,
                 "python_sleep_loop": loop,
                 "exit_code": s["exit_code"],
+                "overload_events": s["safety"]["overload_events"],
                 "load_avg_1m": round(os.getloadavg()[0], 2),
             }
         )
@@ -191,6 +197,12 @@ def bench_realtime(
     return {
         "duration_s": duration_s,
         "servo_rate_hz": cfg["servo"]["rate_hz"],
+        "startup_budget_chain_us": {"p50": round(chain.p50_us, 1), "p95": round(chain.p95_us, 1)},
+        # the real-time sensor-to-torque latency against the budget's in-process chain median
+        "ratio_s2t_vs_chain_median": {
+            q: _spread([r["sensor_to_torque_us"][q] / chain.p50_us for r in runs if r["sensor_to_torque_us"]])
+            for q in ("p50", "p99")
+        },
         "reference": ref_kind,
         "cyclictest_available": cmd is not None,
         "cyclictest_command": " ".join(cmd) if cmd else None,

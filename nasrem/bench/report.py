@@ -105,6 +105,11 @@ def format_report(r: dict[str, Any]) -> str:
             f"{al['p99_us']:.0f} us, {100 * al['over_1ms'] / al['samples']:.2f} % of wake-ups > 1 ms; executor "
             f"p99 / that: {_f(rt_['ratio_lateness_p99_vs_cyclictest_alone']['median'])}"
         )
+    ch, rs = rt_["startup_budget_chain_us"], rt_["ratio_s2t_vs_chain_median"]
+    lines.append(
+        f"  start-up budget's measure: servo chain {ch['p50']:.0f} us per cycle in one process (p95 {ch['p95']:.0f}); "
+        f"sensor-to-torque in the run / that: p50 {_f(rs['p50']['median'])}, p99 {_f(rs['p99']['median'])}"
+    )
     lines.append(
         "  servo-side compute p50 in the run [us]: "
         + ", ".join(f"{n} {_f(v['median'], '.0f')}" for n, v in rt_["servo_compute_p50_us"].items())
