@@ -61,14 +61,14 @@ def test_a_chain_that_cannot_fit_the_period_is_refused_before_any_process_starts
 
 
 def test_rate_auto_takes_the_highest_rate_that_fits(budget_on: None, slow_executor: None) -> None:
-    """With 2 ms more per cycle (a median above 2 ms: at most 250 Hz fits half the period), auto takes
+    """With 2 ms more per cycle (a median above 2 ms: at most 200 Hz fits 0.4 of the period), auto takes
     the highest of its rates whose period the median fits half of."""
     cfg = load_config(CONFIGS / "puma.yaml", ["servo.rate_hz=auto"])
     assert cfg["servo"]["rate_hz"] == 1000.0 and cfg["servo_rate_auto"]
     found = preflight.startup_budget(cfg)
     assert found["checked"] and found["auto"] and found["chain_p50_us"] > INJECTED_S * 1e6
     fitting = [r for r in preflight.AUTO_RATES_HZ if found["chain_p50_us"] * 1e-6 <= preflight.BUDGET_FRACTION / r]
-    assert cfg["servo"]["rate_hz"] == found["rate_hz"] == fitting[0] <= 250.0
+    assert cfg["servo"]["rate_hz"] == found["rate_hz"] == fitting[0] <= 200.0
 
 
 def test_the_budget_is_not_checked_for_lockstep_or_when_off(budget_on: None, slow_executor: None) -> None:

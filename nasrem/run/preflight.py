@@ -10,10 +10,10 @@
   at the servo period (:class:`~nasrem.inprocess.InProcessNodeSet`, wall-clock times), and the servo
   chain's compute per cycle is measured: the servo-rate nodes (the arm's plant step, SP, the
   kinematics support, the executor) summed per tick. Split over processes, the chain's sensor-to-
-  torque latency came to about 0.7x that median at p50 and 1.75x at p99 (this project's VM: a
-  median of 345 us, and the 34 s soak beside it kept 0.47 % executor misses and a 606 us p99;
-  ``nasrem bench`` reports the ratio each time), so the chain keeps its deadlines while its median
-  in one process is within :data:`BUDGET_FRACTION` of the period. (The median: the p95 of 300 paced cycles
+  torque latency came to 0.7-1.1x that median at p50 and 1.75-2.45x at p99 (this project's VM: at a
+  median of 345 us the 34 s soak kept 0.47 % executor misses and a 606 us p99; at 195 us the quick
+  bench had 475 us; ``nasrem bench`` reports the ratio each time), so the chain keeps its p99 within
+  the period while its median in one process is within :data:`BUDGET_FRACTION` of it. (The median: the p95 of 300 paced cycles
   moved between 210 and 470 us from one quiet minute to the next, the median by 10 %; and the cost
   does not show busy loops on the other cores, which the sleeping chain pre-empts: the latency
   supervisor answers those.) Beyond that the run refuses to start (exit 2
@@ -44,7 +44,7 @@ from nasrem.inprocess import InProcessNodeSet
 from nasrem.runtime.control import SUPERVISOR_RECORD, RunState
 
 #: The share of the servo period the chain's median compute in one process may take (see the docstring).
-BUDGET_FRACTION = 0.5
+BUDGET_FRACTION = 0.4
 #: The rates ``servo.rate_hz: auto`` chooses from, highest first [Hz].
 AUTO_RATES_HZ = (1000.0, 500.0, 250.0, 200.0, 100.0)
 #: Ticks stepped to measure, of which the first are warm-up (first calls, caches).
@@ -208,7 +208,7 @@ def startup_budget(cfg: dict[str, Any]) -> dict[str, Any]:
         raise ConfigError(
             "servo.rate_hz",
             f"{rate:g} Hz does not fit this host: {what}, more than {BUDGET_FRACTION:.0%} of the "
-            f"{1e6 / rate:.0f} us period (split over processes its p99 latency is about 1.75x that). The highest rate "
+            f"{1e6 / rate:.0f} us period (split over processes its p99 latency is about 2x that). The highest rate "
             f"that fits is {fits_hz:.0f} Hz: {hint}; servo.startup_budget: off starts anyway (the latency "
             "supervisor then holds the arm when the chain is late)",
         )
