@@ -42,19 +42,8 @@ def starved_run(cfg: dict[str, Any], starved: tuple[str, ...], p: float, ticks: 
     """Step ``ticks`` ticks, each node of ``starved`` left out of a tick with probability ``p``; the max
     joint error |θ_d - θ_true| and the executor's saturated cycles."""
     rng = np.random.default_rng(seed)
-    with InProcessNodeSet(cfg, "lockstep") as ns:
-        names = {s.name for s, _, _ in ns.nodes}
-        hw = ns.gds.reader("hw.sensors")
-        h = hw.new_value()
-        ex = next(n for s, n, _ in ns.nodes if s.name == "executor")
-        assert isinstance(ex, ServoTaskDecompositionNode)
-        worst = 0.0
-        for k in range(ticks):
-            skip = {n for n in starved if rng.random() < p}
-            ns.step(k, only=names - skip)
-            hw.read(h)
-            worst = max(worst, float(np.abs(ex.inputs.q_d - h["q_true"]).max()))
-        return {"max_error_rad": worst, "saturated": ex.executor.saturation_cycles}
+    rows = _trace(cfg, lambda k: {n for n in starved if rng.random() < p}, ticks)
+    return {"max_error_rad": max(r["err"] for r in rows), "saturated": rows[-1]["saturated"]}
 
 
 @pytest.mark.parametrize(
