@@ -13,8 +13,9 @@
   torque latency came to 0.7-1.1x that median at p50 and 1.75-2.45x at p99 (this project's VM: at a
   median of 345 us the 34 s soak kept 0.47 % executor misses and a 606 us p99; at 195 us the quick
   bench had 475 us; ``nasrem bench`` reports the ratio each time), so the chain keeps its p99 within
-  the period while its median in one process is within :data:`BUDGET_FRACTION` of it. (The median: the p95 of 300 paced cycles
-  moved between 210 and 470 us from one quiet minute to the next, the median by 10 %; and the cost
+  the period while its median in one process is within :data:`BUDGET_FRACTION` of it. (The median:
+  the p95 of 300 paced cycles moved between 210 and 470 us from one quiet minute to the next, the
+  median by 10 %; and the cost
   does not show busy loops on the other cores, which the sleeping chain pre-empts: the latency
   supervisor answers those.) Beyond that the run refuses to start (exit 2
   naming ``servo.rate_hz``, the measured cost and the highest rate that fits), or with
