@@ -12,7 +12,7 @@ The package is laid out by the note's columns and the machinery under them:
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from nasrem.errors import ConfigError, NasremError
 
@@ -23,8 +23,9 @@ __version__ = "0.1.0"
 __all__ = ["ConfigError", "NasremError", "Robot", "__version__", "load_robot"]
 
 
-def load_robot(name_or_path: str) -> Robot:
-    """Load a shipped robot by name (a folder under ``robots/``) or a robot YAML / URDF by path."""
+def load_robot(name_or_path: str | dict[str, Any]) -> Robot:
+    """Load a shipped robot by name (a folder under ``robots/``), a robot YAML, URDF or MJCF by path,
+    or a ``{file, base_link, tip_link, ...}`` mapping (:mod:`nasrem.description.robot_file`)."""
     from nasrem.wm.robot import Robot
 
     return Robot.load(name_or_path)

@@ -71,10 +71,21 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(func=_cmd_robot_export)
     lst = robot_sub.add_parser("list", help="list the shipped robots")
     lst.set_defaults(func=_cmd_robot_list)
+    check = robot_sub.add_parser("check", help="the robot's self-test: model against plant and finite differences")
+    check.add_argument("robot", help="a shipped robot, a robot YAML, URDF or MJCF file")
+    check.add_argument("--base-link", metavar="LINK", help="the chain's first link (URDF/MJCF)")
+    check.add_argument("--tip-link", metavar="LINK", help="the chain's last link (URDF/MJCF)")
+    check.set_defaults(func=_cmd_robot_check)
 
     for register in _EXTRA_COMMANDS:
         register(sub)
     return parser
+
+
+def _cmd_robot_check(args: argparse.Namespace) -> int:
+    from nasrem.run.robot_check import cmd_robot_check
+
+    return cmd_robot_check(args)
 
 
 def _register_run(sub: argparse._SubParsersAction) -> None:

@@ -201,7 +201,7 @@ def test_exported_urdf_loads_back_into_the_same_model(name: str, tmp_path) -> No
     robot = nasrem.load_robot(name)
     path = tmp_path / f"{name}.urdf"
     path.write_text(robot.to_urdf())
-    again = nasrem.load_robot(str(path))
+    again = nasrem.load_robot({"file": str(path), "tip_link": "tool"})  # (default: the last moving link)
     rng = np.random.default_rng(5)
     for _ in range(5):
         q = random_q(robot, rng)

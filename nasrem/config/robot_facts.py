@@ -27,6 +27,9 @@ class RobotFacts:
     prismatic: tuple[bool, ...] | None = None
     has_dynamics: bool | None = None
     massless: tuple[int, ...] = ()
+    velocity_limits: tuple[float, ...] | None = None  # [rad/s | m/s]
+    acceleration_limits: tuple[float, ...] | None = None  # [rad/s² | m/s²]
+    joint_names: tuple[str, ...] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-serialisable (the validated config carries it as ``robot_facts``)."""
@@ -38,6 +41,9 @@ class RobotFacts:
             "prismatic": None if self.prismatic is None else list(self.prismatic),
             "has_dynamics": self.has_dynamics,
             "massless": list(self.massless),
+            "velocity_limits": None if self.velocity_limits is None else list(self.velocity_limits),
+            "acceleration_limits": None if self.acceleration_limits is None else list(self.acceleration_limits),
+            "joint_names": None if self.joint_names is None else list(self.joint_names),
         }
 
     @classmethod
@@ -53,6 +59,9 @@ class RobotFacts:
             opt("prismatic"),
             d.get("has_dynamics"),
             tuple(d.get("massless") or ()),
+            opt("velocity_limits"),
+            opt("acceleration_limits"),
+            opt("joint_names"),
         )
 
 
@@ -91,32 +100,14 @@ def _check_against_robot(cfg: dict[str, Any], facts: RobotFacts) -> None:
                     )
 
 
-def robot_facts(name: str) -> RobotFacts:
-    """The facts validation checks, from the robot's description (YAML) or its URDF."""
-    from nasrem.description.robot_description import RobotDescription, resolve_robot_path
-
-    path = resolve_robot_path(name)
+def robot_facts(name: str | dict[str, Any]) -> RobotFacts:
+    """The facts validation checks, from the robot's description (YAML, URDF, MJCF or an overlay)."""
+    from nasrem.description.robot_description import RobotDescription
 
     def bound(x: float) -> float | None:
         return float(x) if math.isfinite(x) and abs(x) < 1e9 else None  # Pinocchio's "no limit": ±1e9
 
-    if path.suffix == ".urdf":
-        from nasrem.wm.robot import Robot
-
-        robot = Robot.from_urdf(path)
-        model = robot.model
-        massless = tuple(j for j in range(1, model.njoints) if not model.inertias[j].mass > 0)
-        prismatic = tuple("Prismatic" in model.joints[j].shortname() for j in range(1, model.njoints))
-        return RobotFacts(
-            robot.dof,
-            robot.name,
-            tuple(bound(x) for x in robot.lower),
-            tuple(bound(x) for x in robot.upper),
-            prismatic if len(prismatic) == robot.dof else None,
-            not massless,
-            massless,
-        )
-    desc = RobotDescription.load(path)
+    desc = RobotDescription.load(name)
     lo, hi = desc.position_limits()
     return RobotFacts(
         desc.dof,
@@ -126,4 +117,7 @@ def robot_facts(name: str) -> RobotFacts:
         tuple(bool(p) for p in desc.is_prismatic()),
         desc.has_dynamics,
         tuple(i + 1 for i, lk in enumerate(desc.links) if not lk.mass > 0),
+        tuple(float(x) for x in desc.velocity_limits()),
+        tuple(float(x) for x in desc.acceleration_limits()),
+        tuple(desc.joint_names()),
     )

@@ -50,7 +50,12 @@ POSE = Field("pose", None, "a pose {xyz: [m], rpy: [rad]}", nullable=True)
 
 
 SCHEMA: dict[str, Any] = {
-    "robot": Field("str", None, "a shipped robot name or a path to a robot YAML/URDF"),
+    "robot": Field(
+        "robot",
+        None,
+        "a shipped robot name, a path to a robot YAML, URDF or MJCF, or a mapping {file, base_link, tip_link, "
+        "tool, locked, joints, sensors} (nasrem.description.robot_file)",
+    ),
     "duration_s": _f(None, "run length [s]; default: the trajectory's own length; 0: until Ctrl-C", 0.0, nullable=True),
     "clock": Field("choice", "realtime", "realtime (wall clock) or lockstep (the arm's time drives)", choices=CLOCKS),
     "servo": {
@@ -215,6 +220,18 @@ SCHEMA: dict[str, Any] = {
                 choices=("joint", "cartesian"),
             ),
             "waypoints": Field("vectors", None, "list of waypoints (joint: N values; cartesian: xyz + rpy)"),
+            "generate": Field(
+                "choice",
+                "none",
+                "sweep: joint waypoints made from the robot's own limits (each joint out and back by "
+                "sweep_fraction of its range around the start), segment times from its speed and "
+                "acceleration limits (speed_fraction of them); none: the waypoints given",
+                choices=("none", "sweep"),
+            ),
+            "sweep_fraction": _f(0.25, "sweep: the share of each joint's range it moves out and back", 0.01, 0.5),
+            "speed_fraction": _f(
+                0.5, "sweep: the share of the speed and acceleration limits the plan may reach", 0.01, 1.0
+            ),
             "segment_s": Field("vector", [2.0], "duration of each segment [s] (one value or one per segment)"),
             "dwell_s": _f(0.5, "rest at the start and at the end [s]", 0.0, 60.0),
         },
@@ -229,6 +246,12 @@ SCHEMA: dict[str, Any] = {
         ),
     },
     "obstacles": Field("any", [], "spheres for local avoidance: [{center: [m], radius: m, eta, rho0: m}]"),
+    "robot_check": Field(
+        "bool",
+        True,
+        "the robot's self-test before the first torque: model against plant and finite differences "
+        "(nasrem.run.robot_check); false skips it",
+    ),
     "operator": {
         "algorithm": Field(
             "choice",

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from nasrem.config.robot_facts import RobotFacts, _check_against_robot, robot_facts
@@ -17,9 +19,17 @@ from nasrem.errors import ConfigError
 from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
 from nasrem.yaml_file import load_yaml, read_yaml
 
+#: The keys of a ``robot:`` mapping (nasrem.description.robot_file), settable with --set robot.KEY=...
+ROBOT_MAPPING_KEYS = ("file", "name", "base_link", "tip_link", "tool", "locked", "joints", "sensors")
+
 
 def _schema_at(key: str) -> Field | dict[str, Any]:
     node: Any = SCHEMA
+    head, _, rest = key.partition(".")
+    if head == "robot" and rest:
+        if rest.split(".")[0] not in ROBOT_MAPPING_KEYS:
+            raise ConfigError(key, f"unknown key; allowed under robot: {', '.join(ROBOT_MAPPING_KEYS)}")
+        return Field("any")
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
             parent = key.rsplit(".", 1)[0] if "." in key else ""
@@ -51,6 +61,12 @@ def _check(key: str, field: Field, value: Any) -> Any:
     if kind == "bool":
         if not isinstance(value, bool):
             raise ConfigError(key, f"expected true or false, got {value!r}")
+        return value
+    if kind == "robot":  # a name or path, or a mapping (checked when the robot is loaded)
+        if isinstance(value, dict):
+            return value
+        if not isinstance(value, str) or not value:
+            raise ConfigError(key, f"expected a robot name, a path or a mapping with file, got {value!r}")
         return value
     if kind == "str":
         if not isinstance(value, str) or not value:
@@ -207,6 +223,8 @@ def validate(
                         f"td.gains.{g}" if g != "hold.kv" else "td.hold.kv", f"gains must be >= 0, got {x} at index {i}"
                     )
         traj = td["trajectory"]
+        if traj["generate"] == "sweep":
+            sweep_trajectory(cfg, facts)
         if traj["waypoints"] is None:
             raise ConfigError("td.trajectory.waypoints", "missing (required): a list of waypoints")
         width = dof if traj["space"] == "joint" else 6
@@ -247,6 +265,48 @@ def validate(
         raise
 
 
+#: The quintic rest-to-rest segment's peak speed and acceleration per unit of travel, in T and T².
+QUINTIC_PEAK_SPEED = 1.875
+QUINTIC_PEAK_ACCEL = 5.7735
+
+
+def sweep_trajectory(cfg: dict[str, Any], facts: RobotFacts) -> None:
+    """``td.trajectory.generate: sweep``: joint waypoints from the robot's own limits (schema doc).
+
+    The start is ``plant.initial_q``, else the middle of each joint's limits (0 where it has none);
+    each joint goes out by ``sweep_fraction`` of its range (π/2 for an unlimited revolute joint, 0.2 m
+    for a prismatic one), back through the start to the other side, and back, all joints together,
+    at most 0.05 of the range from a limit; each segment takes the longest time any joint needs to keep
+    within ``speed_fraction`` of its speed and acceleration limits (rest-to-rest quintics)."""
+    traj = cfg["td"]["trajectory"]
+    if traj["space"] != "joint":
+        raise ConfigError("td.trajectory.generate", "sweep makes joint waypoints: td.trajectory.space must be joint")
+    n = facts.dof
+    lo = np.array([x if x is not None else -np.inf for x in (facts.lower or (None,) * n)])
+    hi = np.array([x if x is not None else np.inf for x in (facts.upper or (None,) * n)])
+    prismatic = np.array(facts.prismatic or (False,) * n)
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    span = np.where(
+        finite, np.where(finite, hi - lo, 0.0), np.where(prismatic, 0.2, np.pi / 2) / traj["sweep_fraction"]
+    )
+    given = cfg["plant"]["initial_q"]
+    middle = (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)) / 2
+    q0 = np.array(given, dtype=float) if given is not None else middle
+    amp = traj["sweep_fraction"] * span
+    room = np.minimum(hi - q0, q0 - lo) - 0.05 * np.where(finite, span, 0.0)
+    amp = np.minimum(amp, np.maximum(room, 0.0))
+    points = [q0, q0 + amp, q0 - amp, q0]
+    v = np.array(facts.velocity_limits or (1.0,) * n) * traj["speed_fraction"]
+    a = np.array(facts.acceleration_limits or (5.0,) * n) * traj["speed_fraction"]
+    seg = []
+    for p0, p1 in itertools.pairwise(points):
+        d = np.abs(p1 - p0)
+        t = max(float(np.max(QUINTIC_PEAK_SPEED * d / v)), float(np.max(np.sqrt(QUINTIC_PEAK_ACCEL * d / a))), 0.2)
+        seg.append(math.ceil(t * 20) / 20)
+    traj["waypoints"] = [[float(x) for x in p] for p in points]
+    traj["segment_s"] = seg
+
+
 def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:
     """Read, override (``KEY=VALUE`` dotted keys) and validate a run configuration file.
 
@@ -266,6 +326,8 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[st
         raise ConfigError("", "a run configuration must be a mapping", str(p))
     if isinstance(data.get("robot"), str):
         data["robot"] = robot_relative_to(p.parent, data["robot"])
+    elif isinstance(data.get("robot"), dict) and isinstance(data["robot"].get("file"), str):
+        data["robot"]["file"] = str(Path(robot_relative_to(p.parent, data["robot"]["file"])).resolve())
     set_keys: list[str] = []
     for item in overrides or []:
         try:

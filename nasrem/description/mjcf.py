@@ -206,7 +206,12 @@ def apply_exact_inertias(model: mujoco.MjModel) -> list[str]:
 
 
 def load_plant(desc: RobotDescription, options: MjcfOptions | None = None) -> mujoco.MjModel:
-    """The compiled MuJoCo model of the simulated arm, carrying the description's exact inertias."""
+    """The compiled MuJoCo model of the simulated arm, carrying the description's exact inertias (a
+    URDF or MJCF robot: its own file through MuJoCo's compiler, :mod:`nasrem.description.mjcf_file`)."""
+    if desc.file is not None:
+        from nasrem.description.mjcf_file import plant_from_file
+
+        return plant_from_file(desc, options)
     model = mujoco.MjModel.from_xml_string(to_mjcf(desc, options))
     apply_exact_inertias(model)
     return model

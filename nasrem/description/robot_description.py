@@ -54,10 +54,13 @@ from nasrem.errors import ConfigError, RobotNotFound
 from nasrem.yaml_file import read_yaml
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
-CONVENTIONS = ("standard", "modified")
+CONVENTIONS = ("standard", "modified")  # of a YAML description; a URDF or MJCF chain is "frames"
+#: Joint speed and acceleration limits where a description gives none (revolute, prismatic).
+DEFAULT_VELOCITY_LIMIT = (3.0, 1.0)  # [rad/s], [m/s]
+DEFAULT_ACCELERATION_LIMIT = (20.0, 5.0)  # [rad/s²], [m/s²]
 JOINT_TYPES = ("revolute", "prismatic")
 #: File suffixes that make a robot argument a path (anything else may be a shipped robot's name).
-ROBOT_SUFFIXES = (".yaml", ".yml", ".urdf")
+ROBOT_SUFFIXES = (".yaml", ".yml", ".urdf", ".xml", ".mjcf")
 
 
 def _rot(axis: str, angle: float) -> np.ndarray:
@@ -106,6 +109,13 @@ class Link:
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
     inertia: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     motor: Motor = field(default_factory=Motor)
+    #: ``frames`` convention (a URDF or MJCF chain): this joint's frame in the previous joint's frame
+    #: (the first: in the base frame), its z axis the joint axis; com and inertia are in it.
+    placement: np.ndarray | None = None
+    #: The joint's name in its file (None: ``joint<i>``).
+    name: str | None = None
+    velocity_limit: float | None = None  # [rad/s | m/s]; None: DEFAULT_VELOCITY_LIMIT
+    acceleration_limit: float | None = None  # [rad/s² | m/s²]; None: DEFAULT_ACCELERATION_LIMIT
 
     @property
     def inertia_matrix(self) -> np.ndarray:
@@ -126,13 +136,38 @@ class RobotDescription:
     T_flange_tool: np.ndarray = field(default_factory=lambda: np.eye(4))
     sensors: SensorSheet = field(default_factory=SensorSheet)
     source: str = "<memory>"
+    #: A URDF or MJCF robot (:mod:`nasrem.description.robot_file`): the file, its kind (urdf | mjcf),
+    #: the chain's tip link, the tool in the tip link's frame, the joints locked off the chain.
+    file: str | None = None
+    file_kind: str | None = None
+    tip_link: str | None = None
+    tool_in_tip: np.ndarray = field(default_factory=lambda: np.eye(4))
+    locked: tuple[tuple[str, float], ...] = ()
+    #: The chain joints whose motor the overlay gives (the plant takes their armature and friction from
+    #: it; for the others, MuJoCo's reading of the file stands).
+    motors_given: tuple[str, ...] = ()
+    #: What was chosen or defaulted for the user (printed at the start of a run).
+    notes: tuple[str, ...] = ()
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
-    def load(cls, name_or_path: str | Path) -> RobotDescription:
-        """Load a shipped robot by name (``robots/<name>/<name>.yaml``) or a description by path."""
+    def load(cls, name_or_path: str | Path | dict[str, Any]) -> RobotDescription:
+        """Load a shipped robot by name (``robots/<name>/<name>.yaml``), a description (YAML, URDF,
+        MJCF, or a YAML overlay with ``file:``) by path, or a ``robot: {file: ...}`` mapping."""
+        if isinstance(name_or_path, dict):  # robot: {file: ..., tip_link: ...} in a run config
+            from nasrem.description.robot_file import load_file_description, spec_from_mapping
+
+            spec = spec_from_mapping(name_or_path, Path.cwd(), "<run config>")
+            return load_file_description(spec, "<run config>")
         path = resolve_robot_path(name_or_path)
-        return cls.from_dict(read_yaml(path), source=str(path))
+        from nasrem.description.robot_file import RobotFileSpec, is_robot_file, load_file_description, spec_from_mapping
+
+        if is_robot_file(path):
+            return load_file_description(RobotFileSpec(path), str(path))
+        data = read_yaml(path)
+        if isinstance(data, dict) and "file" in data:  # an overlay: the arm's URDF/MJCF plus what it lacks
+            return load_file_description(spec_from_mapping(data, path.parent, str(path), key=""), str(path))
+        return cls.from_dict(data, source=str(path))
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<memory>") -> RobotDescription:
@@ -153,6 +188,17 @@ class RobotDescription:
             raise ConfigError("links", "must be a non-empty list of links", source)
         links = tuple(v.link(f"links[{i}]", row) for i, row in enumerate(raw_links))
         sensors = v.sensors("sensors", data.get("sensors"))
+        notes = []
+        for what, attr, default, unit in (
+            ("velocity", "velocity_limit", DEFAULT_VELOCITY_LIMIT, "/s"),
+            ("acceleration", "acceleration_limit", DEFAULT_ACCELERATION_LIMIT, "/s²"),
+        ):
+            missing = [i + 1 for i, lk in enumerate(links) if getattr(lk, attr) is None]
+            if missing:
+                notes.append(
+                    f"{what} limits {default[0]:g} rad{unit} ({default[1]:g} m{unit} prismatic) (defaults) "
+                    f"for joints {', '.join(map(str, missing))}"
+                )
         return cls(
             name=name,
             convention=convention,
@@ -162,6 +208,7 @@ class RobotDescription:
             T_flange_tool=T_ee,
             sensors=sensors,
             source=source,
+            notes=tuple(notes),
         )
 
     # ---- sizes and per-joint arrays -----------------------------------------------------------
@@ -176,7 +223,15 @@ class RobotDescription:
         return all(lk.mass > 0 for lk in self.links)
 
     def joint_names(self) -> list[str]:
-        return [f"joint{i + 1}" for i in range(self.dof)]
+        return [lk.name or f"joint{i + 1}" for i, lk in enumerate(self.links)]
+
+    def velocity_limits(self) -> np.ndarray:
+        """Joint speed limits [rad/s or m/s] (DEFAULT_VELOCITY_LIMIT where the description gives none)."""
+        return np.array([_limit(lk.velocity_limit, DEFAULT_VELOCITY_LIMIT, lk.joint) for lk in self.links])
+
+    def acceleration_limits(self) -> np.ndarray:
+        """Joint acceleration limits [rad/s² or m/s²] (DEFAULT_ACCELERATION_LIMIT where none is given)."""
+        return np.array([_limit(lk.acceleration_limit, DEFAULT_ACCELERATION_LIMIT, lk.joint) for lk in self.links])
 
     def link_names(self) -> list[str]:
         return [f"link{i + 1}" for i in range(self.dof)]
@@ -217,6 +272,9 @@ class RobotDescription:
     def joint_placement(self, i: int) -> np.ndarray:
         """Pose of joint i's frame in joint i-1's frame (joint 0: in the world frame), 4x4."""
         lk = self.links[i]
+        if self.convention == "frames":
+            assert lk.placement is not None
+            return self.T_world_base @ lk.placement if i == 0 else lk.placement.copy()
         if self.convention == "standard":
             parent = self.T_world_base if i == 0 else self._dh_distal(self.links[i - 1])
             return parent.copy()
@@ -225,6 +283,8 @@ class RobotDescription:
 
     def link_in_joint(self, i: int) -> np.ndarray:
         """DH link frame i (where com and inertia are given) in joint i's frame, 4x4."""
+        if self.convention == "frames":
+            return np.eye(4)
         if self.convention == "standard":
             return self._dh_distal(self.links[i])
         return np.eye(4)
@@ -242,6 +302,10 @@ class RobotDescription:
         """Inertia of link i about its centre of mass with joint i's axes [kg m²]."""
         R = self.link_in_joint(i)[:3, :3]
         return R @ self.links[i].inertia_matrix @ R.T
+
+
+def _limit(given: float | None, default: tuple[float, float], joint: str) -> float:
+    return float(given) if given is not None else default[joint == "prismatic"]
 
 
 def available_robots() -> list[str]:
@@ -344,7 +408,10 @@ class _Validator:
     def link(self, key: str, row: Any) -> Link:
         if not isinstance(row, dict):
             raise self.fail(key, "expected a mapping")
-        allowed = {"joint", "a", "alpha", "d", "theta", "limits", "mass", "com", "inertia", "motor"}
+        allowed = {
+            "joint", "a", "alpha", "d", "theta", "limits", "mass", "com", "inertia", "motor",
+            "velocity_limit", "acceleration_limit",
+        }  # fmt: skip
         self.allowed_keys(key, row, allowed)
         for required in ("joint", "a", "alpha", "d", "theta"):
             if required not in row:
@@ -371,6 +438,12 @@ class _Validator:
         if np.linalg.eigvalsh(I).min() < -1e-12:
             raise self.fail(f"{key}.inertia", f"inertia tensor {inertia} is not positive semi-definite")
         motor = self.motor(f"{key}.motor", row.get("motor"))
+        rate_limits: list[float | None] = []
+        for k in ("velocity_limit", "acceleration_limit"):
+            x = self.number(f"{key}.{k}", row[k]) if row.get(k) is not None else None
+            if x is not None and not x > 0:
+                raise self.fail(f"{key}.{k}", f"must be > 0, got {x:g}")
+            rate_limits.append(x)
         return Link(
             joint=joint,
             a=self.number(f"{key}.a", row["a"]),
@@ -382,6 +455,8 @@ class _Validator:
             com=(com[0], com[1], com[2]),
             inertia=(inertia[0], inertia[1], inertia[2], inertia[3], inertia[4], inertia[5]),
             motor=motor,
+            velocity_limit=rate_limits[0],
+            acceleration_limit=rate_limits[1],
         )
 
     def motor(self, key: str, value: Any) -> Motor:

@@ -28,8 +28,8 @@ import mujoco
 import numpy as np
 
 from nasrem.description.mjcf import (
-    TOOL_BODY,
     WRIST_FORCE_SENSOR,
+    WRIST_SITE,
     WRIST_TORQUE_SENSOR,
     MjcfOptions,
     coulomb_split,
@@ -125,7 +125,10 @@ class SimulatedArm:
         self._adr_torque = self.model.sensor_adr[
             mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_TORQUE_SENSOR)
         ]
-        self.tool_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
+        # The tool body: the one that carries the wrist sensor's site (its name differs between a YAML
+        # robot's plant and a URDF or MJCF robot's).
+        site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, WRIST_SITE)
+        self.tool_body = int(self.model.site_bodyid[site])
         # Preallocated outputs.
         self.tau_applied = np.zeros(self.dof)
         self.counts = np.zeros(self.dof, dtype=np.int64)  # whole counts

@@ -29,10 +29,15 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "(default: spawn with a display, else save:runs/<run-id>.rrd)",
     )
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument(
+        "--skip-robot-check", action="store_true", help="no self-test of the robot before the first torque (experts)"
+    )
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.set)
+    if getattr(args, "skip_robot_check", False):
+        cfg["robot_check"] = False
     if args.lockstep:
         cfg["clock"] = "lockstep"
     if args.duration is not None and args.duration < 0:

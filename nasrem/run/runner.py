@@ -8,10 +8,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
 from nasrem.nodeset import build_node_layout, build_node_specs, servo_period_ns
 from nasrem.run.monitor import RunMonitor
 from nasrem.run.preflight import refuse_shared_cores, startup_budget
+from nasrem.run.robot_check import check_before_the_first_torque
 from nasrem.run.status import StatusLine
 from nasrem.run.stopping import ControlledStop
 from nasrem.run.summary import build_summary
@@ -47,9 +49,14 @@ def run(
     ``on_end(supervisor, monitor, summary)`` may add to the summary before the segment is closed.
     ``rerun``: where the live view goes (:func:`nasrem.viewer.parse_rerun_option`); None or off: no viewer.
     """
+    log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
+    # The robot: what was defaulted or chosen for it, and its self-test before the first torque.
+    desc = RobotDescription.load(cfg["robot"])
+    for note in desc.notes:
+        log(f"robot {desc.name}: {note}")
+    check_before_the_first_torque(cfg, desc)
     # A real-time run: is the host fast enough and are the cores free? (may set servo.rate_hz: auto)
     budget = startup_budget(cfg)
-    log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
     if budget["checked"]:
         log(
             f"start-up budget: servo chain {budget['chain_p50_us']:.0f} us per cycle (median, in one process), "

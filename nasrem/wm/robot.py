@@ -13,12 +13,13 @@ ordered [v; ω] (linear first), wrenches [f; m].
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from nasrem.description.mjcf import MjcfOptions, to_mjcf
-from nasrem.description.robot_description import RobotDescription, resolve_robot_path
+from nasrem.description.robot_description import RobotDescription
 from nasrem.description.urdf import to_urdf
 from nasrem.errors import ConfigError, NasremError
 from nasrem.wm.dynamics import matrix
@@ -104,12 +105,10 @@ class Robot:
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
-    def load(cls, name_or_path: str | Path) -> Robot:
-        """A shipped robot by name (``robots/<name>``), or a robot YAML or URDF file by path."""
-        path = resolve_robot_path(name_or_path)
-        if path.suffix == ".urdf":
-            return cls.from_urdf(path)
-        return cls.from_description(RobotDescription.load(path))
+    def load(cls, name_or_path: str | Path | dict[str, Any]) -> Robot:
+        """A shipped robot by name (``robots/<name>``), a robot YAML, URDF or MJCF file (or an overlay)
+        by path, or a ``robot:`` mapping (:mod:`nasrem.description.robot_file`)."""
+        return cls.from_description(RobotDescription.load(name_or_path))
 
     @classmethod
     def from_description(cls, desc: RobotDescription) -> Robot:
@@ -117,31 +116,31 @@ class Robot:
 
     @classmethod
     def from_urdf(cls, path: str | Path) -> Robot:
-        """A robot from a URDF through Pinocchio (its last frame, or one named ``tool``, is the tool)."""
-        try:
-            model = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
-            raise ConfigError("robot", f"cannot read URDF {path}: {exc}") from None
-        if not model.existFrame(FLANGE_FRAME):
-            last_joint = model.njoints - 1
-            model.addFrame(pin.Frame(FLANGE_FRAME, last_joint, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-        return cls(model, None, str(path))
+        """A robot from a URDF (its serial chain, through Pinocchio: :mod:`nasrem.description.robot_file`)."""
+        return cls.from_description(RobotDescription.load(Path(path)))
 
     # ---- exports --------------------------------------------------------------------------------
     def _require_description(self, what: str) -> RobotDescription:
         if self.description is None:
-            raise NasremError(f"{self.name}: {what} needs a YAML robot description (loaded from {self.urdf_path})")
+            raise NasremError(f"{self.name}: {what} needs a robot description (loaded from {self.urdf_path})")
         return self.description
 
     def to_mjcf(self, options: MjcfOptions | None = None) -> str:
-        """MJCF text of the simulated arm (see :mod:`nasrem.description.mjcf`)."""
-        return to_mjcf(self._require_description("MJCF export"), options)
+        """MJCF text of the simulated arm (see :mod:`nasrem.description.mjcf`; a URDF or MJCF robot's:
+        its file through MuJoCo's compiler, :mod:`nasrem.description.mjcf_file`)."""
+        desc = self._require_description("MJCF export")
+        if desc.file is not None:
+            from nasrem.description.mjcf_file import plant_spec
+
+            return str(plant_spec(desc, options).to_xml())
+        return to_mjcf(desc, options)
 
     def to_urdf(self) -> str:
-        """URDF text of the robot (see :mod:`nasrem.description.urdf`)."""
-        if self.description is None and self.urdf_path is not None:
-            return Path(self.urdf_path).read_text()
-        return to_urdf(self._require_description("URDF export"))
+        """URDF text of the robot (see :mod:`nasrem.description.urdf`; a URDF robot's: its file)."""
+        desc = self._require_description("URDF export")
+        if desc.file_kind == "urdf" and desc.file is not None:
+            return Path(desc.file).read_text()
+        return to_urdf(desc)
 
     # ---- kinematics (§4.1) ----------------------------------------------------------------------
     def _q(self, q: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from nasrem.description.robot_description import RobotDescription, resolve_robot_path
+from nasrem.description.robot_description import RobotDescription
 from nasrem.interfaces.vocabulary import CZ_NAMES
 from nasrem.wm.kinematics import CoordinateSystem
 from nasrem.wm.robot import Robot
@@ -20,10 +20,7 @@ def cz_from_params(robot: Robot, params: np.ndarray) -> CoordinateSystem:
 
 def robot_for_cz(cfg: dict[str, Any], cz: CoordinateSystem) -> Robot:
     """The robot model with C_z's T_w as its base and T_ee as its tool (world = the C_z reference)."""
-    path = resolve_robot_path(cfg["robot"])
-    if path.suffix == ".urdf":
-        return Robot.from_urdf(path)
-    desc = RobotDescription.load(path)
+    desc = RobotDescription.load(cfg["robot"])
     # The new world is the C_z reference frame: gravity, given in the description's world, turns with it
     # (R_ref_world = R_w · R_world_base⁻¹).
     R_ref_world = cz.T_w[:3, :3] @ desc.T_world_base[:3, :3].T
