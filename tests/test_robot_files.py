@@ -52,7 +52,7 @@ def test_a_branching_urdf_without_a_tip_link_is_refused_with_the_candidates() ->
 def test_the_chain_of_a_urdf_is_its_arm_with_the_gripper_locked() -> None:
     desc = arm6(locked={"finger_left": 0.03})
     assert desc.joint_names() == ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
-    assert dict(desc.locked) == {"finger_left": 0.03, "finger_right": 0.0}
+    assert dict(desc.locked) == {"finger_left": 0.03, "finger_right": 0.03}  # the mimic follows
     lo, hi = desc.position_limits()
     assert np.isinf(lo[5]) and np.isinf(hi[5])  # wrist_3 is continuous: a revolute joint without limits
     assert desc.torque_limits().tolist() == [150, 150, 150, 28, 28, 28]  # the file's effort
@@ -66,7 +66,7 @@ def test_the_chain_of_a_urdf_is_its_arm_with_the_gripper_locked() -> None:
     for _ in range(5):
         q = rng.uniform(-2.5, 2.5, 6)
         qf = pin.neutral(full)
-        for name, x in [*zip(desc.joint_names(), q, strict=True), ("finger_left", 0.03), ("finger_right", 0.0)]:
+        for name, x in [*zip(desc.joint_names(), q, strict=True), ("finger_left", 0.03), ("finger_right", 0.03)]:
             jm = full.joints[full.getJointId(name)]
             qf[jm.idx_q : jm.idx_q + jm.nq] = [np.cos(x), np.sin(x)] if jm.nq == 2 else [x]
         pin.framesForwardKinematics(full, data, qf)
@@ -199,3 +199,20 @@ def test_any_robot_runs_the_whole_node_set_under_computed_torque(robot: list[str
     assert s["exit_code"] == 0, s["stop_reason"]
     assert s["tracking"]["rms_joint_error_rad"] <= 2e-3, json.dumps(s["tracking"])
     assert s["safety"]["torque_limit_violations"] == 0 and s["safety"]["saturation_cycles"] == 0
+
+
+def test_pd_gains_made_from_the_arms_inertia() -> None:
+    """td.gains.pd_omega: the executor's pd gains are diag(A(θ_0)) ω² and 2 diag(A(θ_0)) ω."""
+    from nasrem.inprocess import InProcessNodeSet
+    from nasrem.initial import initial_configuration
+    from nasrem.td.td_node import ServoTaskDecompositionNode
+
+    cfg = load_config(CONFIGS / "any_robot.yaml", [f"robot={ARM3}", "td.servo_algorithm=pd_gravity"])
+    cfg["clock"] = "lockstep"
+    with InProcessNodeSet(cfg, "lockstep", names=("executor",)) as ns:
+        ex = ns.nodes[0][1]
+        assert isinstance(ex, ServoTaskDecompositionNode)
+        robot = Robot.load(cfg["robot"])
+        A = np.diag(robot.inertia(initial_configuration(cfg, robot)))
+        np.testing.assert_allclose(ex.executor.pd_kp, A * 30.0**2, rtol=1e-12)
+        np.testing.assert_allclose(ex.executor.pd_kv, 2 * A * 30.0, rtol=1e-12)

@@ -211,6 +211,14 @@ SCHEMA: dict[str, Any] = {
             "k_posture_rate": _f(2.0, "resolved rate: null-space posture rate gain [1/s]", 0.0, 1e3),
             "pd_kp": Field("vector", [4000.0], "joint stiffness of the model-free pd laws [N m/rad]"),
             "pd_kv": Field("vector", [100.0], "joint damping of the model-free pd laws [N m s/rad]"),
+            "pd_omega": _f(
+                None,
+                "when given [rad/s]: pd_kp and pd_kv made per joint from the robot's inertia at the start, "
+                "diag(A) ω² and 2 diag(A) ω (critically damped at ω; for any arm)",
+                0.1,
+                1000.0,
+                nullable=True,
+            ),
         },
         "trajectory": {
             "space": Field(

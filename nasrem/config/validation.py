@@ -218,7 +218,7 @@ def validate(
         td["hold"]["kv"] = _expand("td.hold.kv", td["hold"]["kv"], dof)
         for g, values in [*td["gains"].items(), ("hold.kv", td["hold"]["kv"])]:
             for i, x in enumerate(values if isinstance(values, list) else [values]):
-                if x < 0:
+                if x is not None and x < 0:
                     raise ConfigError(
                         f"td.gains.{g}" if g != "hold.kv" else "td.hold.kv", f"gains must be >= 0, got {x} at index {i}"
                     )

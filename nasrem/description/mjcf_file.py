@@ -64,6 +64,27 @@ def _resolve(uri: str, folder: Path, roots: list[Path]) -> Path | None:
     return p if p.is_file() else None
 
 
+def unreadable_meshes(path: Path, kind: str) -> list[tuple[str, str]]:
+    """The meshes of a robot file the plant leaves out, with why (for the run's notes). A URDF's visual
+    meshes are discarded anyway and not listed."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    if kind == "urdf":
+        files = [m.get("filename", "") for c in root.iter("collision") for m in c.iter("mesh")]
+    else:
+        files = [m.get("file", "") for m in root.iter("mesh") if m.get("file")]
+    roots = package_roots(path)
+    out = []
+    for f in files:
+        found = _resolve(f, path.parent, roots)
+        if found is None:
+            out.append((f, "not found"))
+        elif found.suffix.lower() not in MESH_SUFFIXES:
+            out.append((f, "MuJoCo cannot read it"))
+    return out
+
+
 def _spec(desc: RobotDescription, notes: list[str]) -> mujoco.MjSpec:
     assert desc.file is not None
     path = Path(desc.file)

@@ -227,16 +227,40 @@ def _chain(model: pin.Model, spec: RobotFileSpec, key: str, notes: list[str]) ->
     return chain, tip
 
 
+def _urdf_mimics(path: Path) -> dict[str, tuple[str, float, float]]:
+    """A URDF's mimic joints: name -> (the joint it follows, multiplier, offset)."""
+    out = {}
+    for joint in ET.parse(path).getroot().iter("joint"):
+        m = joint.find("mimic")
+        if m is not None and joint.get("name") and m.get("joint"):
+            out[joint.get("name", "")] = (
+                m.get("joint", ""),
+                float(m.get("multiplier", 1.0)),
+                float(m.get("offset", 0.0)),
+            )
+    return out
+
+
 def _lock_positions(model: pin.Model, lock: list[int], spec: RobotFileSpec, key: str) -> np.ndarray:
+    """The locked joints' positions: as given, else a URDF mimic joint's from the joint it follows,
+    else 0 (or the nearest limit)."""
     q = pin.neutral(model)
     given = dict(spec.locked)
-    for j in lock:
+    mimics = _urdf_mimics(spec.file) if spec.kind == "urdf" else {}
+    chosen: dict[str, float] = {}
+    for j in sorted(lock, key=lambda j: model.names[j] in mimics):  # the followed joints first
         jm, name = model.joints[j], model.names[j]
         if jm.nq != 1:
             continue  # a locked continuous joint stays at its neutral (cos 1, sin 0)
         lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
-        x = given.pop(name, min(max(0.0, lo), hi))
-        q[jm.idx_q] = x
+        if name in given:
+            x = given.pop(name)
+        elif name in mimics and mimics[name][0] in chosen:
+            master, k, offset = mimics[name]
+            x = k * chosen[master] + offset
+        else:
+            x = min(max(0.0, lo), hi)
+        chosen[name] = q[jm.idx_q] = x
     if given:
         raise ConfigError(f"{key}.locked", f"not joints off the chain: {', '.join(given)}")
     return q
@@ -357,6 +381,9 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
     T_tool = T_tip @ (spec.tool if spec.tool is not None else np.eye(4))
     g = np.asarray(model.gravity.linear, dtype=float)
     T_world_base = _mjcf_base_pose(spec, full, chain[0]) if spec.kind == "mjcf" else np.eye(4)
+    from nasrem.description.mjcf_file import unreadable_meshes
+
+    notes += [f"mesh {m} left out of the plant ({why})" for m, why in unreadable_meshes(spec.file, spec.kind)]
     return RobotDescription(
         name=spec.name or full.name or spec.file.stem,
         convention="frames",

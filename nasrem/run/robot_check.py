@@ -112,10 +112,7 @@ def run_checks(desc: RobotDescription, q0: np.ndarray | None = None, seed: int =
     for frame, err in worst.items():
         ok = err <= JACOBIAN_TOL
         checks.append(Check(f"Jacobian ({frame})", ok, f"against finite differences: {err:.1e} relative"))
-    if not desc.has_dynamics:
-        checks.append(Check("dynamics", True, "not compared: the description has no dynamics (kinematics only)"))
-        return checks
-    model = load_plant(desc)
+    model = load_plant(desc)  # a plant MuJoCo refuses stops here, before any process starts
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, WRIST_SITE)
     err_x = 0.0
@@ -129,6 +126,9 @@ def run_checks(desc: RobotDescription, q0: np.ndarray | None = None, seed: int =
     checks.append(
         Check("tool pose", err_x <= KINEMATICS_TOL, f"against the plant's: {err_x:.1e} (m and rotation entries)")
     )
+    if not desc.has_dynamics:
+        checks.append(Check("dynamics", True, "not compared: the description has no dynamics (kinematics only)"))
+        return checks
     err_A = err_b = 0.0
     at_A = at_b = q0
     for q in configs:

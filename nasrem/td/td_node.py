@@ -100,10 +100,15 @@ class ServoTaskDecompositionNode(Node):
         td = cfg["td"]
         q0 = initial_configuration(cfg, robot)
         posture = np.array(td["posture"], dtype=float) if td["posture"] is not None else q0
+        # The joints' inertia at the start: the torque-gain laws' gains when td.gains.pd_omega is given,
+        # and their delay margin (a kinematics-only description has none: 1 kg m² stands in, where only
+        # the model-free pd may run anyway).
+        inertia = np.diag(robot.inertia(q0)).copy()
+        self._inertia_q0 = np.where(inertia > 0.0, inertia, 1.0)
         self.executor = ServoExecutor(
             n,
             td["servo_algorithm"],
-            td["gains"],
+            self._gains(td),
             robot.torque_limits,
             td["hold"]["kv"],
             posture,
@@ -113,10 +118,6 @@ class ServoTaskDecompositionNode(Node):
         self.robot = robot
         # The latency supervisor: the chain's misses and the age of the state each command comes from.
         self.clock = ctx.clock
-        # The joints' inertia at the start for the torque-gain laws' delay margin (a kinematics-only
-        # description has none: 1 kg m² stands in, where only the model-free pd may run anyway).
-        inertia = np.diag(robot.inertia(q0)).copy()
-        self._inertia_q0 = np.where(inertia > 0.0, inertia, 1.0)
         self.supervisor = OverloadSupervisor(self._overload_limits(cfg))
         # Friction is compensated at the *planned* velocity (J_inv ẋ_d for Cartesian set points): with
         # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal.
@@ -185,9 +186,19 @@ class ServoTaskDecompositionNode(Node):
         self.last_src = -2
         self.op_rows = np.ones(6, dtype=bool)
 
+    def _gains(self, td: dict[str, Any]) -> dict[str, Any]:
+        """td.gains, with pd_kp and pd_kv made from the start configuration's inertia where pd_omega is
+        given: diag(A) ω² [N m/rad] and 2 diag(A) ω [N m s/rad], critically damped at ω."""
+        gains = dict(td["gains"])
+        w = gains.get("pd_omega")
+        if w is not None:
+            gains["pd_kp"] = (self._inertia_q0 * w * w).tolist()
+            gains["pd_kv"] = (2.0 * self._inertia_q0 * w).tolist()
+        return gains
+
     def _overload_limits(self, cfg: dict[str, Any]) -> OverloadLimits:
         td = cfg["td"]
-        margin = law_delay_margin_s(td["servo_algorithm"], td["gains"], self._inertia_q0)
+        margin = law_delay_margin_s(td["servo_algorithm"], self._gains(td), self._inertia_q0)
         return OverloadLimits.from_config(cfg, self.dt, margin)
 
     def _poll_stop(self, src: int) -> None:
@@ -302,7 +313,7 @@ class ServoTaskDecompositionNode(Node):
             if key.startswith("td.trajectory"):
                 raise ConfigError(key, "the trajectory cannot change while running")
             td = new["td"]
-            self.executor.set_algorithm(td["servo_algorithm"], td["gains"])
+            self.executor.set_algorithm(td["servo_algorithm"], self._gains(td))
             self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
             if self.kin.published:  # this cycle's control may need the terms the last copy skipped
                 self._copy_kinematics()
