@@ -203,8 +203,8 @@ def test_any_robot_runs_the_whole_node_set_under_computed_torque(robot: list[str
 
 def test_pd_gains_made_from_the_arms_inertia() -> None:
     """td.gains.pd_omega: the executor's pd gains are diag(A(θ_0)) ω² and 2 diag(A(θ_0)) ω."""
-    from nasrem.inprocess import InProcessNodeSet
     from nasrem.initial import initial_configuration
+    from nasrem.inprocess import InProcessNodeSet
     from nasrem.td.td_node import ServoTaskDecompositionNode
 
     cfg = load_config(CONFIGS / "any_robot.yaml", [f"robot={ARM3}", "td.servo_algorithm=pd_gravity"])
