@@ -5,6 +5,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 LOCK := requirements.lock
 LATEST_VENV := .venv-latest
+ROBOTS_LOCK := requirements-robots.lock
+ROBOTS_VENV := .venv-robots
 LOCK_FLAGS := pyproject.toml --extra test --group install-tools --universal --python-version 3.11 --generate-hashes
 
 # A new venv each time the lock or pyproject.toml moves: a package the lock dropped does not linger.
@@ -16,7 +18,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m pip check
 	touch $(STAMP)
 
-.PHONY: setup run test lint soak lock test-latest clean
+.PHONY: setup run test lint soak lock test-latest check-robots clean
 setup: $(STAMP)
 
 run: $(STAMP)
@@ -44,6 +46,20 @@ soak: $(STAMP)
 # Re-resolve the lock from the newest releases that pyproject.toml's ranges allow.
 lock: $(STAMP)
 	$(VENV)/bin/uv pip compile $(LOCK_FLAGS) --upgrade --quiet -o $(LOCK)
+	$(VENV)/bin/uv pip compile $(LOCK_FLAGS) --extra robots --constraint $(LOCK) --quiet -o $(ROBOTS_LOCK)
+
+# The serial arms of example-robot-data (UR5, Panda) through `nasrem robot check` and configs/any_robot.yaml,
+# a table of the results; not in CI (a 131 MB package, in a venv of its own from requirements-robots.lock).
+$(ROBOTS_VENV)/.installed-stamp: pyproject.toml $(ROBOTS_LOCK)
+	rm -rf $(ROBOTS_VENV)
+	python3 -m venv $(ROBOTS_VENV)
+	$(ROBOTS_VENV)/bin/python -m pip install --quiet --require-hashes --no-deps -r $(ROBOTS_LOCK)
+	$(ROBOTS_VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(ROBOTS_VENV)/bin/python -m pip check
+	touch $@
+
+check-robots: $(ROBOTS_VENV)/.installed-stamp
+	$(ROBOTS_VENV)/bin/python scripts/check_robots.py
 
 # The suite against the newest releases, unpinned, in a venv of its own: drift shows before it bites.
 test-latest: $(STAMP)

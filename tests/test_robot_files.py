@@ -171,6 +171,29 @@ def test_a_bad_robot_file_gets_exit_2_naming_the_key(
     assert set(os.listdir("/dev/shm")) <= before
 
 
+def test_a_plant_mujoco_refuses_is_refused_before_any_process_starts(tmp_path: Path, capsys) -> None:
+    """A URDF whose moving link has no mass: Pinocchio reads it (a kinematics-only arm), MuJoCo's
+    compiler refuses the moving massless body; under pd (no dynamics needed) the run ends with exit 2."""
+    text = ARM6.read_text().replace(
+        '<inertial><origin xyz="0 0 0.196"/><mass value="2.33"/><inertia ixx="0.0312" iyy="0.0312" izz="0.0041" '
+        'ixy="0" ixz="0" iyz="0"/></inertial>',
+        "",
+    )
+    path = tmp_path / "massless.urdf"
+    path.write_text(text)
+    before = set(os.listdir("/dev/shm"))
+    args = ["--set", f"robot.file={path}", "--set", "robot.tip_link=tool0", "--set", "td.servo_algorithm=pd"]
+    code = main(["run", str(CONFIGS / "any_robot.yaml"), *args, "--lockstep", "--rerun", "off"])
+    err = capsys.readouterr().err
+    assert code == 2 and "MuJoCo refuses the plant" in err and "Traceback" not in err
+    assert set(os.listdir("/dev/shm")) <= before
+
+
+def test_stanford_is_refused_under_a_law_that_needs_dynamics(capsys) -> None:
+    code = main(["run", str(CONFIGS / "any_robot.yaml"), "--set", "robot=stanford", "--lockstep", "--rerun", "off"])
+    assert code == 2 and "td.servo_algorithm" in capsys.readouterr().err
+
+
 def test_an_unknown_tip_link_lists_the_links() -> None:
     with pytest.raises(ConfigError) as exc:
         RobotDescription.load({"file": str(ARM6), "tip_link": "hand_link"})
