@@ -239,3 +239,61 @@ def test_pd_gains_made_from_the_arms_inertia() -> None:
         A = np.diag(robot.inertia(initial_configuration(cfg, robot)))
         np.testing.assert_allclose(ex.executor.pd_kp, A * 30.0**2, rtol=1e-12)
         np.testing.assert_allclose(ex.executor.pd_kv, 2 * A * 30.0, rtol=1e-12)
+
+
+# ---- the live view shows the robot's own meshes -------------------------------------------------------
+def test_the_views_meshes_move_with_the_links_as_the_plants_do() -> None:
+    """The STL the tests' URDF carries on wrist_3_link (a package:// path beside the file): in the
+    view it is expressed in that link's frame; moved by the world model's forward kinematics it lands
+    where the plant's MuJoCo geom is (float32 vertices: 1e-6 m)."""
+    from nasrem.viewer.meshes import link_meshes
+
+    robot = Robot.load({"file": str(ARM6), "tip_link": "tool0"})
+    meshes = link_meshes(robot)
+    assert [(m.link, m.vertices.shape, m.triangles.shape) for m in meshes] == [(5, (8, 3), (12, 3))]
+    model = load_plant(robot.description)
+    data = mujoco.MjData(model)
+    g = next(i for i in range(model.ngeom) if model.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH)
+    mid = model.geom_dataid[g]
+    verts = model.mesh_vert[model.mesh_vertadr[mid] : model.mesh_vertadr[mid] + model.mesh_vertnum[mid]]
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        q = rng.uniform(-2, 2, 6)
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        want = verts @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+        T = robot.frame_poses(q)["link6"]
+        np.testing.assert_allclose(meshes[0].vertices @ T[:3, :3].T + T[:3, 3], want, atol=1e-6)
+    assert link_meshes(Robot.load("puma560")) == []  # a YAML robot's plant has no meshes: lines only
+
+
+def test_the_recording_carries_the_mesh_and_its_links_motion(tmp_path: Path) -> None:
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    from nasrem.initial import coordinate_system
+    from nasrem.interfaces.records import record_dtypes
+    from nasrem.viewer import blueprint as bp
+    from nasrem.viewer.recorder import Recorder, RecorderSettings
+
+    robot = Robot.load({"file": str(ARM6), "tip_link": "tool0"})
+    cfg = load_config(CONFIGS / "any_robot.yaml", [f"robot.file={ARM6}", "robot.tip_link=tool0"])
+    out = tmp_path / "mesh.rrd"
+    rec = rr.RecordingStream("nasrem-test", recording_id="mesh-test")
+    rec.save(str(out))
+    r = Recorder(rec, robot, coordinate_system(robot, cfg), True, False, ["arm"], RecorderSettings(1_000_000, False))
+    r.log_static()
+    b = np.zeros(200, dtype=record_dtypes(6)["hist.servo"])
+    b["tick"] = b["src_tick"] = np.arange(200)
+    b["q"] = b["q_d"] = np.linspace(0, 1, 200)[:, None] * np.ones(6)
+    r._log_scene(b, b["tick"])
+    rec.flush()
+    rec.disconnect()
+    static, rows = set(), {}
+    for chunk in RrdReader(out).store().stream():
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+        else:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    assert f"/{bp.ARM_MESHES}/link6/mesh0" in static
+    assert rows[f"/{bp.ARM_MESHES}/link6"] == rows[f"/{bp.ARM_LINKS}"] > 0

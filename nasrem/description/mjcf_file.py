@@ -101,6 +101,13 @@ def _spec(desc: RobotDescription, notes: list[str]) -> mujoco.MjSpec:
     except (ValueError, RuntimeError) as exc:
         raise ConfigError("robot", f"MuJoCo cannot read {path}: {exc}") from None
     spec.modelfiledir = str(path.parent)
+    if desc.file_kind == "urdf":
+        # A URDF's visual geoms (MuJoCo's URDF reader makes them contype = conaffinity = 0) go now, and
+        # discardvisual is turned off: the plant sets every geom collision-free, which it would discard.
+        for g in list(spec.geoms):
+            if g.contype == 0 and g.conaffinity == 0:
+                spec.delete(g)
+        spec.compiler.discardvisual = False
     roots = package_roots(path)
     meshdir = Path(spec.meshdir) if spec.meshdir else Path()
     dropped = set()

@@ -29,6 +29,7 @@ TIMELINES = ("servo_cycle", "sim_time", "wall_time")
 # Entity paths (also used by the recorder, so the two cannot drift apart).
 WORLD = "world"
 ARM_LINKS = "world/arm/links"
+ARM_MESHES = "world/arm/meshes"  # the robot's own meshes (URDF/MJCF robots), one entity per link
 ARM_JOINTS = "world/arm/joints"
 ARM_DESIRED = "world/arm/desired"
 TOOL = "world/arm/tool"

@@ -37,6 +37,7 @@ from nasrem.gds.status import Status
 from nasrem.interfaces.vocabulary import CZ_NAMES, DRIVE_BRAKING, SUPPORT_NAMES, HoldReason, Mode
 from nasrem.runtime.stats import NodeState, percentiles_from_histogram
 from nasrem.viewer import blueprint as bp
+from nasrem.viewer.meshes import link_meshes
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics
 from nasrem.wm.robot import Robot
 
@@ -62,6 +63,7 @@ C_DEMAND = [148, 103, 189]
 C_AVOID = [140, 86, 75]
 C_XYZ = [[214, 39, 40], [44, 160, 44], [31, 119, 180]]
 C_ARM = [70, 80, 100]
+C_MESH = [150, 160, 185]
 C_ARM_DESIRED = [255, 153, 0, 110]
 C_FORCE = [255, 60, 60]
 C_MOMENT = [60, 200, 255]
@@ -272,6 +274,9 @@ class Recorder:
         self.T_world_ref = _inverse(self.kin.T_ref_world)
         self._zero = np.zeros(n)
         self.cartesian = cz.kind != "joint"
+        #: The robot's own meshes (a URDF or MJCF robot's plant), and the links that carry any.
+        self.meshes = link_meshes(robot)
+        self._mesh_links = sorted({m.link for m in self.meshes if m.link >= 0})
         # Clock: monotonic -> Unix time, measured once.
         self.mono_to_wall_ns = time.time_ns() - time.monotonic_ns()
         self._last_read_wall_ns = time.time_ns()
@@ -353,6 +358,10 @@ class Recorder:
         rec.log(bp.CZ_FRAME, rr.TransformAxes3D(0.15), static=True)
         self._log_cz_transform()
         rec.log(bp.ARM_LINKS, rr.LineStrips3D.from_fields(colors=C_ARM, radii=0.012), static=True)
+        for k, m in enumerate(self.meshes):  # the robot's own meshes, each in its link's frame
+            path = f"{bp.ARM_MESHES}/link{m.link + 1}/mesh{k}" if m.link >= 0 else f"{bp.ARM_MESHES}/fixed/mesh{k}"
+            rec.log(path, rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.triangles, albedo_factor=C_MESH),
+                    static=True)  # fmt: skip
         rec.log(bp.ARM_JOINTS, rr.Points3D.from_fields(colors=[90, 90, 110], radii=0.022), static=True)
         rec.log(bp.ARM_DESIRED, rr.LineStrips3D.from_fields(colors=C_ARM_DESIRED, radii=0.006), static=True)
         rec.log(bp.PATH_ACTUAL, rr.Points3D.from_fields(colors=C_MEASURED, radii=0.004), static=True)
@@ -584,15 +593,19 @@ class Recorder:
         strips = np.empty((m, n_pts, 3))
         tool_T = np.empty((m, 4, 4))
         base = self.robot.T_world_base[:3, 3]
+        link_T = np.empty((m, self.dof, 4, 4))
         for r, k in enumerate(idx):
             poses = self.robot.frame_poses(b["q"][k])
             strips[r, 0] = base
             for i in range(self.dof):
-                strips[r, i + 1] = poses[f"link{i + 1}"][:3, 3]
+                link_T[r, i] = poses[f"link{i + 1}"]
+                strips[r, i + 1] = link_T[r, i, :3, 3]
             strips[r, self.dof + 1] = poses["flange"][:3, 3]
             tool_T[r] = self._tool_world(b["q"][k])
             strips[r, self.dof + 2] = tool_T[r, :3, 3]
         send(bp.ARM_LINKS, times, _strips(strips))
+        for i in self._mesh_links:
+            send(f"{bp.ARM_MESHES}/link{i + 1}", times, _poses(link_T[:, i]))
         send(bp.ARM_JOINTS, times, _points(strips[:, 1:].reshape(-1, 3), per_row=n_pts - 1))
         send(bp.TOOL, times, _poses(tool_T))
         if self.joint_space:

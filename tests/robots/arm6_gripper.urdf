@@ -1,6 +1,7 @@
 <?xml version="1.0"?>
 <!-- A 6-DOF arm with a two-finger gripper (the second finger mimics the first): the tests' UR-like arm.
-     Collision meshes are primitives; the visual meshes reference a Collada file MuJoCo cannot read. -->
+     Collision geometry: primitives and one STL (package://, beside this file); the visual meshes
+     reference a Collada file MuJoCo cannot read. -->
 <robot name="arm6_gripper">
   <link name="world_base"/>
   <joint name="base_fixed" type="fixed"><parent link="world_base"/><child link="base_link"/><origin xyz="0 0 0.05"/></joint>
@@ -50,6 +51,7 @@
   </joint>
   <link name="wrist_3_link">
     <inertial><origin xyz="0 0.02 0"/><mass value="0.19"/><inertia ixx="0.00013" iyy="0.00018" izz="0.00013" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><origin xyz="0 0.08 0" rpy="-1.5708 0 0"/><geometry><mesh filename="package://arm6_description/meshes/flange.stl"/></geometry></collision>
   </link>
   <joint name="tool0_fixed" type="fixed"><parent link="wrist_3_link"/><child link="tool0"/><origin xyz="0 0.082 0" rpy="-1.5708 0 0"/></joint>
   <link name="tool0"/>
