@@ -285,6 +285,22 @@ SCHEMA: dict[str, Any] = {
         ),
         "shared_weight": _f(0.5, "shared control: weight of the operator's set point against the planner's", 0.0, 1.0),
         "rate_hz": _f(100.0, "input device rate [Hz]", 1.0, 1000.0),
+        # The input device's set points are shaped before job assignment (nasrem.operator.input_shaping).
+        "max_speed": Field(
+            "vector",
+            [0.25, 0.5],
+            "Cartesian C_o: the set point's speed limit [m/s, rad/s] (translation, rotation)",
+            size=2,
+        ),
+        "max_accel": Field(
+            "vector", [1.0, 2.0], "Cartesian C_o: the set point's acceleration limit [m/s², rad/s²]", size=2
+        ),
+        "joint_limit_fraction": _f(
+            0.5,
+            "joint C_o: the set point's limits as this share of the robot's joint speed and acceleration limits",
+            0.01,
+            1.0,
+        ),
         "input": Field(
             "choice",
             "scripted",

@@ -11,7 +11,10 @@ z_0, ż_0, z̈_0 (and f_0) in C_o on ``op.setpoint``:
 - ``scripted``: a sinusoid per C_o direction around the arm's initial pose (Cartesian C_o: xyz and a
   rotation vector; joint C_o: per joint), faded in over ``operator.script.ramp_s``;
 - ``keyboard``: a person drives it with ``nasrem teleop`` in another terminal, which writes key
-  displacements on ``op.device``; the device adds them to the initial pose.
+  displacements on ``op.device``; the device adds them to the initial pose, and the set point goes
+  there within ``operator.max_speed`` and ``max_accel`` (joint C_o: ``operator.joint_limit_fraction``
+  of the robot's joint limits), with a consistent rate and acceleration
+  (:class:`~nasrem.operator.input_shaping.InputShaper`): a key press is a move, not a jump.
 
 Run-time changes of ``operator.*`` (``nasrem set operator.algorithm=shared``) are answered on ``op.ack``.
 """
@@ -28,6 +31,7 @@ from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.initial import initial_configuration, pose_from_config
 from nasrem.interfaces.vocabulary import CZ_KINDS, OP_ALGORITHMS
+from nasrem.operator.input_shaping import InputShaper
 from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
@@ -106,6 +110,21 @@ class OperatorNode(Node):
             np.broadcast_to(amp, (n,)).copy(), np.broadcast_to(freq, (n,)).copy(), op["script"]["ramp_s"]
         )
         self.keyboard = op["input"] == "keyboard"
+        if self.co.kind == "joint":
+            desc = self.robot.description
+            assert desc is not None
+            f = op["joint_limit_fraction"]
+            v_max, a_max = f * desc.velocity_limits(), f * desc.acceleration_limits()
+        else:
+            v_max = np.repeat(np.asarray(op["max_speed"], dtype=float), 3)
+            a_max = np.repeat(np.asarray(op["max_accel"], dtype=float), 3)
+        shaper = InputShaper(v_max, a_max, 1.0 / op["rate_hz"])
+        old = getattr(self, "shaper", None)
+        if old is not None and old.pos.size == n:  # a run-time change: on from where the set point is
+            shaper.reset(old.pos)
+        else:
+            self._device_target = np.zeros(n)
+        self.shaper = shaper
         p = self.params_out.value
         p["c_o_kind"] = CZ_KINDS[self.co.kind]
         p["op_algorithm"] = OP_ALGORITHMS[op["algorithm"]]
@@ -118,25 +137,27 @@ class OperatorNode(Node):
         """z_0, ż_0, z̈_0 at time t [s] into ``op.setpoint``."""
         sp = self.setpoint_out.value
         sp["kind"] = CZ_KINDS[self.co.kind]
-        offset = np.zeros(self.script.pos.shape)
         if self.keyboard:
             self.device.poll()
             if self.device.published:
-                offset[: min(6, offset.size)] = self.device.value["offset"][: min(6, offset.size)]
+                k = min(6, self._device_target.size)
+                self._device_target[:k] = self.device.value["offset"][:k]
+            self.shaper.step(self._device_target)
+            offset, vel, acc = self.shaper.pos, self.shaper.vel, self.shaper.acc
         else:
             self.script.sample(t)
-            offset[:] = self.script.pos
+            offset, vel, acc = self.script.pos, self.script.vel, self.script.acc
         if self.co.kind == "joint":
             sp["q_0"][:] = self.q0 + offset
-            sp["qd_0"][:] = 0.0 if self.keyboard else self.script.vel
-            sp["qdd_0"][:] = 0.0 if self.keyboard else self.script.acc
+            sp["qd_0"][:] = vel
+            sp["qdd_0"][:] = acc
         else:
             T = sp["T_0"]
             T[:] = self.T_centre
             T[:3, 3] += offset[:3]
             T[:3, :3] = so3_exp(offset[3:]) @ self.T_centre[:3, :3]
-            sp["xd_0"][:] = 0.0 if self.keyboard else self.script.vel
-            sp["xdd_0"][:] = 0.0 if self.keyboard else self.script.acc
+            sp["xd_0"][:] = vel  # (the rotation vector's rate: ω for the small offsets of a device)
+            sp["xdd_0"][:] = acc
         sp["f_0"][:] = 0.0
         sp["active"] = self.cfg["operator"]["algorithm"] != "autonomous"
 
