@@ -297,3 +297,12 @@ def test_the_recording_carries_the_mesh_and_its_links_motion(tmp_path: Path) -> 
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
     assert f"/{bp.ARM_MESHES}/link6/mesh0" in static
     assert rows[f"/{bp.ARM_MESHES}/link6"] == rows[f"/{bp.ARM_LINKS}"] > 0
+
+
+@pytest.mark.parametrize("robot", [{"file": str(ARM6), "tip_link": "tool0"}, str(ARM3)], ids=["urdf", "mjcf"])
+def test_a_file_robot_exports_its_plant_as_mjcf_and_a_urdf(robot: Any) -> None:
+    r = Robot.load(robot)
+    model = mujoco.MjModel.from_xml_string(r.to_mjcf())
+    assert model.nq == model.nu == r.dof
+    again = Robot.from_description(RobotDescription.load(robot))
+    assert r.to_urdf().lstrip().startswith(("<?xml", "<robot")) and again.dof == r.dof
