@@ -9,6 +9,7 @@ torque-limit violation).
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from importlib.metadata import PackageNotFoundError, distribution
@@ -32,7 +33,9 @@ def share_dir() -> Path:
     return Path(str(dist.locate_file("cmeel.prefix/share")))
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="check_robots.py", description=__doc__.split("\n\n")[0] if __doc__ else "")
+    parser.parse_args(argv)
     share = share_dir()
     os.environ["NASREM_PACKAGE_PATH"] = str(share)
     from nasrem.config import load_config
