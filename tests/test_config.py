@@ -23,6 +23,7 @@ from nasrem.requests import revalidate
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "configs").glob("*.yaml"))
+CONFIGS = ROOT / "configs"
 
 
 def minimal(**extra: Any) -> dict[str, Any]:
@@ -422,3 +423,32 @@ def test_a_key_that_does_not_fit_a_robot_set_on_the_command_line_blames_the_comm
     with pytest.raises(ConfigError) as err:
         load_config(ROOT / "configs" / "puma.yaml", ["robot=stanford"])
     assert str(err.value).startswith("--set: td.servo_algorithm: computed_torque reads"), str(err.value)
+
+
+# ---- the task-space contract: what job assignment cannot map is refused ---------------------------------
+@pytest.mark.parametrize(
+    ("config", "overrides", "key"),
+    [
+        # the issue's reproductions: a Cartesian C_o on a joint plan (q_0 never written: 0.131 rad RMS) ...
+        ("puma.yaml", ["operator.algorithm=teleoperation", "operator.C_o.kind=world"], "operator.C_o.kind"),
+        ("puma.yaml", ["operator.algorithm=shared", "operator.C_o.kind=world"], "operator.C_o.kind"),
+        # ... a joint C_o on a Cartesian plan (3001 of 3001 cycles saturated) ...
+        ("puma_teleop.yaml", ["operator.C_o.kind=joint"], "operator.C_o.kind"),
+        # ... a C_o whose T_w differs from C_z's (used in C_z unconverted) ...
+        ("puma_teleop.yaml", ["operator.C_o.T_w={xyz: [0.1, 0, 0], rpy: [0, 0, 0]}"], "operator.C_o"),
+        ("puma_teleop.yaml", ["operator.C_o.kind=end_effector"], "operator.C_o"),
+        # ... and a joint-space law on a Cartesian plan (θ_d left at the start)
+        ("puma_cartesian.yaml", ["td.servo_algorithm=computed_torque"], "td.servo_algorithm"),
+    ],
+)
+def test_a_combination_job_assignment_cannot_map_is_refused_naming_its_keys(
+    config: str, overrides: list[str], key: str
+) -> None:
+    with pytest.raises(ConfigError) as exc:
+        load_config(CONFIGS / config, overrides)
+    assert exc.value.key == key and exc.value.source == "--set"
+
+
+def test_autonomous_operation_takes_any_c_o() -> None:
+    """In autonomous operation the operator's set point is not used: its C_o is not checked."""
+    load_config(CONFIGS / "puma.yaml", ["operator.C_o.kind=end_effector"])

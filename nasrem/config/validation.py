@@ -252,6 +252,7 @@ def validate(
             raise ConfigError("td.trajectory.space", "Cartesian waypoints are poses in C_z = world")
         if cart and traj["space"] != "cartesian":
             raise ConfigError("td.trajectory.space", f"{td['servo_algorithm']} tracks a Cartesian trajectory")
+        _check_task_space(cfg)
         try:
             _check_against_robot(cfg, facts)
         except ConfigError as exc:
@@ -263,6 +264,46 @@ def validate(
         if source:
             raise exc.with_source(source) from None
         raise
+
+
+def _check_task_space(cfg: dict[str, Any]) -> None:
+    """Refuse what job assignment cannot map (the task-space contract): a joint-space law has no θ_d
+    for a Cartesian plan; the operator's set point is used in C_z as it comes, so in teleoperation and
+    shared control C_o must be the plan's space and, for a Cartesian one, C_z itself (kind, T_w, T_ee).
+    """
+    try:
+        _check_task_space_keys(cfg)
+    except ConfigError as exc:
+        # the combination is at fault: a --set of any of its keys is the source
+        exc.also_keys = ("operator.algorithm", "operator.C_o", "td.C_z", "td.servo_algorithm", "td.trajectory.space")
+        raise
+
+
+def _check_task_space_keys(cfg: dict[str, Any]) -> None:
+    td, op = cfg["td"], cfg["operator"]
+    space = td["trajectory"]["space"]
+    if space == "cartesian" and td["servo_algorithm"] not in CARTESIAN_ALGORITHMS:
+        raise ConfigError(
+            "td.servo_algorithm",
+            f"{td['servo_algorithm']} is a joint-space law: it has no joint set point for a Cartesian plan "
+            f"(td.trajectory.space: cartesian); use {' or '.join(sorted(CARTESIAN_ALGORITHMS))}, or a joint plan",
+        )
+    if op["algorithm"] == "autonomous":
+        return
+    co, cz = op["C_o"], td["C_z"]
+    who = f"operator.algorithm {op['algorithm']}"
+    if (co["kind"] == "joint") != (space == "joint"):
+        raise ConfigError(
+            "operator.C_o.kind",
+            f"with {who} the operator's set point replaces the plan's, so C_o must be the plan's space: C_o "
+            f"{co['kind']} on a {space} plan (td.trajectory.space) cannot be mapped",
+        )
+    if space == "cartesian" and (co["kind"] != cz["kind"] or co["T_w"] != cz["T_w"] or co["T_ee"] != cz["T_ee"]):
+        raise ConfigError(
+            "operator.C_o",
+            f"with {who} the operator's Cartesian set point is used in C_z as it is: C_o (kind {co['kind']}, "
+            f"T_w, T_ee) must equal td.C_z (kind {cz['kind']}, T_w, T_ee)",
+        )
 
 
 #: The quintic rest-to-rest segment's peak speed and acceleration per unit of travel, in T and T².
@@ -360,5 +401,8 @@ def robot_relative_to(folder: Path, robot: str) -> str:
 
 
 def _is_under(key: str, prefixes: list[str]) -> bool:
-    """Whether dotted ``key`` is one of ``prefixes`` or inside one (``td.gains`` holds ``td.gains.kp[2]``)."""
-    return bool(key) and any(key == k or key.startswith((f"{k}.", f"{k}[")) for k in prefixes)
+    """Whether dotted ``key`` is one of ``prefixes``, inside one (``td.gains`` holds ``td.gains.kp[2]``),
+    or holds one (an error about ``operator.C_o`` is about a ``--set operator.C_o.T_w``)."""
+    return bool(key) and any(
+        key == k or key.startswith((f"{k}.", f"{k}[")) or k.startswith((f"{key}.", f"{key}[")) for k in prefixes
+    )
