@@ -15,7 +15,7 @@ td:
   gains:
     kp: 400                          # [1/s²] critically damped at 20 rad/s
     kv: 40                           # [1/s]
-    pd_omega: 30                     # [rad/s] pd, pd_gravity, feedforward: gains from the arm's inertia
+    pd_omega: 30                     # [rad/s] pd, pd_gravity, feedforward: gains from the arm's inertia (default)
   trajectory:
     space: joint
     generate: sweep

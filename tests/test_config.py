@@ -64,7 +64,8 @@ def test_shipped_configs_validate_without_warnings(path):
     assert cfg["source"] == str(path)
     n = cfg["dof"]
     for g in ("kp", "kv", "pd_kp", "pd_kv"):
-        assert len(cfg["td"]["gains"][g]) == n  # per-joint gains expanded to the robot
+        given = cfg["td"]["gains"][g]
+        assert given is None or len(given) == n  # per-joint gains expanded (pd: None = from the inertia)
     assert len(cfg["td"]["gains"]["kp_cartesian"]) == 6
 
 

@@ -209,15 +209,26 @@ SCHEMA: dict[str, Any] = {
             "kv_cartesian": Field("vector", [40.0], "Cartesian velocity gain [1/s]"),
             "k_posture": _f(20.0, "null-space posture gain [1/s²]", 0.0, 1e4),
             "k_posture_rate": _f(2.0, "resolved rate: null-space posture rate gain [1/s]", 0.0, 1e3),
-            "pd_kp": Field("vector", [4000.0], "joint stiffness of the model-free pd laws [N m/rad]"),
-            "pd_kv": Field("vector", [100.0], "joint damping of the model-free pd laws [N m s/rad]"),
-            "pd_omega": _f(
+            "pd_kp": Field(
+                "vector",
                 None,
-                "when given [rad/s]: pd_kp and pd_kv made per joint from the robot's inertia at the start, "
-                "diag(A) ω² and 2 diag(A) ω (critically damped at ω; for any arm)",
+                "joint stiffness of the torque-gain laws (pd, pd_gravity, feedforward, resolved rate's joint PD) "
+                "[N m/rad]; default: from the robot's inertia (pd_omega)",
+                nullable=True,
+            ),
+            "pd_kv": Field(
+                "vector",
+                None,
+                "their joint damping [N m s/rad]; default: from the robot's inertia (pd_omega)",
+                nullable=True,
+            ),
+            "pd_omega": _f(
+                30.0,
+                "where pd_kp / pd_kv are not given [rad/s]: made per joint from the robot's inertia at the start, "
+                "diag(A) ω² and 2 diag(A) ω (critically damped at ω: one fixed torque gain is stiff for a heavy "
+                "joint and unstable for a light wrist)",
                 0.1,
                 1000.0,
-                nullable=True,
             ),
         },
         "trajectory": {

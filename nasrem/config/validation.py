@@ -212,7 +212,8 @@ def validate(
         cfg["dof"] = dof
         td = cfg["td"]
         for g in ("kp", "kv", "pd_kp", "pd_kv"):
-            td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], dof)
+            if td["gains"][g] is not None:  # (pd_kp / pd_kv: None = from the inertia)
+                td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], dof)
         for g in ("kp_cartesian", "kv_cartesian"):
             td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], 6)
         td["hold"]["kv"] = _expand("td.hold.kv", td["hold"]["kv"], dof)

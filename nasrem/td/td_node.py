@@ -187,12 +187,13 @@ class ServoTaskDecompositionNode(Node):
         self.op_rows = np.ones(6, dtype=bool)
 
     def _gains(self, td: dict[str, Any]) -> dict[str, Any]:
-        """td.gains, with pd_kp and pd_kv made from the start configuration's inertia where pd_omega is
-        given: diag(A) ω² [N m/rad] and 2 diag(A) ω [N m s/rad], critically damped at ω."""
+        """td.gains, with pd_kp and pd_kv made from the start configuration's inertia where they are not
+        given: diag(A) ω² [N m/rad] and 2 diag(A) ω [N m s/rad] at ω = pd_omega, critically damped."""
         gains = dict(td["gains"])
-        w = gains.get("pd_omega")
-        if w is not None:
+        w = float(gains["pd_omega"])
+        if gains.get("pd_kp") is None:
             gains["pd_kp"] = (self._inertia_q0 * w * w).tolist()
+        if gains.get("pd_kv") is None:
             gains["pd_kv"] = (2.0 * self._inertia_q0 * w).tolist()
         return gains
 
