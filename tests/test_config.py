@@ -149,7 +149,10 @@ def test_per_joint_gains_take_one_or_n_values(key):
     for part in key.split("."):
         node = node[part]
     assert node == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
-    rejects(with_key(key, [1, 2, 3]), key, "expected 1 or 6 values, got 3")
+    bad = with_key(key, [1, 2, 3])
+    if key.startswith("td.gains.pd_"):
+        bad["td"]["servo_algorithm"] = "pd"  # checked by length for a law that reads them
+    rejects(bad, key, "expected 1 or 6 values, got 3")
 
 
 def test_cartesian_gains_take_one_or_six_values():
@@ -453,3 +456,13 @@ def test_a_combination_job_assignment_cannot_map_is_refused_naming_its_keys(
 def test_autonomous_operation_takes_any_c_o() -> None:
     """In autonomous operation the operator's set point is not used: its C_o is not checked."""
     load_config(CONFIGS / "puma.yaml", ["operator.C_o.kind=end_effector"])
+
+
+def test_gains_of_a_law_the_run_does_not_use_are_not_demanded_by_length() -> None:
+    """A 6-joint config's pd gains on the 7-joint Panda under computed torque: accepted (the pd gains
+    are not used); switching to pd at run time is then refused, naming them."""
+    cfg = load_config(CONFIGS / "puma.yaml", ["robot=panda", "td.trajectory.generate=sweep", "plant.initial_q=null"])
+    assert len(cfg["td"]["gains"]["pd_kp"]) == 6 and cfg["dof"] == 7
+    with pytest.raises(ConfigError) as exc:
+        revalidate(cfg, "td.servo_algorithm", "pd")
+    assert exc.value.key == "td.gains.pd_kp"

@@ -173,6 +173,18 @@ def _validate_obstacles(obstacles: Any) -> list[dict[str, Any]]:
     return out
 
 
+#: The per-joint gains each servo algorithm reads (the others are checked when a law that reads them is
+#: chosen: a config written for another arm need not fix the gains of laws it does not run).
+GAINS_OF = {
+    "pd": ("pd_kp", "pd_kv"),
+    "pd_gravity": ("pd_kp", "pd_kv"),
+    "feedforward": ("pd_kp", "pd_kv"),
+    "resolved_rate": ("pd_kp", "pd_kv"),
+    "computed_torque": ("kp", "kv"),
+    "operational_space": (),
+}
+
+
 def _expand(key: str, values: list[float], n: int) -> list[float]:
     if len(values) == 1:
         return values * n
@@ -211,9 +223,14 @@ def validate(
         dof = facts.dof
         cfg["dof"] = dof
         td = cfg["td"]
+        used = GAINS_OF[td["servo_algorithm"]]
         for g in ("kp", "kv", "pd_kp", "pd_kv"):
-            if td["gains"][g] is not None:  # (pd_kp / pd_kv: None = from the inertia)
-                td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], dof)
+            values = td["gains"][g]
+            if values is None:  # (pd_kp / pd_kv: None = from the inertia)
+                continue
+            if g in used or len(values) in (1, dof):
+                td["gains"][g] = _expand(f"td.gains.{g}", values, dof)
+            # else: a law the run does not use; checked if a nasrem set switches to it
         for g in ("kp_cartesian", "kv_cartesian"):
             td["gains"][g] = _expand(f"td.gains.{g}", td["gains"][g], 6)
         td["hold"]["kv"] = _expand("td.hold.kv", td["hold"]["kv"], dof)
