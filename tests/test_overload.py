@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from nasrem.config import load_config
+from nasrem.gds.views import LatestValue
 from nasrem.inprocess import InProcessNodeSet
 from nasrem.interfaces.vocabulary import (
     OVERLOAD_CONSECUTIVE,
@@ -43,7 +44,11 @@ def starved_run(cfg: dict[str, Any], starved: tuple[str, ...], p: float, ticks: 
     joint error |θ_d - θ_true| and the executor's saturated cycles."""
     rng = np.random.default_rng(seed)
     rows = _trace(cfg, lambda k: {n for n in starved if rng.random() < p}, ticks)
-    return {"max_error_rad": max(r["err"] for r in rows), "saturated": rows[-1]["saturated"]}
+    return {
+        "max_error_rad": max(r["err"] for r in rows),
+        "saturated": rows[-1]["saturated"],
+        "sp_rejections": rows[-1]["sp_rejections"],
+    }
 
 
 @pytest.mark.parametrize(
@@ -54,11 +59,12 @@ def starved_run(cfg: dict[str, Any], starved: tuple[str, ...], p: float, ticks: 
 def test_a_starved_chain_stays_on_its_path(starved: tuple[str, ...]) -> None:
     """configs/puma.yaml's first 2 s (the arm at up to 1.7 rad/s), 45 % of the cycles of the starved
     nodes missed: max joint error below 0.03 rad (measured 10-17 mrad; it was 2-5 rad when SP starved,
-    with 250 saturated cycles in the first 0.5 s), no saturated demand."""
+    with 250 saturated cycles in the first 0.5 s), no saturated demand, and SP rejects no reading (the
+    readings are good: a misprediction over the gaps showed as rejections, then HOLD sensor_fault)."""
     cfg = _lockstep("puma.yaml")
     cfg["servo"]["overload"]["enabled"] = False  # the cause's fix alone, without the supervisor's holds
     result = starved_run(cfg, starved, 0.45, 2000)
-    assert result["max_error_rad"] < 0.03 and result["saturated"] == 0, result
+    assert result["max_error_rad"] < 0.03 and result["saturated"] == 0 and result["sp_rejections"] == 0, result
 
 
 # ---- the delay margin of the control laws ------------------------------------------------------------
@@ -176,6 +182,7 @@ def _trace(cfg: dict[str, Any], skips: Any, ticks: int) -> list[dict[str, Any]]:
         h = hw.new_value()
         ex = next(n for s, n, _ in ns.nodes if s.name == "executor")
         assert isinstance(ex, ServoTaskDecompositionNode)
+        sp = LatestValue(ns.gds.reader("sp.joint_state"))
         for k in range(ticks):
             ns.step(k, only=names - skips(k))
             hw.read(h)
@@ -187,6 +194,7 @@ def _trace(cfg: dict[str, Any], skips: Any, ticks: int) -> list[dict[str, Any]]:
                     "causes": ex.supervisor.causes,
                     "err": float(np.abs(ex.inputs.q_d - h["q_true"]).max()),
                     "saturated": e.saturation_cycles,
+                    "sp_rejections": int(sp.value["rejections_total"]) if sp.poll() or sp.published else 0,
                 }
             )
     return rows

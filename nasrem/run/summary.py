@@ -39,6 +39,14 @@ def _round(x: float | None, digits: int = 6) -> float | None:
     return None if x is None or math.isnan(x) else float(f"{x:.{digits}g}")
 
 
+def _sp_rejections(gds: GlobalDataSystem) -> int:
+    """How many joint readings SP's comparators rejected in the run (its running total)."""
+    r = gds.reader("sp.joint_state")
+    v = r.new_value()
+    r.read(v)
+    return int(v["rejections_total"])
+
+
 def _payload_summary(gds: GlobalDataSystem, cfg: dict[str, Any]) -> dict[str, Any] | None:
     """The dynamics support's payload estimate at the end of the run next to the plant's payload (tool frame)."""
     p = cfg["wm"]["payload"]
@@ -101,6 +109,9 @@ def build_summary(
             "arm_brake_cycles": mon.brake_cycles,
             # The latency supervisor: holds of a starved chain (the run was degraded while they lasted),
             # and the oldest sample a command was published for.
+            # Readings SP's comparators rejected (NaN, out of range, a jump from the prediction, too fast):
+            # sensor faults, or (before SP predicted over each gap with that gap's gain) a starved SP.
+            "sp_rejected_readings": _sp_rejections(sup.gds),
             "overload_events": mon.overload_events,
             "degraded": mon.overload_events > 0,
             "max_command_age_ms": round(mon.max_command_age_ns / 1e6, 3),
@@ -148,7 +159,8 @@ def print_summary_table(s: dict[str, Any], out: Any = sys.stdout) -> None:
     print(
         f"  safety: {len(sf['events'])} events, {sf['hold_cycles']} hold cycles, "
         f"{sf['arm_brake_cycles']} arm brake cycles, "
-        f"{sf['saturation_cycles']} saturated demands, {sf['torque_limit_violations']} torque-limit violations; "
+        f"{sf['saturation_cycles']} saturated demands, {sf['torque_limit_violations']} torque-limit violations, "
+        f"{sf['sp_rejected_readings']} readings rejected by SP; "
         f"restarts {s['restarts']}",
         file=out,
     )
