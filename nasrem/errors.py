@@ -6,6 +6,8 @@ user mistakes, 1 for runtime faults); anything else is a bug and keeps its trace
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 
 class NasremError(Exception):
     """Root of every error nasrem raises on purpose."""
@@ -41,6 +43,36 @@ class ConfigError(NasremError):
         err.source = source
         err.args = (err._text(),)
         return err
+
+
+class ConfigErrors(ConfigError):
+    """Several problems of one file or configuration, reported at once (each a :class:`ConfigError` with
+    its own key and source). ``key`` is the first one's; the others are ``also_keys``."""
+
+    def __init__(self, errors: list[ConfigError]) -> None:
+        self.errors = list(errors)
+        self.also_keys = tuple(e.key for e in self.errors[1:])
+        first = self.errors[0]
+        super().__init__(first.key, first.message, first.source)
+
+    def _text(self) -> str:
+        lines = [f"{len(self.errors)} problems:"] + [f"  {e}" for e in self.errors]
+        return "\n".join(lines)
+
+    def attributed(self, source_of: Callable[[ConfigError], str]) -> ConfigErrors:
+        """Each problem attributed to its own source (``source_of(error)``: a file, or ``--set``)."""
+        return ConfigErrors([e.with_source(source_of(e)) for e in self.errors])
+
+    def with_source(self, source: str) -> ConfigError:
+        return self.attributed(lambda e: source)
+
+
+def raise_all(errors: list[ConfigError]) -> None:
+    """Raise the one problem as it is, or several at once (:class:`ConfigErrors`); nothing for none."""
+    if len(errors) == 1:
+        raise errors[0]
+    if errors:
+        raise ConfigErrors(errors)
 
 
 class RobotNotFound(ConfigError):

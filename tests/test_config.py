@@ -18,7 +18,7 @@ from nasrem.config import (
     parse_override,
     validate,
 )
-from nasrem.errors import ConfigError, RobotNotFound
+from nasrem.errors import ConfigError, ConfigErrors, RobotNotFound
 from nasrem.requests import revalidate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -466,3 +466,37 @@ def test_gains_of_a_law_the_run_does_not_use_are_not_demanded_by_length() -> Non
     with pytest.raises(ConfigError) as exc:
         revalidate(cfg, "td.servo_algorithm", "pd")
     assert exc.value.key == "td.gains.pd_kp"
+
+
+def test_every_problem_of_a_file_is_reported_at_once_each_with_its_source(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(
+        "robot: puma560\nservo: {rate_hz: fast, colour: red}\n"
+        "td:\n  trajectory: {waypoints: [[0, 0, 0, 0, 0, 0], [0.1, 0, 0, 0, 0, 0]], dwell_s: 120}\n"
+    )
+    with pytest.raises(ConfigErrors) as exc:
+        load_config(path, ["wm.dynamics.period_s=-1"])
+    got = {(e.key, e.source) for e in exc.value.errors}
+    assert got == {
+        ("servo.colour", str(path)),
+        ("servo.rate_hz", str(path)),
+        ("td.trajectory.dwell_s", str(path)),
+        ("wm.dynamics.period_s", "--set"),
+    }
+    assert str(exc.value).startswith("4 problems:") and exc.value.exit_code == 2
+
+
+def test_every_problem_of_a_robot_file_is_reported_at_once(tmp_path: Path) -> None:
+    from nasrem.description.robot_description import RobotDescription
+
+    path = tmp_path / "arm.yaml"
+    path.write_text(
+        "name: arm\nconvention: standard\nlinks:\n"
+        "  - {joint: revolute, a: 0.3, alpha: 0, d: 0, theta: 0, mass: -1}\n"
+        "  - {joint: twisty, a: 0.3, alpha: 0, d: 0, theta: 0}\n"
+        "  - {joint: revolute, a: 0.3, alpha: 0, d: 0, theta: 0, limits: [1, -1]}\n"
+    )
+    with pytest.raises(ConfigErrors) as exc:
+        RobotDescription.load(path)
+    assert [e.key for e in exc.value.errors] == ["links[0].mass", "links[1].joint", "links[2].limits"]
+    assert all(e.source == str(path) for e in exc.value.errors)

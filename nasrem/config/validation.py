@@ -15,7 +15,7 @@ import yaml
 
 from nasrem.config.robot_facts import RobotFacts, _check_against_robot, robot_facts
 from nasrem.config.schema import SCHEMA, Field, _f
-from nasrem.errors import ConfigError
+from nasrem.errors import ConfigError, ConfigErrors, raise_all
 from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
 from nasrem.yaml_file import load_yaml, read_yaml
 
@@ -100,23 +100,35 @@ def _check(key: str, field: Field, value: Any) -> Any:
 
 
 def _validate_tree(prefix: str, schema: dict[str, Any], data: Any) -> dict[str, Any]:
+    """The section validated, defaults filled in; every problem in it reported at once."""
+    errors: list[ConfigError] = []
+    out = _collect_tree(prefix, schema, data, errors)
+    raise_all(errors)
+    return out
+
+
+def _collect_tree(prefix: str, schema: dict[str, Any], data: Any, errors: list[ConfigError]) -> dict[str, Any]:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(prefix, f"expected a mapping, got {data!r}")
+        errors.append(ConfigError(prefix, f"expected a mapping, got {data!r}"))
+        data = {}
     for k in data:
         if k not in schema:
             where = f" under {prefix}" if prefix else ""
-            raise ConfigError(
-                f"{prefix}.{k}" if prefix else str(k), f"unknown key; allowed{where}: {', '.join(schema)}"
-            )
+            key = f"{prefix}.{k}" if prefix else str(k)
+            errors.append(ConfigError(key, f"unknown key; allowed{where}: {', '.join(schema)}"))
     out: dict[str, Any] = {}
     for k, sub in schema.items():
         key = f"{prefix}.{k}" if prefix else k
         if isinstance(sub, dict):
-            out[k] = _validate_tree(key, sub, data.get(k))
+            out[k] = _collect_tree(key, sub, data.get(k), errors)
         else:
-            out[k] = _check(key, sub, data[k] if k in data else copy.deepcopy(sub.default))
+            try:
+                out[k] = _check(key, sub, data[k] if k in data else copy.deepcopy(sub.default))
+            except ConfigError as exc:
+                errors.append(exc)
+                out[k] = copy.deepcopy(sub.default)
     return out
 
 
@@ -395,11 +407,17 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[st
             raise exc.with_source("--set") from None
         apply_override(data, key, value)
         set_keys.append(key)
+
+    def source_of(exc: ConfigError) -> str:
+        keys = (exc.key, *exc.also_keys)
+        return "--set" if any(_is_under(k, set_keys) for k in keys) else str(p)
+
     try:
         cfg = validate(data)
+    except ConfigErrors as exc:
+        raise exc.attributed(source_of) from None
     except ConfigError as exc:
-        keys = (exc.key, *exc.also_keys)
-        raise exc.with_source("--set" if any(_is_under(k, set_keys) for k in keys) else str(p)) from None
+        raise exc.with_source(source_of(exc)) from None
     cfg["source"] = str(p)
     cfg["overrides"] = list(overrides or [])  # the --set items as given, for the run summary
     return cfg

@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from nasrem.description.sensors import WRIST_GAUGES, EncoderSheet, SensorSheet, WristSensorSheet
-from nasrem.errors import ConfigError, RobotNotFound
+from nasrem.errors import ConfigError, RobotNotFound, raise_all
 from nasrem.yaml_file import read_yaml
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
@@ -175,19 +175,33 @@ class RobotDescription:
         v = _Validator(source)
         if not isinstance(data, dict):
             raise ConfigError("", "a robot description must be a mapping", source)
-        v.allowed_keys("", data, {"name", "convention", "gravity", "base", "tool", "links", "sensors"})
-        name = v.string("name", data.get("name"))
+        # Every problem of the file at once (each key checked on its own; a new robot is written once).
+        errors: list[ConfigError] = []
+
+        def checked(f: Any, *args: Any) -> Any:
+            try:
+                return f(*args)
+            except ConfigError as exc:
+                errors.append(exc)
+                return None
+
+        checked(v.allowed_keys, "", data, {"name", "convention", "gravity", "base", "tool", "links", "sensors"})
+        name = checked(v.string, "name", data.get("name"))
         if "convention" not in data:  # the same rows are different arms in the two conventions
-            raise v.fail("convention", f"missing (required): one of {', '.join(CONVENTIONS)}")
-        convention = v.choice("convention", data["convention"], CONVENTIONS)
-        gravity = v.vector("gravity", data.get("gravity", [0.0, 0.0, -9.81]), 3)
-        T_w = v.pose("base", data.get("base"))
-        T_ee = v.pose("tool", data.get("tool"))
+            errors.append(v.fail("convention", f"missing (required): one of {', '.join(CONVENTIONS)}"))
+        else:
+            checked(v.choice, "convention", data["convention"], CONVENTIONS)
+        gravity = checked(v.vector, "gravity", data.get("gravity", [0.0, 0.0, -9.81]), 3)
+        T_w = checked(v.pose, "base", data.get("base"))
+        T_ee = checked(v.pose, "tool", data.get("tool"))
         raw_links = data.get("links")
         if not isinstance(raw_links, list) or not raw_links:
-            raise ConfigError("links", "must be a non-empty list of links", source)
-        links = tuple(v.link(f"links[{i}]", row) for i, row in enumerate(raw_links))
-        sensors = v.sensors("sensors", data.get("sensors"))
+            errors.append(ConfigError("links", "must be a non-empty list of links", source))
+            raw_links = []
+        links = tuple(checked(v.link, f"links[{i}]", row) for i, row in enumerate(raw_links))
+        sensors = checked(v.sensors, "sensors", data.get("sensors"))
+        raise_all(errors)
+        convention = str(data["convention"])
         notes = []
         for what, attr, default, unit in (
             ("velocity", "velocity_limit", DEFAULT_VELOCITY_LIMIT, "/s"),
