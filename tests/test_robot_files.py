@@ -90,6 +90,8 @@ def test_the_plant_is_mujocos_reading_of_the_same_file_and_agrees_with_the_model
     if robot == "arm3":
         np.testing.assert_allclose(model.dof_armature, [0.05, 0.05, 0.02])  # the file's, MuJoCo's reading
         np.testing.assert_allclose(desc.armature(), [0.05, 0.05, 0.02])  # the file's, Pinocchio's reading
+        np.testing.assert_allclose(desc.torque_limits(), [60, 60, 20])  # the servos' forcerange
+        np.testing.assert_allclose(model.actuator_ctrlrange[:, 1], [60, 60, 20])
     wm = Robot.from_description(desc)
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "wrist_ft")

@@ -266,6 +266,25 @@ def _lock_positions(model: pin.Model, lock: list[int], spec: RobotFileSpec, key:
     return q
 
 
+def _mjcf_actuator_limits(path: Path) -> dict[str, float]:
+    """An MJCF's torque limit per joint: its actuators' forcerange, else the joint's actuatorfrcrange
+    (MuJoCo's reading; Pinocchio's MJCF parser leaves the effort unlimited)."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(path))
+    out: dict[str, float] = {}
+    for a in range(m.nu):
+        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT or not m.actuator_forcelimited[a]:
+            continue
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.actuator_trnid[a, 0]))
+        out[name] = float(np.max(np.abs(m.actuator_forcerange[a])))
+    for j in range(m.njnt):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if name not in out and m.jnt_actfrclimited[j]:
+            out[name] = float(np.max(np.abs(m.jnt_actfrcrange[j])))
+    return out
+
+
 def _mjcf_base_pose(spec: RobotFileSpec, full: pin.Model, first: int) -> np.ndarray:
     """Where the chain's base sits in the world of an MJCF file.
 
@@ -315,6 +334,8 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
     v = _Validator(source)
     links: list[Link] = []
     R_prev = np.eye(3)
+    defaulted: dict[str, list[str]] = {}  # "what value" -> the joints that got it by default
+    mjcf_effort = _mjcf_actuator_limits(spec.file) if spec.kind == "mjcf" else {}
     for name in names:
         j = model.getJointId(name)
         jm = model.joints[j]
@@ -334,10 +355,12 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
         extra = overlay.get(name, {})
         motor = v.motor(f"{key}.joints.{name}.motor", extra.get("motor")) if extra.get("motor") else None
         effort = float(model.effortLimit[iv])
+        if not 0 < effort < 1e9:
+            effort = mjcf_effort.get(name, math.inf)  # an MJCF's actuator forcerange (Pinocchio does not read it)
         if motor is None:  # the file's effort, damping and dry friction, on the joint (gear ratio 1)
             torque = effort if 0 < effort < 1e9 else DEFAULTS["torque_limit"][prismatic]
             if not 0 < effort < 1e9:
-                notes.append(f"{name}: torque limit {torque:g} (default)")
+                defaulted.setdefault(f"torque limit {torque:g}", []).append(name)
             fr = float(model.friction[iv])
             motor = Motor(
                 inertia=float(model.armature[iv]),
@@ -350,11 +373,11 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
             file_v = float(model.velocityLimit[iv])
             velocity = file_v if 0 < file_v < 1e9 else DEFAULTS["velocity_limit"][prismatic]
             if not 0 < file_v < 1e9:
-                notes.append(f"{name}: velocity limit {velocity:g} (default)")
+                defaulted.setdefault(f"velocity limit {velocity:g}", []).append(name)
         accel = extra.get("acceleration_limit")
         if accel is None:
             accel = DEFAULTS["acceleration_limit"][prismatic]
-            notes.append(f"{name}: acceleration limit {accel:g} (default)")
+            defaulted.setdefault(f"acceleration limit {accel:g}", []).append(name)
         links.append(
             Link(
                 joint=kind,
@@ -374,6 +397,7 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
             )
         )
         R_prev = R
+    notes += [f"{what} (default) for {', '.join(joints)}" for what, joints in defaulted.items()]
     # The tool: the tip link's frame in the last joint's (turned) frame, then the given tool transform.
     T_tip = model.frames[model.getFrameId(full.frames[tip].name)].placement.homogeneous.copy()
     T_tip[:3, :3] = R_prev.T @ T_tip[:3, :3]
