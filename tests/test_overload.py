@@ -142,13 +142,13 @@ def test_the_supervisor_trips_on_the_windows_miss_rate_and_resumes_after_settlin
 def test_a_late_command_is_a_miss_and_an_isolated_one_does_not_restart_the_settling() -> None:
     sup = OverloadSupervisor(_limits())
     _feed(sup, range(100))
-    assert _feed(sup, range(100, 106), latency_ns=1_500_000)[-1] == OVERLOAD_MISS_RATE  # later than a period
+    assert _feed(sup, range(100, 106), latency_ns=2_500_000)[-1] == OVERLOAD_MISS_RATE  # two periods late
     settle = _feed(sup, range(106, 300))
     first_ok = settle.index(0)
     sup2 = OverloadSupervisor(_limits())
     _feed(sup2, range(100))
-    _feed(sup2, range(100, 106), latency_ns=1_500_000)
-    mixed = [sup2.commanded(k, 1_500_000 if k == 230 else 300_000) for k in range(106, 300)]
+    _feed(sup2, range(100, 106), latency_ns=2_500_000)
+    mixed = [sup2.commanded(k, 2_500_000 if k == 230 else 300_000) for k in range(106, 300)]
     assert mixed.index(0) == first_ok  # one late command in the settling time: still settles
 
 
@@ -238,3 +238,11 @@ def test_a_state_older_than_the_laws_margin_allows_is_never_run_through_the_law(
     cfg["servo"]["overload"]["max_state_age_s"] = 0.02
     relaxed = _trace(cfg, skips, 900)
     assert relaxed[812]["mode"] == Mode.RUNNING
+
+
+def test_a_command_one_period_late_is_no_miss_two_are() -> None:
+    """A burst of another process on the same cores makes commands a period late (a millisecond more
+    delay, far inside the laws' margins): not a miss; beyond two periods it is."""
+    sup = OverloadSupervisor(_limits())
+    assert _feed(sup, range(200), latency_ns=1_900_000)[-1] == 0 and sup.misses_in_window == 0
+    assert _feed(sup, range(200, 206), latency_ns=2_100_000)[-1] == OVERLOAD_MISS_RATE

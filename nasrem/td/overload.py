@@ -7,9 +7,9 @@ delay than it was designed for; the drives' watchdog stops only a chain that sen
 ``plant.command_timeout_cycles``, and the executor's stale-input holds only a stale *support*. So the
 executor watches its own chain, sample by sample (:class:`OverloadSupervisor`):
 
-- the **miss rate** over a window of ``servo.overload.window_s``: samples that got no command in time
-  (judged once a whole window has been seen: a run's, or a restarted executor's, first cycles are
-  not a rate),
+- the **miss rate** over a window of ``servo.overload.window_s``: samples that got no command, or one
+  published more than :data:`LATE_PERIODS` periods after the sample (judged once a whole window has
+  been seen: a run's, or a restarted executor's, first cycles are not a rate),
 - **consecutive misses** (default: half the drives' watchdog, so the executor holds before they brake),
 - the **age of the state** a command is computed from, against what the control law's stability
   margin allows (:func:`state_age_limit_s`: a quarter of its delay margin by default). A state older
@@ -33,6 +33,12 @@ import numpy as np
 
 from nasrem.interfaces.vocabulary import OVERLOAD_CONSECUTIVE, OVERLOAD_MISS_RATE, OVERLOAD_STATE_AGE
 from nasrem.wm.control import pd_delay_margin_s
+
+#: A command published more than this many periods after its sample is a miss: it reached the arm two
+#: sampling instants late or more. (One period late, a burst of the viewer's or another process's on the
+#: same cores, adds a millisecond of delay, far inside the laws' margins: counted as a miss it tripped
+#: holds in ordinary runs with 0.4 % executor misses.)
+LATE_PERIODS = 2
 
 
 def law_delay_margin_s(algorithm: str, gains: dict[str, Any], inertia_diag: np.ndarray) -> float:
@@ -143,7 +149,7 @@ class OverloadSupervisor:
         else:
             for j in range(sample - skipped, sample):
                 self._mark(j, 1)
-        late = 1 if latency_ns > lim.period_ns else 0
+        late = 1 if latency_ns > LATE_PERIODS * lim.period_ns else 0
         self._mark(sample, late)
         self.last_src = sample
         self.seen += skipped + 1
