@@ -85,7 +85,7 @@ def unreadable_meshes(path: Path, kind: str) -> list[tuple[str, str]]:
     return out
 
 
-def _spec(desc: RobotDescription, notes: list[str]) -> mujoco.MjSpec:
+def _spec(desc: RobotDescription) -> mujoco.MjSpec:
     assert desc.file is not None
     path = Path(desc.file)
     text = path.read_text()
@@ -114,8 +114,7 @@ def _spec(desc: RobotDescription, notes: list[str]) -> mujoco.MjSpec:
     for m in spec.meshes:
         found = _resolve(m.file, path.parent / meshdir, roots)
         if found is None or found.suffix.lower() not in MESH_SUFFIXES:
-            dropped.add(m.name)
-            notes.append(f"mesh {m.file} left out ({'not found' if found is None else 'MuJoCo cannot read it'})")
+            dropped.add(m.name)  # (the description's notes say so: unreadable_meshes)
         else:
             m.file = str(found.resolve())
     for g in list(spec.geoms):
@@ -179,8 +178,7 @@ def plant_from_file(desc: RobotDescription, options: MjcfOptions | None = None) 
 def plant_spec(desc: RobotDescription, options: MjcfOptions | None = None) -> mujoco.MjSpec:
     """The MuJoCo spec of a URDF or MJCF robot's simulated arm, before compiling."""
     opt = options or MjcfOptions()
-    notes: list[str] = []
-    spec = _spec(desc, notes)
+    spec = _spec(desc)
     chain = desc.joint_names()
     locked = dict(desc.locked)
     for j in list(spec.joints):

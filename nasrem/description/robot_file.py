@@ -266,12 +266,21 @@ def _lock_positions(model: pin.Model, lock: list[int], spec: RobotFileSpec, key:
     return q
 
 
-def _mjcf_actuator_limits(path: Path) -> dict[str, float]:
-    """An MJCF's torque limit per joint: its actuators' forcerange, else the joint's actuatorfrcrange
-    (MuJoCo's reading; Pinocchio's MJCF parser leaves the effort unlimited)."""
+def _mujoco_reading(path: Path) -> Any:
+    """MuJoCo's compile of an MJCF file, for the two facts Pinocchio's MJCF parser does not carry."""
     import mujoco
 
-    m = mujoco.MjModel.from_xml_path(str(path))
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise ConfigError("robot", f"MuJoCo cannot read {path}: {exc}") from None
+
+
+def _mjcf_actuator_limits(m: Any) -> dict[str, float]:
+    """An MJCF's torque limit per joint: its actuators' forcerange, else the joint's actuatorfrcrange
+    (MuJoCo's reading ``m``; Pinocchio's MJCF parser leaves the effort unlimited)."""
+    import mujoco
+
     out: dict[str, float] = {}
     for a in range(m.nu):
         if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT or not m.actuator_forcelimited[a]:
@@ -285,23 +294,19 @@ def _mjcf_actuator_limits(path: Path) -> dict[str, float]:
     return out
 
 
-def _mjcf_base_pose(spec: RobotFileSpec, full: pin.Model, first: int) -> np.ndarray:
+def _mjcf_base_pose(m: Any, full: pin.Model, first: int) -> np.ndarray:
     """Where the chain's base sits in the world of an MJCF file.
 
     Pinocchio 4.1's MJCF parser drops the pose of a root body that has no joint (a ``base`` body at
     ``pos="0 0 0.1"``, a menagerie arm's ``quat``): the first joint comes out placed relative to the
     world as if that body were at the origin. The missing transform is taken from MuJoCo's reading of
-    the file at its reference configuration: the first chain joint's body pose there, less the
+    the file (``m``) at its reference configuration: the first chain joint's body pose there, less the
     placement Pinocchio gives it (identity when both agree). Only the base pose comes from MuJoCo;
     the chain itself is Pinocchio's, and the self-test compares the two readings' tool poses."""
     import mujoco
 
     if full.parents[first] != 0:
         return np.eye(4)
-    try:
-        m = mujoco.MjModel.from_xml_path(str(spec.file))
-    except ValueError as exc:
-        raise ConfigError("robot", f"MuJoCo cannot read {spec.file}: {exc}") from None
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, full.names[first])
@@ -335,7 +340,8 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
     links: list[Link] = []
     R_prev = np.eye(3)
     defaulted: dict[str, list[str]] = {}  # "what value" -> the joints that got it by default
-    mjcf_effort = _mjcf_actuator_limits(spec.file) if spec.kind == "mjcf" else {}
+    mj = _mujoco_reading(spec.file) if spec.kind == "mjcf" else None
+    mjcf_effort = _mjcf_actuator_limits(mj) if mj is not None else {}
     for name in names:
         j = model.getJointId(name)
         jm = model.joints[j]
@@ -404,7 +410,7 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
     T_tip[:3, 3] = R_prev.T @ T_tip[:3, 3]
     T_tool = T_tip @ (spec.tool if spec.tool is not None else np.eye(4))
     g = np.asarray(model.gravity.linear, dtype=float)
-    T_world_base = _mjcf_base_pose(spec, full, chain[0]) if spec.kind == "mjcf" else np.eye(4)
+    T_world_base = _mjcf_base_pose(mj, full, chain[0]) if mj is not None else np.eye(4)
     from nasrem.description.mjcf_file import unreadable_meshes
 
     notes += [f"mesh {m} left out of the plant ({why})" for m, why in unreadable_meshes(spec.file, spec.kind)]

@@ -35,7 +35,7 @@ from nasrem.description.mjcf import WRIST_SITE, load_plant
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
 from nasrem.initial import with_start_configuration
-from nasrem.td.planner import JointTrajectory
+from nasrem.td.planner import make_trajectory
 from nasrem.wm.representations import so3_log
 from nasrem.wm.robot import JACOBIAN_FRAMES, Robot
 
@@ -172,7 +172,7 @@ def check_plan_rates(cfg: dict[str, Any], desc: RobotDescription) -> None:
     traj = cfg["td"]["trajectory"]
     if traj["space"] != "joint":
         return
-    v, a = JointTrajectory(traj["waypoints"], traj["segment_s"], traj["dwell_s"]).peak_rates(per_segment=200)
+    v, a = make_trajectory(cfg).peak_rates(per_segment=200)
     names = desc.joint_names()
     for what, peaks, limits, unit in (
         ("speed", v, desc.velocity_limits(), "/s"),

@@ -62,7 +62,7 @@ def run(
             f"start-up budget: servo chain {budget['chain_p50_us']:.0f} us per cycle (median, in one process), "
             f"at most {budget['highest_rate_hz']:.0f} Hz fits; running at {budget['rate_hz']:g} Hz"
         )
-    robot = Robot.load(cfg["robot"])
+    robot = Robot.from_description(desc)
     layout = build_node_layout(cfg)
     specs = build_node_specs(cfg)
     lockstep = cfg["clock"] == "lockstep"

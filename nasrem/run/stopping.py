@@ -49,6 +49,12 @@ STOP_SIGNALS = {
 STOP_GRACE_S = 2.0
 
 
+def _asked(signum: int) -> tuple[str, int]:
+    """(how the event names it, the STOP_* kind) of a stop signal."""
+    sig = signal.Signals(signum)
+    return STOP_SIGNALS.get(sig, (sig.name, STOP_CONTROLLED))
+
+
 class ControlledStop:
     """The supervisor's :attr:`~nasrem.runtime.supervisor.Supervisor.controlled_stop` for a run."""
 
@@ -61,12 +67,12 @@ class ControlledStop:
         self.deadline = 0.0
 
     def __call__(self, signals: list[int]) -> bool:
-        kinds = [STOP_SIGNALS.get(signal.Signals(s), ("", STOP_CONTROLLED))[1] for s in signals]
-        kind = STOP_NOW if len(signals) > 1 or STOP_NOW in kinds else STOP_CONTROLLED
+        asked = [_asked(s) for s in signals]
+        kind = STOP_NOW if len(signals) > 1 or any(k == STOP_NOW for _, k in asked) else STOP_CONTROLLED
         if kind > self.kind:
             self.kind = kind
-            source = STOP_SIGNALS.get(signal.Signals(signals[-1]), (signal.Signals(signals[-1]).name, 0))[0]
-            if len(signals) > 1 and kind == STOP_NOW and STOP_NOW not in kinds[-1:]:
+            source, last_kind = asked[-1]
+            if kind == STOP_NOW and last_kind != STOP_NOW:  # a controlled stop asked for a second time
                 source += " again"
             v = self.out.value
             v["kind"] = kind
