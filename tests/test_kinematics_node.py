@@ -15,6 +15,7 @@ from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.inprocess import InProcessNodeSet
 from nasrem.interfaces.vocabulary import CZ_KINDS
+from nasrem.wm.contact_wrench import ContactWrench
 from nasrem.wm.inverses import InverseSupport
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics
 from nasrem.wm.representations import transform_from_xyz_rpy
@@ -59,7 +60,10 @@ def test_the_published_terms_follow_the_state_the_wrist_and_a_change_of_C_z(puma
 
     def expect(cz: CoordinateSystem, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None) -> None:
         kin, inv = CzKinematics(robot, cz), InverseSupport(6, robot.dof, k["w0"], k["lambda_max"])
-        kin.update(q, qd, wrench)
+        kin.update(q, qd)
+        if wrench is not None:  # the tool's wrench on the environment at C_z's tool point
+            at_point = ContactWrench(robot, cz.T_ee).compute(wrench, kin.T_world[:3, :3], np.zeros(6))
+            kin.wrench_in_cz(at_point, out=kin.wrench)
         inv.update(kin.J)
         assert int(out["src_tick"]) == tick and int(out["cz_kind"]) == CZ_KINDS[cz.kind]
         np.testing.assert_array_equal(out["q"], q)
@@ -70,7 +74,7 @@ def test_the_published_terms_follow_the_state_the_wrist_and_a_change_of_C_z(puma
         np.testing.assert_array_equal(out["N"], inv.N)
         assert float(out["manipulability"]) == inv.w and float(out["damping"]) == inv.lam
         assert bool(out["wrench_valid"]) == (wrench is not None)
-        np.testing.assert_array_equal(out["wrench"], kin.wrench if wrench is not None else np.zeros(6))
+        np.testing.assert_allclose(out["wrench"], kin.wrench if wrench is not None else np.zeros(6), rtol=0, atol=1e-12)
 
     cz = node.kin.cz
     for wrench in [None, rng.normal(size=6), rng.normal(size=6), None, None, rng.normal(size=6)]:

@@ -113,6 +113,13 @@ SCHEMA: dict[str, Any] = {
         "payload_mass_kg": _f(0.0, "payload carried by the simulated arm's tool [kg]", 0.0, 100.0),
         "payload_com_m": Field("vector", [0.0, 0.0, 0.0], "payload centre of mass in the tool frame [m]", size=3),
         "friction_scale": _f(1.0, "scale of the plant's friction against the model's", 0.0, 10.0),
+        "environment": Field(
+            "any",
+            [],
+            "fixed objects the tool tip can touch: [{name, box: [m] | sphere: m, pose: {xyz, rpy} (world), "
+            "solref, solimp, friction}] (nasrem.description.environment)",
+        ),
+        "tool_tip_radius_m": _f(0.01, "radius of the tool-tip sphere that touches the environment [m]", 1e-4, 0.5),
         "initial_q": Field(
             "vector",
             None,

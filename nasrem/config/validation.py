@@ -15,6 +15,7 @@ import yaml
 
 from nasrem.config.robot_facts import RobotFacts, _check_against_robot, robot_facts
 from nasrem.config.schema import SCHEMA, Field, _f
+from nasrem.description.environment import parse_environment
 from nasrem.errors import ConfigError, ConfigErrors, raise_all
 from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
 from nasrem.yaml_file import load_yaml, read_yaml
@@ -230,6 +231,7 @@ def validate(
         if rate_auto:
             cfg["servo_rate_auto"] = True
         cfg["obstacles"] = _validate_obstacles(cfg["obstacles"])
+        parse_environment(cfg["plant"]["environment"])  # (the plant parses it again; refused here first)
         checked = (robot_check or robot_facts)(cfg["robot"])
         facts = RobotFacts(checked) if isinstance(checked, int) else checked
         dof = facts.dof

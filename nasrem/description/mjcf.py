@@ -19,6 +19,7 @@ from xml.sax.saxutils import quoteattr
 import mujoco
 import numpy as np
 
+from nasrem.description.environment import EnvironmentObject, add_environment
 from nasrem.description.robot_description import RobotDescription
 
 #: Names shared with the simulated arm (``nasrem.hw``) so it can find what it reads and drives.
@@ -38,12 +39,33 @@ class MjcfOptions:
     capsule_radius_m: float = 0.04
     payload_mass_kg: float = 0.0
     payload_com_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # in the tool frame
+    #: Objects the tool tip can touch (:mod:`nasrem.description.environment`) and the tip's radius [m].
+    environment: tuple[EnvironmentObject, ...] = ()
+    tool_tip_radius_m: float = 0.01
 
 
 def coulomb_split(desc: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
     """(symmetric frictionloss, asymmetric bias) at the joints [N m]; see the module docstring."""
     pos, neg = desc.coulomb_friction()
     return (pos - neg) / 2.0, (pos + neg) / 2.0
+
+
+def tool_body_inertial(desc: RobotDescription, opt: MjcfOptions) -> tuple[float, np.ndarray, np.ndarray]:
+    """The body the wrist sensor carries: the tool's own (the description's ``tool`` mass) and the plant's
+    payload together. (mass [kg], centre of mass [m] in the tool frame, 3x3 inertia [kg m²] about it;
+    the payload is a near point mass, 1e-6 m kg m² on each axis, as the plant has always taken it)."""
+    tool = desc.tool_inertial
+    m_t, m_p = float(tool.mass), float(opt.payload_mass_kg)
+    c_t, c_p = np.asarray(tool.com, dtype=float), np.asarray(opt.payload_com_m, dtype=float)
+    mass = m_t + m_p
+    if mass <= 0.0:
+        return 0.0, c_p, np.zeros((3, 3))
+    com = (m_t * c_t + m_p * c_p) / mass
+    inertia = tool.inertia_matrix + np.eye(3) * 1e-6 * (m_p + (m_t if not any(tool.inertia) else 0.0))
+    for m, c in ((m_t, c_t), (m_p, c_p)):  # parallel axes to the common centre of mass
+        r = c - com
+        inertia = inertia + m * (float(r @ r) * np.eye(3) - np.outer(r, r))
+    return mass, com, inertia
 
 
 def _fmt(values: np.ndarray | list[float] | tuple[float, ...]) -> str:
@@ -145,10 +167,11 @@ def to_mjcf(desc: RobotDescription, options: MjcfOptions | None = None) -> str:
     # Tool body welded to the last link at the tool frame: the wrist F/T sensor measures what it carries.
     T_tool = desc.tool_in_last_joint()
     lines.append(f'{indent}<body name="{TOOL_BODY}" {_frame_attrs(T_tool)}>')
-    lines.append(
-        f'{indent}  <inertial pos="{_fmt(opt.payload_com_m)}" mass="{float(opt.payload_mass_kg)!r}"'
-        f' diaginertia="{_fmt([1e-6 * opt.payload_mass_kg] * 3)}"/>'
-    )
+    m_tool, c_tool, I_tool = tool_body_inertial(desc, opt)
+    if m_tool > 0.0:
+        lines.append(f"{indent}  " + _inertial(m_tool, c_tool, I_tool))
+    else:  # (MuJoCo refuses a zero fullinertia, not a zero diagonal)
+        lines.append(f'{indent}  <inertial pos="{_fmt(c_tool)}" mass="0.0" diaginertia="0 0 0"/>')
     lines.append(f'{indent}  <site name="{WRIST_SITE}" size="0.01"/>')
     lines.append(f"{indent}</body>")
     for _ in range(n):
@@ -212,6 +235,12 @@ def load_plant(desc: RobotDescription, options: MjcfOptions | None = None) -> mu
         from nasrem.description.mjcf_file import plant_from_file
 
         return plant_from_file(desc, options)
-    model = mujoco.MjModel.from_xml_string(to_mjcf(desc, options))
+    opt = options or MjcfOptions()
+    if opt.environment:
+        spec = mujoco.MjSpec.from_string(to_mjcf(desc, opt))
+        add_environment(spec, spec.body(TOOL_BODY), opt.environment, opt.tool_tip_radius_m)
+        model = spec.compile()
+    else:
+        model = mujoco.MjModel.from_xml_string(to_mjcf(desc, opt))
     apply_exact_inertias(model)
     return model

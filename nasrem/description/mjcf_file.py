@@ -29,6 +29,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from nasrem.description.environment import add_environment
 from nasrem.description.mjcf import (
     TOOL_BODY,
     WRIST_FORCE_SENSOR,
@@ -37,6 +38,7 @@ from nasrem.description.mjcf import (
     MjcfOptions,
     _quat_wxyz,
     coulomb_split,
+    tool_body_inertial,
 )
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
@@ -224,11 +226,16 @@ def plant_spec(desc: RobotDescription, options: MjcfOptions | None = None) -> mu
     T = desc.tool_in_tip
     # (named apart from the file's links: a URDF may well have a link called "tool")
     tool = tip.add_body(name=f"nasrem_{TOOL_BODY}", pos=T[:3, 3], quat=_quat_wxyz(T[:3, :3]))
-    tool.mass = float(opt.payload_mass_kg)
-    tool.ipos = np.asarray(opt.payload_com_m, dtype=float)
-    tool.inertia = np.full(3, 1e-6 * opt.payload_mass_kg)
+    m_tool, c_tool, I_tool = tool_body_inertial(desc, opt)
+    tool.mass = m_tool
+    tool.ipos = c_tool
+    if m_tool > 0.0:
+        tool.fullinertia = [I_tool[0, 0], I_tool[1, 1], I_tool[2, 2], I_tool[0, 1], I_tool[0, 2], I_tool[1, 2]]
+    else:  # (MuJoCo refuses a zero fullinertia, not a zero diagonal)
+        tool.inertia = np.zeros(3)
     tool.explicitinertial = True
     tool.add_site(name=WRIST_SITE, size=[0.01, 0.01, 0.01])
+    add_environment(spec, tool, opt.environment, opt.tool_tip_radius_m)
     spec.add_sensor(
         name=WRIST_FORCE_SENSOR,
         type=mujoco.mjtSensor.mjSENS_FORCE,

@@ -7,6 +7,8 @@ The format is part of the public API (documented in the README and ``robots/READ
     gravity: [0, 0, -9.81]        # optional, [m/s^2] in the world frame
     base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # optional; T_w: pose of the robot base in the world frame
     tool: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # optional; T_ee: tool frame in the last link frame
+    # the tool may also carry its own mass, beyond the wrist sensor (both the model and the plant carry it):
+    # tool: {xyz: [0, 0, 0.1], rpy: [0, 0, 0], mass: 0.5, com: [0, 0, -0.03], inertia: [Ixx, Iyy, Izz, Ixy, Iyz, Ixz]}
     links:
       - joint: revolute           # or: prismatic
         a: 0.0                    # [m]
@@ -96,6 +98,29 @@ class Motor:
 
 
 @dataclass(frozen=True)
+class ToolInertial:
+    """The tool's own body, between the wrist sensor and the tool point: mass [kg], centre of mass [m] in
+    the tool frame, inertia [kg m²] about the centre of mass in tool axes (Ixx Iyy Izz Ixy Iyz Ixz).
+
+    The world model adds it to the last link; the plant gives it to the body the wrist sensor carries,
+    so the sensor reads its weight (World Modeling compensates it, :mod:`nasrem.wm.contact_wrench`)."""
+
+    mass: float = 0.0
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """3x3 inertia about the centre of mass, tool axes [kg m²]."""
+        return _inertia_matrix(self.inertia)
+
+
+def _inertia_matrix(v: tuple[float, ...]) -> np.ndarray:
+    ixx, iyy, izz, ixy, iyz, ixz = v
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+@dataclass(frozen=True)
 class Link:
     """One row of the DH table plus the link's inertial parameters (frame i of the table)."""
 
@@ -120,8 +145,7 @@ class Link:
     @property
     def inertia_matrix(self) -> np.ndarray:
         """3x3 inertia about the centre of mass, frame-i axes [kg m²]."""
-        ixx, iyy, izz, ixy, iyz, ixz = self.inertia
-        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        return _inertia_matrix(self.inertia)
 
 
 @dataclass(frozen=True)
@@ -134,6 +158,7 @@ class RobotDescription:
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     T_world_base: np.ndarray = field(default_factory=lambda: np.eye(4))
     T_flange_tool: np.ndarray = field(default_factory=lambda: np.eye(4))
+    tool_inertial: ToolInertial = field(default_factory=ToolInertial)
     sensors: SensorSheet = field(default_factory=SensorSheet)
     source: str = "<memory>"
     #: A URDF or MJCF robot (:mod:`nasrem.description.robot_file`): the file, its kind (urdf | mjcf),
@@ -193,7 +218,8 @@ class RobotDescription:
             checked(v.choice, "convention", data["convention"], CONVENTIONS)
         gravity = checked(v.vector, "gravity", data.get("gravity", [0.0, 0.0, -9.81]), 3)
         T_w = checked(v.pose, "base", data.get("base"))
-        T_ee = checked(v.pose, "tool", data.get("tool"))
+        tool = checked(v.tool, "tool", data.get("tool"))
+        T_ee, tool_inertial = tool if tool is not None else (np.eye(4), ToolInertial())
         raw_links = data.get("links")
         if not isinstance(raw_links, list) or not raw_links:
             errors.append(ConfigError("links", "must be a non-empty list of links", source))
@@ -220,6 +246,7 @@ class RobotDescription:
             gravity=(gravity[0], gravity[1], gravity[2]),
             T_world_base=T_w,
             T_flange_tool=T_ee,
+            tool_inertial=tool_inertial,
             sensors=sensors,
             source=source,
             notes=tuple(notes),
@@ -307,6 +334,16 @@ class RobotDescription:
         """Tool frame (T_ee applied to the last link frame) in the last joint's frame, 4x4."""
         return self.link_in_joint(self.dof - 1) @ self.T_flange_tool
 
+    def tool_com_in_last_joint(self) -> np.ndarray:
+        """The tool body's centre of mass in the last joint's frame [m]."""
+        X = self.tool_in_last_joint()
+        return X[:3, :3] @ np.asarray(self.tool_inertial.com) + X[:3, 3]
+
+    def tool_inertia_in_last_joint(self) -> np.ndarray:
+        """The tool body's inertia about its centre of mass with the last joint's axes [kg m²]."""
+        R = self.tool_in_last_joint()[:3, :3]
+        return R @ self.tool_inertial.inertia_matrix @ R.T
+
     def com_in_joint(self, i: int) -> np.ndarray:
         """Centre of mass of link i in joint i's frame [m]."""
         X = self.link_in_joint(i)
@@ -388,6 +425,23 @@ class _Validator:
         rpy = self.vector(f"{key}.rpy", value.get("rpy", [0, 0, 0]), 3)
         return pose_from_xyz_rpy(np.array(xyz), np.array(rpy))
 
+    def tool(self, key: str, value: Any) -> tuple[np.ndarray, ToolInertial]:
+        """``tool: {xyz, rpy, mass, com, inertia}``: its frame in the flange's and its own body."""
+        if value is None:
+            return np.eye(4), ToolInertial()
+        if not isinstance(value, dict):
+            raise self.fail(key, "expected a mapping with xyz and rpy (and mass, com, inertia)")
+        self.allowed_keys(key, value, {"xyz", "rpy", "mass", "com", "inertia"})
+        T = self.pose(key, {k: value[k] for k in ("xyz", "rpy") if k in value})
+        mass = self.number(f"{key}.mass", value.get("mass", 0.0))
+        if mass < 0:
+            raise self.fail(f"{key}.mass", f"must be >= 0 [kg], got {mass:g}")
+        com = self.vector(f"{key}.com", value.get("com", [0, 0, 0]), 3)
+        inertia = self.vector(f"{key}.inertia", value.get("inertia", [0, 0, 0, 0, 0, 0]), 6)
+        if np.linalg.eigvalsh(_inertia_matrix(tuple(inertia))).min() < -1e-12:
+            raise self.fail(f"{key}.inertia", f"inertia tensor {inertia} is not positive semi-definite")
+        return T, ToolInertial(mass, (com[0], com[1], com[2]), tuple(inertia))  # type: ignore[arg-type]
+
     def sensors(self, key: str, value: Any) -> SensorSheet:
         if value is None:
             return SensorSheet()
@@ -442,14 +496,7 @@ class _Validator:
             raise self.fail(f"{key}.mass", f"must be >= 0, got {mass}")
         com = self.vector(f"{key}.com", row.get("com", [0, 0, 0]), 3)
         inertia = self.vector(f"{key}.inertia", row.get("inertia", [0, 0, 0, 0, 0, 0]), 6)
-        I = np.array(
-            [
-                [inertia[0], inertia[3], inertia[5]],
-                [inertia[3], inertia[1], inertia[4]],
-                [inertia[5], inertia[4], inertia[2]],
-            ]
-        )
-        if np.linalg.eigvalsh(I).min() < -1e-12:
+        if np.linalg.eigvalsh(_inertia_matrix(tuple(inertia))).min() < -1e-12:
             raise self.fail(f"{key}.inertia", f"inertia tensor {inertia} is not positive semi-definite")
         motor = self.motor(f"{key}.motor", row.get("motor"))
         rate_limits: list[float | None] = []

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from nasrem.description.environment import TOOL_TIP_GEOM, EnvironmentObject, parse_environment
 from nasrem.description.mjcf import (
     WRIST_FORCE_SENSOR,
     WRIST_SITE,
@@ -34,6 +35,7 @@ from nasrem.description.mjcf import (
     MjcfOptions,
     coulomb_split,
     load_plant,
+    tool_body_inertial,
 )
 from nasrem.description.robot_description import RobotDescription
 from nasrem.hw.wrist_gauges import WristGauges
@@ -44,6 +46,13 @@ SENSOR_JOINT_POSITION = 1
 SENSOR_JOINT_VELOCITY = 2
 SENSOR_JOINT_TORQUE = 3
 SENSOR_WRIST_GAUGE = 4
+
+
+def _quat(V: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) of the rotation matrix V."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(V).ravel())
+    return q
 
 
 def sensor_id(kind: int, manipulator: int, instance: int) -> int:
@@ -72,6 +81,8 @@ class PlantOptions:
     manipulator: int = 1
     coulomb_smoothing_rad_s: float = 1e-3
     brake_time_constant_s: float = 0.01
+    environment: tuple[EnvironmentObject, ...] = ()
+    tool_tip_radius_m: float = 0.01
 
     @property
     def brake_tau_s(self) -> float:
@@ -93,6 +104,8 @@ class PlantOptions:
             gauge_noise_std=p["gauge_noise_std"],
             seed=p["seed"],
             brake_time_constant_s=p["brake_time_constant_s"],
+            environment=parse_environment(p["environment"]),
+            tool_tip_radius_m=p["tool_tip_radius_m"],
         )
 
 
@@ -109,6 +122,8 @@ class SimulatedArm:
                 timestep_s=options.timestep_s,
                 payload_mass_kg=options.payload_mass_kg,
                 payload_com_m=options.payload_com_m,
+                environment=options.environment,
+                tool_tip_radius_m=options.tool_tip_radius_m,
             ),
         )
         self.model.dof_damping[:] *= options.friction_scale
@@ -129,6 +144,15 @@ class SimulatedArm:
         # robot's plant and a URDF or MJCF robot's).
         site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, WRIST_SITE)
         self.tool_body = int(self.model.site_bodyid[site])
+        # The tool tip's contacts with the environment (-1: no environment, nothing to touch).
+        self.tip_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, TOOL_TIP_GEOM)
+        #: The force the tool tip exerts on the environment [N], world frame, from MuJoCo's contact
+        #: solution (mj_contactForce): the truth the force paths are measured against (evaluation only).
+        self.contact_force = np.zeros(3)
+        #: The deepest penetration of the tool tip into an object [m] (0: no contact).
+        self.contact_depth_m = 0.0
+        self.in_contact = False
+        self._contact6 = np.zeros(6)
         # Preallocated outputs.
         self.tau_applied = np.zeros(self.dof)
         self.counts = np.zeros(self.dof, dtype=np.int64)  # whole counts
@@ -197,11 +221,16 @@ class SimulatedArm:
         mujoco.mj_forward(self.model, self.data)
 
     def set_payload(self, mass_kg: float, com_m: tuple[float, float, float]) -> None:
-        """Change the payload the tool carries (the world model does not know)."""
+        """Change the payload the tool carries (the world model does not know); the tool's own body stays."""
         b = self.tool_body
-        self.model.body_mass[b] = mass_kg
-        self.model.body_ipos[b] = com_m
-        self.model.body_inertia[b] = 1e-6 * mass_kg
+        mass, com, inertia = tool_body_inertial(self.desc, MjcfOptions(payload_mass_kg=mass_kg, payload_com_m=com_m))
+        w, V = np.linalg.eigh(inertia)
+        if np.linalg.det(V) < 0:
+            V[:, 0] = -V[:, 0]
+        self.model.body_mass[b] = mass
+        self.model.body_ipos[b] = com
+        self.model.body_inertia[b] = np.maximum(w, 0.0)
+        self.model.body_iquat[b] = _quat(V)
         mujoco.mj_setConst(self.model, self.data)
 
     def step(self, tau_cmd: np.ndarray) -> None:
@@ -287,8 +316,29 @@ class SimulatedArm:
         self._wrench_force[:] = self._force
         self._wrench_torque[:] = self._torque
         self.wrist.readings(self.wrench_true, out=self.gauges)
+        if self.tip_geom >= 0:
+            self._sense_contact()
         if noise is not None and self.opt.gauge_noise_std > 0:
             self.gauges += self.opt.gauge_noise_std * noise[2 * n :]
+
+    def _sense_contact(self) -> None:
+        """``contact_force``, ``contact_depth_m``, ``in_contact`` from MuJoCo's contacts of the tool tip."""
+        d, f6, tip = self.data, self._contact6, self.tip_geom
+        total = self.contact_force
+        total[:] = 0.0
+        depth = 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 != tip and c.geom2 != tip:
+                continue
+            mujoco.mj_contactForce(self.model, d, i, f6)
+            # f6[:3]: the force geom1 exerts on geom2, in the contact frame (rows of c.frame: the normal,
+            # pointing from geom1 to geom2, then two tangents); the tool's share has that sign if it is geom1.
+            f_world = c.frame.reshape(3, 3).T @ f6[:3]
+            total += f_world if c.geom1 == tip else -f_world
+            depth = max(depth, -float(c.dist))
+        self.contact_depth_m = depth
+        self.in_contact = depth > 0.0 or bool(total.any())
 
     @property
     def encoder_counts_per_rev(self) -> float:

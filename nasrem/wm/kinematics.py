@@ -169,6 +169,11 @@ class CzKinematics:
         if wrench_tool is not None:
             self.wrench_in_cz(wrench_tool, out=self.wrench)
 
+    @property
+    def T_world(self) -> np.ndarray:
+        """The C_z tool point's pose in the robot's world frame after :meth:`update` (a view, 4x4)."""
+        return self.T if self._ref_is_world else self._T_world
+
     def update_pose(self, q: np.ndarray) -> np.ndarray:
         """Only the tool pose ``T`` in C_z (one forward pass, no Jacobian); returns it."""
         pin.forwardKinematics(self.model, self.data, q)

@@ -60,6 +60,13 @@ def build_pinocchio_model(desc: RobotDescription) -> pin.Model:
         model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
         model.addFrame(pin.Frame(f"link{i + 1}", jid, _se3(desc.link_in_joint(i)), pin.FrameType.BODY))
         parent = jid
+    tool = desc.tool_inertial
+    if tool.mass > 0.0:  # the tool's own body rides on the last joint
+        model.appendBodyToJoint(
+            parent,
+            pin.Inertia(tool.mass, desc.tool_com_in_last_joint(), desc.tool_inertia_in_last_joint()),
+            pin.SE3.Identity(),
+        )
     model.addFrame(pin.Frame(FLANGE_FRAME, parent, _se3(desc.link_in_joint(desc.dof - 1)), pin.FrameType.OP_FRAME))
     model.addFrame(pin.Frame(TOOL_FRAME, parent, _se3(desc.tool_in_last_joint()), pin.FrameType.OP_FRAME))
     model.armature = desc.armature()

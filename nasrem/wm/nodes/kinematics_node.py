@@ -1,7 +1,8 @@
 """WM kinematics support at the servo rate (§4.1, fig. 5): z, ż, wrench, Jacobian and inverse in C_z.
 
-Every servo tick, from SP's newest joint state (and wrist wrench, moved from the sensor frame to the
-tool point with the sensor data sheet's ``T_tool_sensor``): the tool pose and twist in the C_z
+Every servo tick, from SP's newest joint state (and wrist wrench, turned into the wrench the tool exerts on
+the environment at C_z's tool point, its own weight removed: :mod:`nasrem.wm.contact_wrench`): the tool pose
+and twist in the C_z
 that Task Decomposition selected (``td.params``), the 6xN Jacobian in C_z, the singularity-robust
 inverse with its damping λ and manipulability, and the null-space projector (when the coordinator
 activated the inverse), published on ``wm.kinematics``. Status ``SINGULAR`` while the inverse is damped.
@@ -20,7 +21,7 @@ from nasrem.interfaces.vocabulary import CZ_KINDS, SUPPORT_INVERSE, uses_kinemat
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
-from nasrem.wm.forces import transform_wrench
+from nasrem.wm.contact_wrench import ContactWrench
 from nasrem.wm.inverses import InverseSupport
 from nasrem.wm.kinematics import CzKinematics
 from nasrem.wm.nodes.common import cz_from_params
@@ -64,11 +65,9 @@ class KinematicsNode(Node):
         self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg))
         self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]  # rewritten only when C_z changes
         self._wrench_in_record = False  # the record's wrench fields hold a valid wrench (else zeros)
-        # SP reports the wrench in the wrist sensor's frame; C_z's wrench is taken at the tool point.
-        desc = self.robot.description
-        T_tool_sensor = desc.sensors.wrist.T_tool_sensor if desc is not None else np.eye(4)
-        self._T_tool_sensor = None if np.array_equal(T_tool_sensor, np.eye(4)) else T_tool_sensor
-        self._wrench_tool = np.zeros(6)
+        # SP reports the wrench in the wrist sensor's frame; C_z's wrench is the tool's on the environment.
+        self.contact = ContactWrench(self.robot, self.kin.cz.T_ee)
+        self._wrench_point = np.zeros(6)
         k = cfg["wm"]["kinematics"]
         self.robot_kwargs = k
         self.inverse = InverseSupport(6, self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
@@ -96,6 +95,7 @@ class KinematicsNode(Node):
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.params.poll():
             self.kin.set_coordinates(cz_from_params(self.robot, self.params.value))
+            self.contact.set_tool_point(self.kin.cz.T_ee)
             self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]
             self._set_rows(self.params.value["task_rows"].astype(bool))
         if self.activation.poll():
@@ -108,17 +108,17 @@ class KinematicsNode(Node):
             return
         self.last_src = src
         self.wrist.poll()
-        wrench: np.ndarray | None = None
-        if self.wrist.published and bool(self._wrist.valid):
-            wrench = self._wrist.wrench
-            if self._T_tool_sensor is not None:
-                wrench = transform_wrench(self._T_tool_sensor, wrench, out=self._wrench_tool)
+        wrench = self._wrist.wrench if self.wrist.published and bool(self._wrist.valid) else None
         self._compute(s.q, s.qd, wrench, src)
 
-    def _compute(self, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None, src: int) -> None:
+    def _compute(self, q: np.ndarray, qd: np.ndarray, wrench_sensor: np.ndarray | None, src: int) -> None:
         """z, ż, J, the inverse and the wrench at (θ, θ̇), published for sample ``src``."""
         kin = self.kin
-        kin.update(q, qd, wrench)
+        kin.update(q, qd)
+        wrench = None
+        if wrench_sensor is not None:
+            wrench = self.contact.compute(wrench_sensor, kin.T_world[:3, :3], out=self._wrench_point)
+            kin.wrench_in_cz(wrench, out=kin.wrench)
         v = self._out
         v.src_tick[...] = src
         v.q[...] = q
