@@ -24,6 +24,7 @@ DYNAMICS_TERMS = {
     "feedforward": "tau_model (A, C, g)",
     "operational_space": "Lambda, mu and p (A, C, g)",
     "resolved_rate": "g (its joint PD + gravity)",
+    "hybrid_force": "Lambda, mu and p (A, C, g)",
 }
 
 
@@ -54,7 +55,8 @@ SCHEMA: dict[str, Any] = {
         "robot",
         None,
         "a shipped robot name, a path to a robot YAML, URDF or MJCF, or a mapping {file, base_link, tip_link, "
-        "tool, locked, joints, sensors} (nasrem.description.robot_file)",
+        "tool, locked, joints, sensors} (nasrem.description.robot_file), or {description: <name or YAML>, tool, "
+        "sensors}: a YAML robot with the run's own tool (frame, mass, com, inertia) and sensor sheet",
     ),
     "duration_s": _f(None, "run length [s]; default: the trajectory's own length; 0: until Ctrl-C", 0.0, nullable=True),
     "clock": Field("choice", "realtime", "realtime (wall clock) or lockstep (the arm's time drives)", choices=CLOCKS),
@@ -118,6 +120,14 @@ SCHEMA: dict[str, Any] = {
             [],
             "fixed objects the tool tip can touch: [{name, box: [m] | sphere: m, pose: {xyz, rpy} (world), "
             "solref, solimp, friction}] (nasrem.description.environment)",
+        ),
+        "substeps": Field(
+            "int",
+            1,
+            "MuJoCo integration steps per servo period, the command held over them (stiff contacts want a "
+            "finer step than the servo period)",
+            1,
+            64,
         ),
         "tool_tip_radius_m": _f(0.01, "radius of the tool-tip sphere that touches the environment [m]", 1e-4, 0.5),
         "initial_q": Field(
@@ -229,6 +239,16 @@ SCHEMA: dict[str, Any] = {
                 "their joint damping [N m s/rad]; default: from the robot's inertia (pd_omega)",
                 nullable=True,
             ),
+            "kf_force": _f(
+                0.1,
+                "hybrid_force: proportional gain on the force error [1] (below 1: the wrench is the filtered one)",
+                0.0,
+                10.0,
+            ),
+            "ki_force": _f(700.0, "hybrid_force: integral gain on the force error [1/s]", 0.0, 1e4),
+            "kv_force": _f(
+                10.0, "hybrid_force: active damping along the force direction, times Lambda [1/s]", 0.0, 1e4
+            ),
             "pd_omega": _f(
                 30.0,
                 "where pd_kp / pd_kv are not given [rad/s]: made per joint from the robot's inertia at the start, "
@@ -236,6 +256,47 @@ SCHEMA: dict[str, Any] = {
                 "joint and unstable for a light wrist)",
                 0.1,
                 1000.0,
+            ),
+        },
+        "force": {
+            # The force task of hybrid_force (nasrem.td.force_task), after the Cartesian plan's end.
+            "direction": Field(
+                "vector",
+                [0.0, 0.0, -1.0],
+                "the force-controlled direction in C_z axes: the tool pushes along it (normalised)",
+                size=3,
+            ),
+            "set_point_n": _f(20.0, "force the tool exerts along the direction while pressing [N]", 0.1, 1000.0),
+            "approach_speed_m_s": _f(0.005, "approach: speed along the direction until contact [m/s]", 1e-4, 0.5),
+            "approach_max_travel_m": _f(
+                0.03, "approach: no contact within this travel is a safety event (no_contact) [m]", 1e-4, 1.0
+            ),
+            "contact_n": _f(2.0, "contact is a force along the direction above this [N]", 0.01, 1000.0),
+            "ramp_s": _f(0.1, "press: the force set point ramps from the contact force to set_point_n [s]", 0.0, 10.0),
+            "press_s": _f(0.5, "press: time at the set point before sliding [s]", 0.0, 60.0),
+            "slide_m": Field(
+                "vector", [0.1, 0.0, 0.0], "slide: displacement across the surface in C_z axes [m] (0: none)", size=3
+            ),
+            "slide_s": _f(2.5, "slide: its duration [s]", 0.01, 60.0),
+            "release_s": _f(0.1, "release: the force set point ramps down to zero [s]", 0.0, 10.0),
+            "retract_m": _f(0.05, "retract: distance back against the direction [m]", 0.0, 1.0),
+            "retract_s": _f(1.0, "retract: its duration [s]", 0.01, 60.0),
+            "end_dwell_s": _f(0.5, "rest at the retracted pose at the end [s]", 0.0, 60.0),
+            "limit_n": _f(
+                60.0, "a wrench on the tool beyond this force [N] holds the arm (safety event force_limit)", 0.1, 1e4
+            ),
+            "contact_lost_fraction": _f(
+                0.25,
+                "contact lost: the force along the direction below this share of its set point ...",
+                0.0,
+                1.0,
+            ),
+            "contact_lost_s": _f(0.02, "... for this long [s] holds the arm (safety event contact_lost)", 0.001, 10.0),
+            "max_penetration_m": _f(
+                0.01,
+                "contact lost too: the tool moved on along the direction this far past where contact began [m]",
+                1e-4,
+                1.0,
             ),
         },
         "trajectory": {

@@ -195,6 +195,7 @@ GAINS_OF = {
     "resolved_rate": ("pd_kp", "pd_kv"),
     "computed_torque": ("kp", "kv"),
     "operational_space": (),
+    "hybrid_force": (),
 }
 
 
@@ -285,6 +286,7 @@ def validate(
         if cart and traj["space"] != "cartesian":
             raise ConfigError("td.trajectory.space", f"{td['servo_algorithm']} tracks a Cartesian trajectory")
         _check_task_space(cfg)
+        _check_force(cfg, data)
         try:
             _check_against_robot(cfg, facts)
         except ConfigError as exc:
@@ -296,6 +298,47 @@ def validate(
         if source:
             raise exc.with_source(source) from None
         raise
+
+
+def _refusal(key: str, message: str, *also: str) -> ConfigError:
+    """A refusal that names ``key`` and the other keys of the combination at fault."""
+    exc = ConfigError(key, message)
+    exc.also_keys = also
+    return exc
+
+
+def _check_force(cfg: dict[str, Any], data: dict[str, Any]) -> None:
+    """The force task of hybrid_force (nasrem.td.force_task): a force law needs a Cartesian C_z and plan
+    (checked with the Cartesian laws), runs in autonomous operation only (the operator's f_0 is not
+    mapped onto it), and its thresholds must be ordered; force segments under another law are refused."""
+    td = cfg["td"]
+    force, law = td["force"], td["servo_algorithm"]
+    given = isinstance(data.get("td"), dict) and data["td"].get("force") is not None
+    if law != "hybrid_force":
+        if given:
+            raise _refusal(
+                "td.force",
+                f"the force task runs under td.servo_algorithm hybrid_force only, not {law}",
+                "td.servo_algorithm",
+            )
+        return
+    if cfg["operator"]["algorithm"] != "autonomous":
+        raise _refusal(
+            "operator.algorithm",
+            f"hybrid_force's force task runs in autonomous operation; with {cfg['operator']['algorithm']} the "
+            "operator's set point (and f_0) would have to be mapped onto it, which job assignment does not do",
+            "td.servo_algorithm",
+        )
+    if not any(force["direction"]):
+        raise ConfigError("td.force.direction", "must not be zero: the force-controlled direction in C_z axes")
+    if not force["contact_n"] < force["set_point_n"] < force["limit_n"]:
+        raise _refusal(
+            "td.force.set_point_n",
+            f"expected contact_n < set_point_n < limit_n, got {force['contact_n']:g}, {force['set_point_n']:g}, "
+            f"{force['limit_n']:g} N",
+            "td.force.contact_n",
+            "td.force.limit_n",
+        )
 
 
 def _check_task_space(cfg: dict[str, Any]) -> None:
@@ -399,6 +442,8 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[st
         raise ConfigError("", "a run configuration must be a mapping", str(p))
     if isinstance(data.get("robot"), str):
         data["robot"] = robot_relative_to(p.parent, data["robot"])
+    elif isinstance(data.get("robot"), dict) and isinstance(data["robot"].get("description"), str):
+        data["robot"]["description"] = robot_relative_to(p.parent, data["robot"]["description"])
     elif isinstance(data.get("robot"), dict) and isinstance(data["robot"].get("file"), str):
         data["robot"]["file"] = str(Path(robot_relative_to(p.parent, data["robot"]["file"])).resolve())
     set_keys: list[str] = []

@@ -44,6 +44,7 @@ Coulomb |G| T_c; the friction torque opposes motion, τ_f(q̇) = -(B G² q̇ + |
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -179,6 +180,8 @@ class RobotDescription:
     def load(cls, name_or_path: str | Path | dict[str, Any]) -> RobotDescription:
         """Load a shipped robot by name (``robots/<name>/<name>.yaml``), a description (YAML, URDF,
         MJCF, or a YAML overlay with ``file:``) by path, or a ``robot: {file: ...}`` mapping."""
+        if isinstance(name_or_path, dict) and "description" in name_or_path:
+            return cls._with_tool(name_or_path)
         if isinstance(name_or_path, dict):  # robot: {file: ..., tip_link: ...} in a run config
             from nasrem.description.robot_file import load_file_description, spec_from_mapping
 
@@ -193,6 +196,22 @@ class RobotDescription:
         if isinstance(data, dict) and "file" in data:  # an overlay: the arm's URDF/MJCF plus what it lacks
             return load_file_description(spec_from_mapping(data, path.parent, str(path), key=""), str(path))
         return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def _with_tool(cls, data: dict[str, Any]) -> RobotDescription:
+        """``robot: {description: <shipped name or YAML path>, tool: {...}, sensors: {...}}``: a robot
+        description with the run's own tool (frame and body) and sensor data sheet in place of its own."""
+        v = _Validator("<run config>")
+        v.allowed_keys("robot", data, {"description", "tool", "sensors"})
+        base = cls.load(v.string("robot.description", data["description"]))
+        if base.file is not None:
+            raise v.fail("robot.description", "a URDF or MJCF robot takes its tool in robot: {file: ..., tool: ...}")
+        changes: dict[str, Any] = {}
+        if "tool" in data:
+            changes["T_flange_tool"], changes["tool_inertial"] = v.tool("robot.tool", data["tool"])
+        if "sensors" in data:
+            changes["sensors"] = v.sensors("robot.sensors", data["sensors"])
+        return dataclasses.replace(base, **changes)
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<memory>") -> RobotDescription:

@@ -227,6 +227,8 @@ class ArmNode(Node):
         s.qd_meas[:] = arm.qd_meas
         s.tau_meas[:] = arm.tau_meas
         s.wrench_true[:] = arm.wrench_true
+        s.contact_force[:] = arm.contact_force
+        s.contact_depth_m[...] = arm.contact_depth_m
         s.cmd_tick[...] = cmd_tick  # braking: the arm's own tick
         s.drive_state[...] = state
         s.latency_ns[...] = self.latency_ns  # of the command taken at this tick

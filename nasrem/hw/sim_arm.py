@@ -83,6 +83,7 @@ class PlantOptions:
     brake_time_constant_s: float = 0.01
     environment: tuple[EnvironmentObject, ...] = ()
     tool_tip_radius_m: float = 0.01
+    substeps: int = 1  # MuJoCo steps per servo period (the command held over them)
 
     @property
     def brake_tau_s(self) -> float:
@@ -106,6 +107,7 @@ class PlantOptions:
             brake_time_constant_s=p["brake_time_constant_s"],
             environment=parse_environment(p["environment"]),
             tool_tip_radius_m=p["tool_tip_radius_m"],
+            substeps=p["substeps"],
         )
 
 
@@ -119,7 +121,7 @@ class SimulatedArm:
         self.model = load_plant(
             desc,
             MjcfOptions(
-                timestep_s=options.timestep_s,
+                timestep_s=options.timestep_s / options.substeps,
                 payload_mass_kg=options.payload_mass_kg,
                 payload_com_m=options.payload_com_m,
                 environment=options.environment,
@@ -153,6 +155,10 @@ class SimulatedArm:
         self.contact_depth_m = 0.0
         self.in_contact = False
         self._contact6 = np.zeros(6)
+        self._force_now = np.zeros(3)
+        self._depth_now = 0.0
+        self._force_sum = np.zeros(3)
+        self._depth_max = 0.0
         # Preallocated outputs.
         self.tau_applied = np.zeros(self.dof)
         self.counts = np.zeros(self.dof, dtype=np.int64)  # whole counts
@@ -258,7 +264,20 @@ class SimulatedArm:
         np.tanh(f, out=f)
         np.abs(f, out=f)
         f *= self._neg_bias
-        mujoco.mj_step(self.model, self.data)
+        if self.tip_geom < 0:
+            for _ in range(self.opt.substeps):
+                mujoco.mj_step(self.model, self.data)
+            return
+        # With an environment: the contact force over the period is the mean over the substeps (the
+        # impulse over the period divided by it), the penetration the deepest.
+        self._force_sum[:] = 0.0
+        self._depth_max = 0.0
+        for _ in range(self.opt.substeps):
+            mujoco.mj_step(self.model, self.data)
+            self._contact_now()
+            self._force_sum += self._force_now
+            self._depth_max = max(self._depth_max, self._depth_now)
+        self._force_sum *= 1.0 / self.opt.substeps
 
     def brake(self) -> None:
         """Brake for one period: apply τ = -s · M(q) θ̇ / T_b [N m] and integrate (see :meth:`step`).
@@ -317,14 +336,16 @@ class SimulatedArm:
         self._wrench_torque[:] = self._torque
         self.wrist.readings(self.wrench_true, out=self.gauges)
         if self.tip_geom >= 0:
-            self._sense_contact()
+            self.contact_force[:] = self._force_sum
+            self.contact_depth_m = self._depth_max
+            self.in_contact = self._depth_max > 0.0 or bool(self._force_sum.any())
         if noise is not None and self.opt.gauge_noise_std > 0:
             self.gauges += self.opt.gauge_noise_std * noise[2 * n :]
 
-    def _sense_contact(self) -> None:
-        """``contact_force``, ``contact_depth_m``, ``in_contact`` from MuJoCo's contacts of the tool tip."""
+    def _contact_now(self) -> None:
+        """The tool tip's force on the environment and its penetration after the last MuJoCo step."""
         d, f6, tip = self.data, self._contact6, self.tip_geom
-        total = self.contact_force
+        total = self._force_now
         total[:] = 0.0
         depth = 0.0
         for i in range(d.ncon):
@@ -337,8 +358,7 @@ class SimulatedArm:
             f_world = c.frame.reshape(3, 3).T @ f6[:3]
             total += f_world if c.geom1 == tip else -f_world
             depth = max(depth, -float(c.dist))
-        self.contact_depth_m = depth
-        self.in_contact = depth > 0.0 or bool(total.any())
+        self._depth_now = depth
 
     @property
     def encoder_counts_per_rev(self) -> float:

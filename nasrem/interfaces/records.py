@@ -304,6 +304,10 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("qd_meas", "f8", (n,)),
                 ("tau_meas", "f8", (n,)),
                 ("wrench_true", "f8", (6,)),
+                # MuJoCo's contact solution: the tool tip's force on the environment, world frame [N], and
+                # its deepest penetration [m] (evaluation only; zero without contact or environment)
+                ("contact_force", "f8", (3,)),
+                ("contact_depth_m", "f8"),
                 ("cmd_tick", "i8"),
                 ("latency_ns", "i8"),  # sensor-to-torque for the command applied in this tick (-1: none new)
                 ("saturated", "u1"),
@@ -339,6 +343,9 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("x_d", "f8", (3,)),  # desired tool position in C_z [m]
                 ("x", "f8", (3,)),  # tool position in C_z [m]
                 ("e_x", "f8", (6,)),
+                ("f_d", "f8", (6,)),  # force set point: the tool's wrench on the environment, C_z axes [N, N m]
+                ("wrench", "f8", (6,)),  # the measured one (wm.kinematics; NaN: not valid)
+                ("force_phase", "u1"),  # ForcePhase of the force task (0: none)
                 ("dynamics_age_ticks", "i8"),
                 ("kinematics_age_ticks", "i8"),
                 ("manipulability", "f8"),

@@ -40,6 +40,7 @@ SUPPORTS_OF = {
     "feedforward": SUPPORT_KINEMATICS | SUPPORT_DYNAMICS | SUPPORT_TAU_MODEL,
     "operational_space": SUPPORT_KINEMATICS | SUPPORT_INVERSE | SUPPORT_DYNAMICS | SUPPORT_OPSPACE,
     "resolved_rate": SUPPORT_KINEMATICS | SUPPORT_INVERSE | SUPPORT_DYNAMICS,
+    "hybrid_force": SUPPORT_KINEMATICS | SUPPORT_INVERSE | SUPPORT_DYNAMICS | SUPPORT_OPSPACE,
 }
 
 
@@ -72,10 +73,13 @@ ALGORITHM_IDS = {
     "feedforward": 3,
     "operational_space": 4,
     "resolved_rate": 5,
+    "hybrid_force": 6,
 }
 ALGORITHM_NAMES = {v: k for k, v in ALGORITHM_IDS.items()}
 #: The servo algorithms whose control law reads the kinematics support's outputs (T, J, J_inv, N in C_z).
-CARTESIAN_ALGORITHMS = frozenset({"operational_space", "resolved_rate"})
+CARTESIAN_ALGORITHMS = frozenset({"operational_space", "resolved_rate", "hybrid_force"})
+#: The servo algorithms that control force in some directions (they read the wrench in C_z, ``wm.kinematics``).
+FORCE_ALGORITHMS = frozenset({"hybrid_force"})
 
 
 def uses_kinematics(algorithm: str, cartesian_plan: bool) -> bool:
@@ -110,6 +114,28 @@ class HoldReason(IntEnum):
     NO_DATA = 5
     OVERLOAD = 6  # the servo chain is starved (td.command's overload bits say how): nasrem.td.overload
     STOPPED = 7  # stopped on purpose (run.stop): held until the processes exit
+    # Force control's safety events (nasrem.td.force_task): the force task is aborted and the arm held.
+    FORCE_LIMIT = 8  # the wrench on the tool beyond td.force.limit_n
+    CONTACT_LOST = 9  # the force along the force direction fell away, or the tool moved on past the contact
+    WRIST_FAULT = 10  # no valid wrench from the wrist in a force-controlled phase
+    NO_CONTACT = 11  # the approach found no surface within td.force.approach_max_travel_m
+
+
+class ForcePhase(IntEnum):
+    """Where the force task of ``hybrid_force`` is (``hist.servo.force_phase``)."""
+
+    NONE = 0  # the position plan before the force task (or no force task)
+    APPROACH = 1  # moving along the force direction in position control until the wrench says contact
+    PRESS = 2  # force control along the force direction: the set point ramps up, then holds
+    SLIDE = 3  # pressing while the position set point moves across the surface
+    RELEASE = 4  # the force set point ramps down
+    RETRACT = 5  # position control again, away from the surface
+    DONE = 6  # holding the retracted pose in position control
+    ABORTED = 7  # a safety event ended the force task (the hold reason says which)
+
+
+#: Phases in which the force direction is force-controlled.
+FORCE_CONTROLLED_PHASES = frozenset({ForcePhase.PRESS, ForcePhase.SLIDE, ForcePhase.RELEASE})
 
 
 # run.stop kinds: how the supervisor asks the executor to stop the arm.

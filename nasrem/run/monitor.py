@@ -14,6 +14,7 @@ from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system
 from nasrem.interfaces.vocabulary import DRIVE_BRAKING, DRIVE_OFF, HoldReason, Mode, overload_causes
+from nasrem.run.force_metrics import ForceRecorder
 from nasrem.td.planner import JointTrajectory, make_trajectory
 from nasrem.wm.avoidance import ObstacleAvoidance, Sphere
 from nasrem.wm.kinematics import CzKinematics
@@ -73,6 +74,10 @@ class RunMonitor:
         self.joint_space = cfg["td"]["trajectory"]["space"] == "joint"
         self.kin_true = CzKinematics(robot, coordinate_system(robot, cfg))
         self.kin_des = CzKinematics(robot, coordinate_system(robot, cfg))
+        #: The force task's samples (hybrid_force), for the summary's force section.
+        self.force = (
+            ForceRecorder(cfg, self.kin_true.R_ref_world) if cfg["td"]["servo_algorithm"] == "hybrid_force" else None
+        )
         self.joint_err = _Accumulator(self.rate_hz)
         self.cart_err = _Accumulator(self.rate_hz)
         self.torque_limits = robot.torque_limits
@@ -152,6 +157,8 @@ class RunMonitor:
 
     def _on_servo(self, s: np.ndarray) -> None:
         self.servo_samples += len(s)
+        if self.force is not None:
+            self.force.on_servo(s)
         self.servo_digest.update(np.ascontiguousarray(s["tau"]).tobytes())
         ticks = s["src_tick"]
         if self.operator_reference:
@@ -194,6 +201,8 @@ class RunMonitor:
 
     def _on_hw(self, h: np.ndarray) -> None:
         self.hw_samples += len(h)
+        if self.force is not None:
+            self.force.on_hw(h)
         ticks = h["tick"]
         self.last_tick = int(ticks[-1])
         over = np.abs(h["tau_applied"]) > self.torque_limits * (1 + 1e-9)

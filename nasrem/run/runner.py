@@ -19,6 +19,7 @@ from nasrem.run.stopping import ControlledStop
 from nasrem.run.summary import build_summary
 from nasrem.runtime.rt import CpuLatencyRequest
 from nasrem.runtime.supervisor import Health, Supervisor
+from nasrem.td.force_task import force_task_length_s
 from nasrem.td.planner import make_trajectory
 from nasrem.viewer.rerun_mode import RerunMode
 from nasrem.wm.robot import Robot
@@ -30,7 +31,7 @@ def run_duration_s(cfg: dict[str, Any], duration: float | None) -> float:
         return duration
     if cfg["duration_s"] is not None:
         return float(cfg["duration_s"])
-    return make_trajectory(cfg).duration_s
+    return make_trajectory(cfg).duration_s + force_task_length_s(cfg)
 
 
 def run(

@@ -121,6 +121,7 @@ def build_summary(
             "min_clearance_m": _round(mon.min_clearance_m) if mon.clearance else None,
         },
         "payload": _payload_summary(sup.gds, cfg),
+        "force": mon.force.summary() if mon.force is not None else None,
         "samples_lost": mon.lost,
         "servo_digest": mon.servo_digest.hexdigest(),
         "exit_code": exit_code,

@@ -10,6 +10,17 @@ torque τ_act, for one of the servo algorithms
 - ``feedforward``: τ = τ_model(θ_d, θ̇_d, θ̈_d) + Kp e + Kv ė (fig. 8), τ_model from the dynamics support,
 - ``operational_space``: τ = Jᵀ (Λ (ẍ_d + Kp e_x + Kv ė_x) + μ + p) + Nᵀ τ_posture with J at the servo rate
   and Λ, μ, p, J̄ from the dynamics support; the posture torque keeps redundant arms near ``td.posture``,
+- ``hybrid_force``: hybrid position/force control in Khatib's unified operational-space form (Khatib 1987,
+  "A unified approach for motion and force control of robot manipulators: the operational space
+  formulation", IEEE J. Robotics and Automation 3(1)): with Ω̄ = n nᵀ the force-controlled direction n of
+  C_z and Ω = I - Ω̄, F = Λ (Ω (ẍ_d + Kp e_x + Kv ė_x) - Ω̄ kv_f ẋ) + Ω̄ (f_d + kf (f_d - f) + ki ∫(f_d - f))
+  + μ + p, τ = Jᵀ F + Nᵀ τ_posture; without a force-controlled direction it is ``operational_space``. Λ Ω
+  keeps the coupling Λ_nt a_t along n: with the tool held along n by the surface it cancels what the
+  tangential acceleration would push into it (projecting it away, Ω Λ Ω, doubled the force errors of the
+  slide). (Why
+  this form and not Raibert and Craig's 1981 selection in joint space: the motion directions stay
+  decoupled through Λ, and An and Hollerbach 1987 showed the joint-space form unstable in some
+  configurations of an arm; and it reuses the operational-space terms the dynamics support already makes.)
 - ``resolved_rate``: θ̇_cmd = J_inv (ẋ_d + Kp_x e_x) with the kinematics support's damped inverse, θ_cmd
   integrated, tracked with a joint PD + gravity,
 
@@ -64,6 +75,12 @@ class ServoInputs:
         self.N_T = np.zeros((n, n))
         self.N_kin = np.zeros((n, n))  # null-space projector of the kinematics support's inverse
         self.tau_avd = np.zeros(n)
+        # Force control (hybrid_force): the tool's measured wrench on the environment and its set point in
+        # C_z axes [N, N m], the force-controlled direction (unit, C_z axes) and whether it is in force now.
+        self.wrench = np.zeros(6)
+        self.f_d = np.zeros(6)
+        self.force_direction = np.array([0.0, 0.0, -1.0])
+        self.force_controlled = False
 
 
 class ServoExecutor:
@@ -103,6 +120,13 @@ class ServoExecutor:
         self.q_cmd = np.zeros(dof)
         self.qd_cmd = np.zeros(dof)
         self._tau_posture = np.zeros(dof)
+        self._a_x = np.zeros(6)
+        self._F = np.zeros(6)
+        self._Omega_bar = np.zeros((6, 6))
+        #: The force error's integral [N] (hybrid_force), reset whenever the force direction enters force control.
+        self.f_integral = np.zeros(6)
+        self._f_e = np.zeros(6)
+        self._was_force = False
         self._b = np.zeros(dof)
         self._tmp = np.zeros(dof)
         self._neg_limits = -self.torque_limits
@@ -132,6 +156,9 @@ class ServoExecutor:
         self.k_posture_rate = float(gains.get("k_posture_rate", 0.0))
         self.pd_kp = np.asarray(gains["pd_kp"], dtype=float)
         self.pd_kv = np.asarray(gains["pd_kv"], dtype=float)
+        self.kf_force = float(gains.get("kf_force", 0.0))
+        self.ki_force = float(gains.get("ki_force", 0.0))
+        self.kv_force = float(gains.get("kv_force", 0.0))
         self.q_cmd_initialised = False
 
     @property
@@ -146,13 +173,14 @@ class ServoExecutor:
             np.multiply(self.hold_kv, x.qd, out=self.tau_demand)
             np.subtract(x.g, self.tau_demand, out=self.tau_demand)
             self.q_cmd_initialised = False
+            self._was_force = False
         else:
             self.mode = Mode.RUNNING
             self.hold_reason = HoldReason.NONE
             self._control(x)
         demand, lim = self.tau_demand, self.torque_limits
         np.add(demand, x.tau_avd, out=demand)
-        key = (self.algorithm_id, self.mode)
+        key = (self.algorithm_id, self.mode + 8 * x.force_controlled)  # (a switch into force control blends too)
         if self._have_last and key != self._last_key and self.blend_cycles:
             np.subtract(self._last_demand, demand, out=self._blend_offset)
             self._blend_left = self.blend_cycles
@@ -205,6 +233,8 @@ class ServoExecutor:
                 out=out,
             )
             out -= x.friction
+        elif alg == "hybrid_force":
+            self._hybrid_force(x, out)
         elif alg == "resolved_rate":
             if not self.q_cmd_initialised:
                 self.q_cmd[:] = x.q
@@ -224,3 +254,37 @@ class ServoExecutor:
             pd_gravity_torque(self.e, self.ed, x.g, self.pd_kp, self.pd_kv, out=out)
         else:  # pragma: no cover - guarded by set_algorithm
             raise ValueError(alg)
+        if not (alg == "hybrid_force" and x.force_controlled):
+            self._was_force = False
+
+    def _hybrid_force(self, x: ServoInputs, out: np.ndarray) -> None:
+        """The hybrid position/force law of the module docstring into ``out`` [N m]."""
+        pose_error(x.T, x.T_d, out=self.e_x)
+        np.matmul(x.J, x.qd, out=self.xd)
+        np.subtract(x.xd_d, self.xd, out=self.ed_x)
+        a, F = self._a_x, self._F
+        np.multiply(self.kp_x, self.e_x, out=a)
+        a += self.kv_x * self.ed_x
+        a += x.xdd_d
+        if x.force_controlled:
+            n, Ob = x.force_direction, self._Omega_bar
+            Ob[:3, :3] = np.outer(n, n)
+            a -= Ob @ (a + self.kv_force * self.xd)  # Ω a - Ω̄ kv_f ẋ
+            np.matmul(x.Lambda, a, out=F)
+            if not self._was_force:
+                self.f_integral[:] = 0.0
+                self._was_force = True
+            np.subtract(x.f_d, x.wrench, out=self._f_e)
+            np.matmul(Ob, self._f_e, out=self._f_e)
+            self.f_integral += (self.ki_force * self.period_s) * self._f_e
+            F += Ob @ x.f_d
+            F += self.kf_force * self._f_e
+            F += self.f_integral
+        else:
+            np.matmul(x.Lambda, a, out=F)
+        F += x.mu
+        F += x.p
+        np.matmul(x.J.T, F, out=out)
+        posture_torque(x.q, x.qd, self.posture, self.k_posture, self.kv_posture, x.A, out=self._tau_posture)
+        out += x.N_T @ self._tau_posture
+        out -= x.friction

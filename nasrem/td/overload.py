@@ -49,7 +49,7 @@ def law_delay_margin_s(algorithm: str, gains: dict[str, Any], inertia_diag: np.n
     the start configuration, rotors included)."""
     if algorithm == "computed_torque":
         return pd_delay_margin_s(gains["kp"], gains["kv"])
-    if algorithm == "operational_space":
+    if algorithm in ("operational_space", "hybrid_force"):  # (hybrid_force: its position directions)
         return pd_delay_margin_s(gains["kp_cartesian"], gains["kv_cartesian"])
     return pd_delay_margin_s(gains["pd_kp"], gains["pd_kv"], inertia_diag)
 

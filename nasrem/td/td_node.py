@@ -53,6 +53,7 @@ from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
 from nasrem.td.executor import ServoExecutor, ServoInputs
+from nasrem.td.force_task import FRICTION_SMOOTHING_RAD_S, ForceTask, ForceTaskParams
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
 from nasrem.td.plan_clock import PlanClock, controlled_stop_ticks
 from nasrem.td.plan_resume import PlanResume
@@ -121,7 +122,9 @@ class ServoTaskDecompositionNode(Node):
         self.supervisor = OverloadSupervisor(self._overload_limits(cfg))
         # Friction is compensated at the *planned* velocity (J_inv ẋ_d for Cartesian set points): with
         # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal.
-        self.friction_model = FrictionModel.of(robot)
+        self.friction_model = FrictionModel.of(
+            robot, FRICTION_SMOOTHING_RAD_S if td["servo_algorithm"] == "hybrid_force" else 0.0
+        )
         self._qd_friction = np.zeros(n)
         self.trajectory: JointTrajectory | CartesianTrajectory = make_trajectory(cfg)
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
@@ -131,6 +134,12 @@ class ServoTaskDecompositionNode(Node):
         self.resume = PlanResume(self.trajectory, n, self.dt)
         self.inputs = ServoInputs(n)
         self.inputs.q_d[:] = q0
+        # The force task (hybrid_force): approach, press, slide, release, retract after the plan's end.
+        force = td["servo_algorithm"] == "hybrid_force"
+        self.force_task = ForceTask(ForceTaskParams.from_config(td["force"]), self.dt) if force else None
+        if self.force_task is not None:
+            self.inputs.force_direction[:] = self.force_task.p.direction
+        self._wrench_valid = False
         # Freshness limits [ticks].
         stale = cfg["wm"]["stale_after_periods"]
         self.stale_state = max(1, math.ceil(stale))
@@ -313,6 +322,10 @@ class ServoTaskDecompositionNode(Node):
         def apply(new: dict[str, Any], key: str, value: Any) -> str:
             if key.startswith("td.trajectory"):
                 raise ConfigError(key, "the trajectory cannot change while running")
+            if key.startswith("td.force") or (self.force_task is None) != (
+                new["td"]["servo_algorithm"] != "hybrid_force"
+            ):
+                raise ConfigError(key, "hybrid_force and its force task cannot be switched or changed while running")
             td = new["td"]
             self.executor.set_algorithm(td["servo_algorithm"], self._gains(td))
             self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
@@ -383,6 +396,8 @@ class ServoTaskDecompositionNode(Node):
         Jacobian, its inverse and null-space projector only where the command uses them."""
         x, k = self.inputs, self._kin
         x.T[:] = k.T
+        x.wrench[:] = k.wrench
+        self._wrench_valid = bool(k.wrench_valid)
         if self.needs_kinematics:
             x.J[:] = k.J
             x.J_inv[:] = k.J_inv
@@ -402,9 +417,25 @@ class ServoTaskDecompositionNode(Node):
             return HoldReason.STALE_KINEMATICS
         if src - int(self._dyn.src_tick) > self.stale_dynamics:
             return HoldReason.STALE_DYNAMICS
-        if self.executor.algorithm == "operational_space" and not bool(self._dyn.opspace_valid):
+        if self.executor.algorithm in ("operational_space", "hybrid_force") and not bool(self._dyn.opspace_valid):
             return HoldReason.STALE_DYNAMICS
         return HoldReason.NONE
+
+    def _force_task(self, reason: HoldReason) -> HoldReason:
+        """The force task's set points for this cycle, and the hold reason with its safety events: a hold
+        for any other reason while it is under way ends it too (the surface is not waited for)."""
+        task, x = self.force_task, self.inputs
+        assert task is not None
+        if reason != HoldReason.NONE:
+            if task.active:
+                task.abort(reason)
+            x.force_controlled = False
+            return reason
+        plan_done = self.plan_clock.s >= self.trajectory.duration_s
+        reason = task.step(plan_done, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d)
+        x.force_controlled = task.force_controlled and reason == HoldReason.NONE
+        x.f_d[:] = task.f_d
+        return reason
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self.state.poll()
@@ -446,6 +477,8 @@ class ServoTaskDecompositionNode(Node):
             reason = HoldReason.OVERLOAD
         self._plan(src, running=reason == HoldReason.NONE)
         self._job_assignment()
+        if self.force_task is not None:
+            reason = self._force_task(reason)
         if self.joint_space:
             self.friction_model.compute(x.qd_d, x.friction)
         else:
@@ -486,6 +519,9 @@ class ServoTaskDecompositionNode(Node):
         if not self.joint_space:
             h.x_d[:] = self._x_plan  # joint space: NaN, set in configure
         h.e_x[:] = e.e_x
+        h.f_d[:] = x.f_d
+        h.wrench[:] = x.wrench if self._wrench_valid else np.nan
+        h.force_phase[...] = self.force_task.phase if self.force_task is not None else 0
         h.dynamics_age_ticks[...] = src - int(self._dyn.src_tick) if self.dyn.published else -1
         if self.kin.published:
             k = self._kin

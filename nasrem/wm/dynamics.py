@@ -50,9 +50,15 @@ class FrictionModel:
     """The actuator friction torque acting on the joints [N m], computed without allocating.
 
     τ_f(θ̇) = -(B G² θ̇ + c(θ̇)) with c = |G| T_c+ for θ̇ > 0, |G| T_c- (< 0) for θ̇ < 0, 0 at θ̇ = 0.
+
+    With ``smoothing_rad_s`` > 0 the sign is tanh(θ̇ / smoothing): a compensation at a planned velocity
+    then fades in through zero speed instead of stepping to the full Coulomb torque for a joint that
+    barely moves (which a Cartesian set point's joint rates J⁻¹ ż_d do for some joints all the time).
     """
 
-    def __init__(self, viscous: np.ndarray, coulomb_pos: np.ndarray, coulomb_neg: np.ndarray) -> None:
+    def __init__(
+        self, viscous: np.ndarray, coulomb_pos: np.ndarray, coulomb_neg: np.ndarray, smoothing_rad_s: float = 0.0
+    ) -> None:
         self.viscous = np.array(viscous, dtype=float)
         self.coulomb_pos = np.array(coulomb_pos, dtype=float)
         self.coulomb_neg = np.array(coulomb_neg, dtype=float)
@@ -68,17 +74,22 @@ class FrictionModel:
         self.has_friction = bool(np.any(self.viscous != 0) or np.any(self._sym != 0) or np.any(self._asym != 0))
         self._sign = np.zeros(n)
         self._tmp = np.zeros(n)
+        self._inv_smoothing = 1.0 / smoothing_rad_s if smoothing_rad_s > 0.0 else 0.0
 
     @classmethod
-    def of(cls, robot: Robot) -> FrictionModel:
-        return cls(robot.viscous, robot.coulomb_pos, robot.coulomb_neg)
+    def of(cls, robot: Robot, smoothing_rad_s: float = 0.0) -> FrictionModel:
+        return cls(robot.viscous, robot.coulomb_pos, robot.coulomb_neg, smoothing_rad_s)
 
     def compute(self, qd: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Friction torque at joint velocity ``qd`` [rad/s] into ``out`` (N,) [N m]; returns ``out``."""
         if not self.has_friction:
             out[:] = 0.0
             return out
-        np.sign(qd, out=self._sign)
+        if self._inv_smoothing:
+            np.multiply(qd, self._inv_smoothing, out=self._sign)
+            np.tanh(self._sign, out=self._sign)
+        else:
+            np.sign(qd, out=self._sign)
         np.multiply(self._sym, self._sign, out=out)
         np.abs(self._sign, out=self._sign)
         np.multiply(self._asym, self._sign, out=self._tmp)
