@@ -293,7 +293,7 @@ SCHEMA: dict[str, Any] = {
             ),
             "contact_lost_s": _f(0.02, "... for this long [s] holds the arm (safety event contact_lost)", 0.001, 10.0),
             "max_penetration_m": _f(
-                0.01,
+                0.003,
                 "contact lost too: the tool moved on along the direction this far past where contact began [m]",
                 1e-4,
                 1.0,

@@ -313,7 +313,9 @@ def _check_force(cfg: dict[str, Any], data: dict[str, Any]) -> None:
     mapped onto it), and its thresholds must be ordered; force segments under another law are refused."""
     td = cfg["td"]
     force, law = td["force"], td["servo_algorithm"]
-    given = isinstance(data.get("td"), dict) and data["td"].get("force") is not None
+    raw = data["td"].get("force") if isinstance(data.get("td"), dict) else None
+    # set by the user (a configuration validated before carries the defaults: not a force task of its own)
+    given = isinstance(raw, dict) and force != _validate_tree("td.force", SCHEMA["td"]["force"], {})
     if law != "hybrid_force":
         if given:
             raise _refusal(

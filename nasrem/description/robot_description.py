@@ -457,8 +457,15 @@ class _Validator:
             raise self.fail(f"{key}.mass", f"must be >= 0 [kg], got {mass:g}")
         com = self.vector(f"{key}.com", value.get("com", [0, 0, 0]), 3)
         inertia = self.vector(f"{key}.inertia", value.get("inertia", [0, 0, 0, 0, 0, 0]), 6)
-        if np.linalg.eigvalsh(_inertia_matrix(tuple(inertia))).min() < -1e-12:
+        w = np.linalg.eigvalsh(_inertia_matrix(tuple(inertia)))
+        if w.min() < -1e-12:
             raise self.fail(f"{key}.inertia", f"inertia tensor {inertia} is not positive semi-definite")
+        if w[0] + w[1] < w[2] * (1 - 1e-9):
+            raise self.fail(
+                f"{key}.inertia",
+                f"inertia tensor {inertia} is not a body's: its principal moments {w.round(6).tolist()} break "
+                "A + B >= C",
+            )
         return T, ToolInertial(mass, (com[0], com[1], com[2]), tuple(inertia))  # type: ignore[arg-type]
 
     def sensors(self, key: str, value: Any) -> SensorSheet:

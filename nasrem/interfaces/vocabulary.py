@@ -121,6 +121,11 @@ class HoldReason(IntEnum):
     NO_CONTACT = 11  # the approach found no surface within td.force.approach_max_travel_m
 
 
+#: Holds in which a Cartesian law keeps the pose where it stopped (position control, zero velocity) instead
+#: of the gravity-and-damping hold: the tool lost its surface, or found none, and must not coast on.
+POSITION_HOLDS = frozenset({HoldReason.CONTACT_LOST, HoldReason.NO_CONTACT})
+
+
 class ForcePhase(IntEnum):
     """Where the force task of ``hybrid_force`` is (``hist.servo.force_phase``)."""
 

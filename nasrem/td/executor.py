@@ -26,7 +26,8 @@ torque τ_act, for one of the servo algorithms
 
 plus τ_avd from the avoidance support when obstacles are configured. When its inputs are stale or SP
 reports a comparator fault it switches to a **safe hold**: τ = g(θ) - Kv_hold θ̇ with the newest g, and
-says why (``hold_reason``). Every command is clipped to the actuator torque limits; demands beyond them
+says why (``hold_reason``); after a lost or missing contact (``POSITION_HOLDS``) ``hybrid_force`` holds the
+pose instead, in position control. Every command is clipped to the actuator torque limits; demands beyond them
 are counted.
 
 No process code: :mod:`nasrem.td.td_node` feeds it from the global data system.
@@ -36,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nasrem.interfaces.vocabulary import ALGORITHM_IDS, CARTESIAN_ALGORITHMS, HoldReason, Mode
+from nasrem.interfaces.vocabulary import ALGORITHM_IDS, CARTESIAN_ALGORITHMS, POSITION_HOLDS, HoldReason, Mode
 from nasrem.wm.control import (
     cartesian_computed_torque,
     computed_torque,
@@ -167,7 +168,13 @@ class ServoExecutor:
 
     def compute(self, x: ServoInputs, hold_reason: HoldReason) -> np.ndarray:
         """τ_act [N m] for this cycle (also in ``self.tau``); holds when ``hold_reason`` is not NONE."""
-        if hold_reason != HoldReason.NONE:
+        if hold_reason in POSITION_HOLDS and self.algorithm == "hybrid_force":
+            # the tool lost (or found no) surface: hold the pose the force task latched, in position control
+            self.mode = Mode.HOLD
+            self.hold_reason = hold_reason
+            x.force_controlled = False
+            self._hybrid_force(x, self.tau_demand)
+        elif hold_reason != HoldReason.NONE:
             self.mode = Mode.HOLD
             self.hold_reason = hold_reason
             np.multiply(self.hold_kv, x.qd, out=self.tau_demand)

@@ -21,7 +21,9 @@ C_z axes) is force-controlled:
 Safety (each aborts the task and holds the arm, latched, with its hold reason): the wrench's force
 beyond ``limit_n`` in any phase (``FORCE_LIMIT``); in a force-controlled phase, the force along n below
 ``contact_lost_fraction`` of f_d for ``contact_lost_s``, or the tool ``max_penetration_m`` past the
-contact point along n (``CONTACT_LOST``: without it the force law would dive into the missing surface);
+contact point along n (``CONTACT_LOST``: without it the force law would dive into the missing surface;
+the arm then holds the pose where it was lost in position control, as after ``NO_CONTACT``, instead of
+the gravity-and-damping hold, which would let it coast on);
 from the approach on, no valid wrench (``WRIST_FAULT``); and any other hold while the tool is in contact
 or approaching (the surface may have moved meanwhile: the task is not resumed).
 
@@ -35,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from nasrem.interfaces.vocabulary import FORCE_CONTROLLED_PHASES, ForcePhase, HoldReason
+from nasrem.interfaces.vocabulary import FORCE_CONTROLLED_PHASES, POSITION_HOLDS, ForcePhase, HoldReason
 
 #: The approach's speed ramps in over this time [s] (a quintic from rest).
 APPROACH_RAMP_S = 0.1
@@ -124,6 +126,7 @@ class ForceTask:
         self._above = 0
         self._low_s = 0.0
         self._travel = 0.0
+        self._hold_T = np.eye(4)
 
     @property
     def active(self) -> bool:
@@ -135,12 +138,15 @@ class ForceTask:
         self.t_phase = 0.0
         self._p0[:] = p0
 
-    def abort(self, reason: HoldReason) -> None:
-        """End the task on a safety event (latched: the executor holds from now on)."""
+    def abort(self, reason: HoldReason, T_meas: np.ndarray | None = None) -> None:
+        """End the task on a safety event (latched: the executor holds from now on); for a position hold
+        (``POSITION_HOLDS``) at ``T_meas``, the tool's pose when it happened."""
         self.phase = ForcePhase.ABORTED
         self.hold_reason = reason
         self.force_controlled = False
         self.f_d[:] = 0.0
+        if T_meas is not None:
+            self._hold_T[:] = T_meas
 
     def step(
         self,
@@ -159,6 +165,10 @@ class ForceTask:
         ``wrench``: the tool's wrench on the environment in C_z axes, valid if ``wrench_valid``."""
         p = self.p
         if self.phase == ForcePhase.ABORTED:
+            if self.hold_reason in POSITION_HOLDS:  # the pose where it stopped, at rest
+                T_d[:] = self._hold_T
+                xd_d[:] = 0.0
+                xdd_d[:] = 0.0
             return self.hold_reason
         if self.phase == ForcePhase.NONE:
             if not plan_done:
@@ -208,7 +218,7 @@ class ForceTask:
                 xdd_d[:] = 0.0
                 self.f_d[:3] = n * self._f0
             elif travel > p.approach_max_travel_m:
-                self.abort(HoldReason.NO_CONTACT)
+                self.abort(HoldReason.NO_CONTACT, T_meas)
             return self.hold_reason
         if self.phase == ForcePhase.PRESS:
             T_d[:3, 3] = self._p0
@@ -255,7 +265,7 @@ class ForceTask:
             self._low_s = self._low_s + self.dt if low else 0.0
             past = float(n @ (T_meas[:3, 3] - self._contact_p)) > p.max_penetration_m
             if self._low_s >= p.contact_lost_s or past:
-                self.abort(HoldReason.CONTACT_LOST)
+                self.abort(HoldReason.CONTACT_LOST, T_meas)
         return self.hold_reason
 
 
