@@ -314,7 +314,7 @@ def puma_force_run() -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
 
 
 def test_puma_force_meets_its_bounds_against_mujocos_contact_force(puma_force_run: Any) -> None:
-    force, h, s = puma_force_run
+    force, _, s = puma_force_run
     assert force["completed"], force
     assert force["settle_s"] <= 0.3
     assert force["rms_error_n"] <= 1.0
@@ -326,7 +326,7 @@ def test_puma_force_meets_its_bounds_against_mujocos_contact_force(puma_force_ru
 
 
 def test_a_wrist_dropout_while_pressing_holds_the_arm() -> None:
-    force, h, s = _run_force(["duration_s=5"], fault_at_s=4.4)
+    force, _, s = _run_force(["duration_s=5"], fault_at_s=4.4)
     reasons = s["hold_reason"][s["mode"] == Mode.HOLD]
     assert reasons.size and (reasons == HoldReason.WRIST_FAULT).all()
     assert force["final_phase"] == "aborted"
@@ -335,8 +335,11 @@ def test_a_wrist_dropout_while_pressing_holds_the_arm() -> None:
 def test_sliding_off_the_table_is_contact_lost_not_a_dive() -> None:
     """The table ends 4 cm along the slide: the force task holds the arm with contact_lost, and the tool
     sinks no more than the penetration bound past the surface."""
-    table = "[{name: table, box: [0.16, 0.4, 0.05], pose: {xyz: [0.54, -0.15, 0.225]}, solref: [-10000, -150], solimp: [0.9, 0.95, 0.001], friction: 0.2}]"
-    force, h, s = _run_force([f"plant.environment={table}"])
+    table = (
+        "[{name: table, box: [0.16, 0.4, 0.05], pose: {xyz: [0.54, -0.15, 0.225]}, solref: [-10000, -150], "
+        "solimp: [0.9, 0.95, 0.001], friction: 0.2}]"
+    )
+    _, _, s = _run_force([f"plant.environment={table}"])
     reasons = s["hold_reason"][s["mode"] == Mode.HOLD]
     assert reasons.size and reasons[0] == HoldReason.CONTACT_LOST
     lost = int(np.flatnonzero(s["mode"] == Mode.HOLD)[0])
