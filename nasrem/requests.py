@@ -60,7 +60,7 @@ def revalidate(cfg: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
     derived = {k: data.pop(k) for k in list(data) if k not in SCHEMA}
     facts, dof = derived.get("robot_facts"), derived["dof"]
     apply_override(data, key, value)
-    new = validate(data, robot_check=lambda name: RobotFacts.from_dict(facts) if facts else dof)
+    new = validate(data, robot_check=lambda name: RobotFacts.from_dict(facts) if facts else dof, initial=False)
     return {**derived, **new}
 
 

@@ -20,7 +20,9 @@ from nasrem.errors import ConfigError
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
 from nasrem.initial import with_start_configuration
 from nasrem.inprocess import InProcessNodeSet
-from nasrem.interfaces.vocabulary import FAULT_DROPOUT, ForcePhase, HoldReason, Mode
+from nasrem.gds.global_data_system import GlobalDataSystem
+from nasrem.interfaces.vocabulary import FAULT_DROPOUT, FAULT_GAUGE, ForcePhase, HoldReason, Mode
+from nasrem.requests import send_request
 from nasrem.run.force_metrics import ForceRecorder, force_metrics
 from nasrem.run.runner import run_duration_s
 from nasrem.td.executor import ServoExecutor, ServoInputs
@@ -287,30 +289,51 @@ def test_what_the_force_task_cannot_do_is_refused_naming_the_key(overrides: list
 
 
 # ---- configs/puma_force.yaml end to end (lockstep, the real nodes in one process) ------------------------
-def _run_force(overrides: list[str], fault_at_s: float | None = None) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+def _run_force(
+    overrides: list[str],
+    fault_at_s: float | None = None,
+    fault: tuple[int, int, float] = (FAULT_DROPOUT, 0, 0.0),
+    requests: dict[int, tuple[str, str]] | None = None,
+) -> tuple[dict[str, Any], np.ndarray, np.ndarray, list[tuple[int, int, str]]]:
+    """puma_force stepped in one process: the force figures, hist.hw, hist.servo and the answers to
+    ``requests`` (tick -> (key, value): a ``nasrem set`` sent before that tick) as (id, status, message).
+    ``fault`` (kind, gauge or joint, value) starts at ``fault_at_s`` for 0.5 s."""
     cfg = with_start_configuration(load_config(FORCE_CONFIG, overrides))
     ticks = int(run_duration_s(cfg, None) * cfg["servo"]["rate_hz"])
+    answers = []
     with InProcessNodeSet(cfg, "lockstep") as ns:
         hw, sv = ns.gds.ring_reader("hist.hw", start="oldest"), ns.gds.ring_reader("hist.servo", start="oldest")
-        fault = ns.gds.writer("fault.sensor")
-        for k in range(ticks):
-            if fault_at_s is not None and k == int(fault_at_s * 1000):
-                v = fault.value
-                v["fault_id"], v["kind"], v["joint"], v["value"] = 1, FAULT_DROPOUT, 0, 0.0
-                v["start_tick"], v["end_tick"] = k, k + 500
-                fault.publish(k)
-            ns.step(k)
+        writer = ns.gds.writer("fault.sensor")
+        cli = GlobalDataSystem.attach(ns.gds.name, ns.layout, "cli")
+        ack = ns.gds.reader("td.ack")
+        ack_value = ack.new_value()
+        try:
+            for k in range(ticks):
+                if fault_at_s is not None and k == int(fault_at_s * 1000):
+                    v = writer.value
+                    v["fault_id"], v["kind"], v["joint"], v["value"] = 1, fault[0], fault[1], fault[2]
+                    v["start_tick"], v["end_tick"] = k, k + 500
+                    writer.publish(k)
+                if requests and k in requests:
+                    send_request(cli, *requests[k])
+                ns.step(k)
+                if requests and ack.read(ack_value).seq:
+                    got = (int(ack_value["request_id"]), int(ack_value["status"]), bytes(ack_value["message"]).decode())
+                    if not answers or answers[-1][0] != got[0]:
+                        answers.append(got)
+        finally:
+            cli.close()
         h, s = hw.new_buffer(ticks + 8), sv.new_buffer(ticks + 8)
         h, s = h[: hw.read_new(h)[0]], s[: sv.read_new(s)[0]]
     rec = ForceRecorder(cfg, np.eye(3))
     rec.on_servo(s)
     rec.on_hw(h)
-    return rec.summary(), h, s
+    return rec.summary(), h, s, answers
 
 
 @pytest.fixture(scope="module")
 def puma_force_run() -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-    return _run_force([])
+    return _run_force([])[:3]
 
 
 def test_puma_force_meets_its_bounds_against_mujocos_contact_force(puma_force_run: Any) -> None:
@@ -326,7 +349,7 @@ def test_puma_force_meets_its_bounds_against_mujocos_contact_force(puma_force_ru
 
 
 def test_a_wrist_dropout_while_pressing_holds_the_arm() -> None:
-    force, _, s = _run_force(["duration_s=5"], fault_at_s=4.4)
+    force, _, s, _ = _run_force(["duration_s=5"], fault_at_s=4.4)
     reasons = s["hold_reason"][s["mode"] == Mode.HOLD]
     assert reasons.size and (reasons == HoldReason.WRIST_FAULT).all()
     assert force["final_phase"] == "aborted"
@@ -339,9 +362,56 @@ def test_sliding_off_the_table_is_contact_lost_not_a_dive() -> None:
         "[{name: table, box: [0.16, 0.4, 0.05], pose: {xyz: [0.54, -0.15, 0.225]}, solref: [-10000, -150], "
         "solimp: [0.9, 0.95, 0.001], friction: 0.2}]"
     )
-    _, _, s = _run_force([f"plant.environment={table}"])
+    _, _, s, _ = _run_force([f"plant.environment={table}"])
     reasons = s["hold_reason"][s["mode"] == Mode.HOLD]
     assert reasons.size and reasons[0] == HoldReason.CONTACT_LOST
     lost = int(np.flatnonzero(s["mode"] == Mode.HOLD)[0])
     z_surface = 0.25 + 0.01  # the tool point on the table top
     assert s["x"][lost:, 2].min() > z_surface - 0.003 - 0.005  # the bound (3 mm), then the position hold stops it
+
+
+def test_a_faulty_gauge_while_pressing_is_rejected_by_sp_and_holds_the_arm() -> None:
+    """Gauge 3 reads 3 units off while the tool presses: SP's consistency comparator rejects the readings,
+    the wrist goes stale and the force task holds the arm (wrist_fault)."""
+    force, _, s, _ = _run_force(["duration_s=5"], fault_at_s=4.4, fault=(FAULT_GAUGE, 2, 3.0))
+    reasons = s["hold_reason"][s["mode"] == Mode.HOLD]
+    assert reasons.size and (reasons == HoldReason.WRIST_FAULT).all()
+    assert force["final_phase"] == "aborted"
+
+
+def test_the_gauge_comparator_passes_sound_readings_and_rejects_a_gauge_out_of_line() -> None:
+    """The plant's readings of random loads (its own sensor model, manufacturing spread included) pass;
+    one gauge off by a tenth of the readings' size does not."""
+    from nasrem.hw.wrist_gauges import WristGauges
+    from nasrem.sp.joint_processing import WristSensoryProcessing
+
+    sheet = RobotDescription.load("puma560").sensors.wrist
+    plant, sp = WristGauges(sheet), WristSensoryProcessing(wrist_sensor(sheet), 1)
+    rng = np.random.default_rng(4)
+    readings = np.zeros(8)
+    for _ in range(200):
+        load = np.concatenate([rng.normal(scale=30.0, size=3), rng.normal(scale=2.0, size=3)])
+        plant.readings(load, out=readings)
+        sp.process(readings)
+        assert sp.valid
+        np.testing.assert_allclose(sp.wrench, load, atol=1e-9)
+        bad = readings.copy()
+        bad[int(rng.integers(8))] += 0.5 * np.linalg.norm(readings) + 0.5
+        sp.process(bad)
+        assert not sp.valid
+    assert sp.inconsistent == 200
+
+
+def test_switching_away_from_hybrid_force_before_the_task_is_bumpless_and_refused_during_it() -> None:
+    """A nasrem set to operational_space at 1 s (in the plan, before the force task) is applied, the
+    torque stays continuous, and the force task never begins; the same switch while pressing is refused."""
+    switch = {1000: ("td.servo_algorithm", "operational_space")}
+    force, _, s, answers = _run_force(["duration_s=4.5"], requests=switch)
+    assert answers and answers[0][1] == 0, answers  # Status.OK: applied
+    assert (s["force_phase"] == ForcePhase.NONE).all() and (s["mode"] == Mode.RUNNING).all()
+    step = np.abs(np.diff(s["tau"], axis=0)).max(axis=1)
+    around = step[995:1100].max()
+    assert around < 3.0 * step[500:990].max() + 0.05, (around, step[500:990].max())
+    _, _, s, answers = _run_force(["duration_s=4.5"], requests={4000: ("td.servo_algorithm", "operational_space")})
+    assert answers and answers[0][1] != 0 and "under way" in answers[0][2], answers
+    assert s["force_phase"][-1] in (ForcePhase.PRESS, ForcePhase.SLIDE)

@@ -424,6 +424,23 @@ def test_lockstep_run_recording_matches_the_summary(tmp_path: Path, monkeypatch:
     assert recordings[0].recording_id != "" and recordings[0].application_id == "nasrem"
 
 
+def test_a_force_run_records_its_table_and_its_forces(tmp_path: Path) -> None:
+    """puma_force: the table is in the scene; the force along the task's direction (set point, the world
+    model's wrench) every servo cycle and MuJoCo's contact force every arm sample, with the phase."""
+    import nasrem.run as run_module
+
+    cfg = load_config(ROOT / "configs" / "puma_force.yaml", ["viewer.period_s=0.01", "viewer.pace_timeout_s=0.8"])
+    cfg["clock"] = "lockstep"
+    out = tmp_path / "force.rrd"
+    summary = run_module.run(cfg, 0.4, quiet=True, rerun=parse_rerun_option(f"save:{out}"))
+    assert summary["exit_code"] == 0, summary["stop_reason"]
+    rows, static, _, _ = read_rows(out)
+    assert f"/{bp.ENVIRONMENT}/table" in static
+    assert rows[f"/{bp.FORCE_ALONG}"] == summary["servo_cycles"]
+    assert rows[f"/{bp.FORCE_PHASE}"] == summary["servo_cycles"]
+    assert rows[f"/{bp.FORCE_TRUE}"] == summary["arm_samples"]
+
+
 # -- sinks -----------------------------------------------------------------------------------------
 def test_each_run_gets_its_own_recording_id(tmp_path: Path) -> None:
     """Two runs from one long-lived process (a benchmark) must not merge into one recording."""

@@ -187,6 +187,15 @@ SCHEMA: dict[str, Any] = {
                 "int", 8, "temporal integration of wrist readings over this many samples (1: off)", 1, 1000
             ),
             "dropout_after_s": _f(0.01, "no fresh wrist reading for this long: wrist data is stale [s]", 0.001, 10.0),
+            "max_residual": _f(
+                0.1,
+                "gauge comparator: a reading whose part outside the calibration's six-dimensional space exceeds "
+                "this share of it (plus residual_floor) is rejected (a gauge out of line; the shipped sensors' spread "
+                "leaves at most 0.04)",
+                0.0,
+                10.0,
+            ),
+            "residual_floor": _f(0.05, "gauge comparator: the residual always allowed [gauge units]", 0.0, 1e3),
         },
     },
     "wm": {

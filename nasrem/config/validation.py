@@ -208,7 +208,10 @@ def _expand(key: str, values: list[float], n: int) -> list[float]:
 
 
 def validate(
-    data: Any, source: str | None = None, robot_check: Callable[[str], int | RobotFacts] | None = None
+    data: Any,
+    source: str | None = None,
+    robot_check: Callable[[str], int | RobotFacts] | None = None,
+    initial: bool = True,
 ) -> dict[str, Any]:
     """The validated config with defaults filled in; :class:`ConfigError` names the first bad key.
 
@@ -216,7 +219,8 @@ def validate(
     vectors be checked against the robot before any process starts: their sizes, joint positions
     (waypoints, ``plant.initial_q``, ``td.posture``) against the joint limits, and a servo algorithm
     that reads the dynamics against a robot that has them. A bare joint count checks the sizes only.
-    The result carries ``dof`` and ``robot_facts`` (:meth:`RobotFacts.as_dict`).
+    The result carries ``dof`` and ``robot_facts`` (:meth:`RobotFacts.as_dict`). ``initial`` False: a
+    run-time change of a running configuration (``nasrem set``), whose keys were checked when it loaded.
     """
     try:
         if not isinstance(data, dict):
@@ -286,7 +290,7 @@ def validate(
         if cart and traj["space"] != "cartesian":
             raise ConfigError("td.trajectory.space", f"{td['servo_algorithm']} tracks a Cartesian trajectory")
         _check_task_space(cfg)
-        _check_force(cfg, data)
+        _check_force(cfg, data, initial)
         try:
             _check_against_robot(cfg, facts)
         except ConfigError as exc:
@@ -307,7 +311,7 @@ def _refusal(key: str, message: str, *also: str) -> ConfigError:
     return exc
 
 
-def _check_force(cfg: dict[str, Any], data: dict[str, Any]) -> None:
+def _check_force(cfg: dict[str, Any], data: dict[str, Any], initial: bool) -> None:
     """The force task of hybrid_force (nasrem.td.force_task): a force law needs a Cartesian C_z and plan
     (checked with the Cartesian laws), runs in autonomous operation only (the operator's f_0 is not
     mapped onto it), and its thresholds must be ordered; force segments under another law are refused."""
@@ -317,7 +321,7 @@ def _check_force(cfg: dict[str, Any], data: dict[str, Any]) -> None:
     # set by the user (a configuration validated before carries the defaults: not a force task of its own)
     given = isinstance(raw, dict) and force != _validate_tree("td.force", SCHEMA["td"]["force"], {})
     if law != "hybrid_force":
-        if given:
+        if given and initial:  # (a running hybrid_force run may switch law before its force task begins)
             raise _refusal(
                 "td.force",
                 f"the force task runs under td.servo_algorithm hybrid_force only, not {law}",

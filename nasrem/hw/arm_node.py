@@ -50,7 +50,15 @@ from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
-from nasrem.interfaces.vocabulary import DRIVE_BRAKING, DRIVE_OFF, DRIVE_ON, FAULT_DROPOUT, FAULT_NAN, FAULT_SPIKE
+from nasrem.interfaces.vocabulary import (
+    DRIVE_BRAKING,
+    DRIVE_OFF,
+    DRIVE_ON,
+    FAULT_DROPOUT,
+    FAULT_GAUGE,
+    FAULT_NAN,
+    FAULT_SPIKE,
+)
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
@@ -188,6 +196,8 @@ class ArmNode(Node):
             v["counts"][j] += round(float(f["value"]) * self.gear[j] * self.cpr_over_2pi)
         elif kind == FAULT_DROPOUT:
             v["gauges"][:] = np.nan
+        elif kind == FAULT_GAUGE:
+            v["gauges"][j] += float(f["value"])
 
     def _publish(self, tick: int, t_sample_ns: int) -> None:
         arm, v, s = self.arm, self._out, self._hist

@@ -54,6 +54,7 @@ FAULT_NONE = 0
 FAULT_NAN = 1  # the joint's position and velocity channels read NaN
 FAULT_SPIKE = 2  # the joint's position reads `value` rad off
 FAULT_DROPOUT = 3  # the wrist gauges read NaN
+FAULT_GAUGE = 4  # one wrist gauge (index in `joint`) reads `value` [gauge units] off: a faulty gauge
 FAULT_KINDS = {"sensor-nan": FAULT_NAN, "sensor-spike": FAULT_SPIKE, "sensor-dropout": FAULT_DROPOUT}
 
 # hw.sensors drive_state: what the drives applied (the simulated arm's command watchdog).

@@ -334,9 +334,19 @@ class JointSensoryProcessing:
 
 
 class WristSensoryProcessing:
-    """Strain gauges → wrench (F = R_w W) with temporal integration over a window of samples."""
+    """Strain gauges → wrench (F = R_w W) with temporal integration over a window of samples, and a
+    comparator on the gauges' consistency.
 
-    def __init__(self, wrist: StrainGaugeWrist, window: int) -> None:
+    With more gauges K than the wrench's six components, a sound reading (less its offsets) lies, up to
+    the sensor's manufacturing spread and noise, in the six-dimensional space the calibration R_w
+    spans (range R_wᵀ); a gauge that fails (stuck, open, drifting) leaves a residual outside it. A
+    reading whose residual ‖(I - R_w⁺ R_w)(W - W_0)‖ exceeds ``max_residual`` ‖W - W_0‖ + ``residual_floor``
+    is rejected like a non-finite one (the note's comparators, §2.1, applied to the wrist).
+    """
+
+    def __init__(
+        self, wrist: StrainGaugeWrist, window: int, max_residual: float = 0.1, residual_floor: float = 0.05
+    ) -> None:
         self.wrist = wrist
         self.window = max(int(window), 1)
         self.buffer = np.zeros((self.window, 6))
@@ -346,12 +356,26 @@ class WristSensoryProcessing:
         self.wrench = np.zeros(6)
         self._finite = np.zeros(wrist.n_gauges, dtype=bool)
         self.valid = False
+        R = wrist.calibration
+        self._residual_map = np.ascontiguousarray(np.eye(R.shape[1]) - np.linalg.pinv(R) @ R)
+        self.max_residual = float(max_residual)
+        self.residual_floor = float(residual_floor)
+        self._d = np.zeros(R.shape[1])
+        self._r = np.zeros(R.shape[1])
+        #: Readings rejected as inconsistent (a gauge out of line with the others) since the start.
+        self.inconsistent = 0
 
     def process(self, gauges: np.ndarray) -> None:
         """One reading of the gauges [sensor units]; ``wrench`` [N, N m] is the mean of the last
-        ``window`` good ones; a non-finite reading leaves it and sets ``valid`` False."""
+        ``window`` good ones; a non-finite or inconsistent reading leaves it and sets ``valid`` False."""
         np.isfinite(gauges, out=self._finite)
         if np.count_nonzero(self._finite) != self._finite.size:
+            self.valid = False
+            return
+        np.subtract(gauges, self.wrist.offsets, out=self._d)
+        np.matmul(self._residual_map, self._d, out=self._r)
+        if float(np.linalg.norm(self._r)) > self.max_residual * float(np.linalg.norm(self._d)) + self.residual_floor:
+            self.inconsistent += 1
             self.valid = False
             return
         self.wrist.wrench_from_gauges(gauges, out=self._rows[self.count % self.window])

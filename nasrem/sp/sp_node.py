@@ -93,7 +93,10 @@ class SensoryProcessingNode(Node):
         )
         # The wrist's calibration R_w from the robot's sensor data sheet (the plant reads the same sheet
         # with its own model of the sensor).
-        self.wrist = WristSensoryProcessing(wrist_sensor(desc.sensors.wrist), cfg["sp"]["wrist"]["window"])
+        w = cfg["sp"]["wrist"]
+        self.wrist = WristSensoryProcessing(
+            wrist_sensor(desc.sensors.wrist), w["window"], w["max_residual"], w["residual_floor"]
+        )
         self.dropout_ticks = max(1, round(cfg["sp"]["wrist"]["dropout_after_s"] / dt))
         self.hw = ctx.reader("hw.sensors")
         self.raw = self.hw.new_value()
@@ -136,7 +139,8 @@ class SensoryProcessingNode(Node):
             self.joints.set_parameters(params)
         window = max(1, int(r["wrist_window"]))
         if window != self.wrist.window:
-            self.wrist = WristSensoryProcessing(self.wrist.wrist, window)
+            old = self.wrist
+            self.wrist = WristSensoryProcessing(old.wrist, window, old.max_residual, old.residual_floor)
             self._wrist.window[...] = window
 
     def cycle(self, tick: int, t_ns: int) -> None:

@@ -44,6 +44,7 @@ from nasrem.interfaces.vocabulary import (
     STOP_CONTROLLED,
     STOP_NONE,
     STOP_NOW,
+    ForcePhase,
     HoldReason,
     Mode,
     uses_kinematics,
@@ -322,10 +323,11 @@ class ServoTaskDecompositionNode(Node):
         def apply(new: dict[str, Any], key: str, value: Any) -> str:
             if key.startswith("td.trajectory"):
                 raise ConfigError(key, "the trajectory cannot change while running")
-            if key.startswith("td.force") or (self.force_task is None) != (
-                new["td"]["servo_algorithm"] != "hybrid_force"
-            ):
-                raise ConfigError(key, "hybrid_force and its force task cannot be switched or changed while running")
+            task = self.force_task
+            if key.startswith("td.force"):
+                raise ConfigError(key, "the force task cannot change while running")
+            if task is not None and task.active and new["td"]["servo_algorithm"] != self.executor.algorithm:
+                raise ConfigError(key, f"the force task is under way ({task.phase.name.lower()}): no switch of law now")
             td = new["td"]
             self.executor.set_algorithm(td["servo_algorithm"], self._gains(td))
             self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
@@ -431,6 +433,8 @@ class ServoTaskDecompositionNode(Node):
                 task.abort(reason)
             x.force_controlled = False
             return reason
+        if task.phase == ForcePhase.NONE and self.executor.algorithm != "hybrid_force":
+            return reason  # switched away from hybrid_force before the task began: it does not begin
         plan_done = self.plan_clock.s >= self.trajectory.duration_s
         reason = task.step(plan_done, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d)
         x.force_controlled = task.force_controlled and reason == HoldReason.NONE

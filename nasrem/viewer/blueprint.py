@@ -42,6 +42,10 @@ WRENCH_MOMENT = "world/wrench/moment"
 OBSTACLES = "world/obstacles"
 INFLUENCE = "world/obstacles/influence"
 AVOIDANCE_FORCE = "world/avoidance/force"
+ENVIRONMENT = "world/environment"  # the plant's objects the tool tip can touch (plant.environment)
+FORCE_ALONG = "force/along_direction"  # hybrid_force: set point, the world model's wrench, MuJoCo's contact force
+FORCE_TRUE = "force/contact_true"
+FORCE_PHASE = "force/phase"
 EVENTS = "events"
 STATE = "state"
 SERVO_MODE = "state/servo_mode"
@@ -107,13 +111,14 @@ def _sensor_grid(dof: int) -> rrb.Grid:
     return rrb.Grid(*views, grid_columns=4, name="Sensors (SP)")
 
 
-def default_blueprint(dof: int, cartesian: bool = False, obstacles: bool = False) -> rrb.Blueprint:
+def default_blueprint(dof: int, cartesian: bool = False, obstacles: bool = False, force: bool = False) -> rrb.Blueprint:
     """The default layout for an arm with ``dof`` joints (see the module docstring).
 
     Args:
         dof: number of joints (one plot per joint in each joint tab).
         cartesian: add the Cartesian error tab (C_z is Cartesian) and make it the first tab.
         obstacles: show the avoidance distance plot.
+        force: a force-controlled run (hybrid_force): the force tab first.
     """
     path_ranges = _history_ranges()
     scene = rrb.Spatial3DView(
@@ -138,6 +143,21 @@ def default_blueprint(dof: int, cartesian: bool = False, obstacles: bool = False
                 name="Cartesian error",
             ),
         )
+    if force:
+        joint_tabs.insert(
+            0,
+            rrb.Vertical(
+                rrb.TimeSeriesView(
+                    name="force along the task's direction [N]: set point, world model (wrist), MuJoCo contact",
+                    origin="/force",
+                    contents=[f"/{FORCE_ALONG}", f"/{FORCE_TRUE}"],
+                ),
+                _plot("force task phase (0 none, 1 approach, 2 press, 3 slide, 4 release, 5 retract, 6 done, 7 aborted)",
+                      f"/{FORCE_PHASE}"),
+                row_shares=[3, 1],
+                name="Force",
+            ),
+        )  # fmt: skip
     wm_views: list[rrb.TimeSeriesView] = [
         _plot("age of the dynamics / kinematics terms [ms]", f"/{WM_AGE}"),
         _plot("manipulability √det(J Jᵀ)", f"/{WM_MANIP}"),

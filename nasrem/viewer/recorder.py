@@ -33,12 +33,14 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from nasrem.description.environment import EnvironmentObject
 from nasrem.gds.status import Status
 from nasrem.interfaces.vocabulary import CZ_NAMES, DRIVE_BRAKING, SUPPORT_NAMES, HoldReason, Mode
 from nasrem.runtime.stats import NodeState, percentiles_from_histogram
 from nasrem.viewer import blueprint as bp
 from nasrem.viewer.meshes import link_meshes
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics
+from nasrem.wm.representations import matrix_to_quat
 from nasrem.wm.robot import Robot
 
 _SCALARS = rr.Scalars.descriptor_scalars()
@@ -69,6 +71,7 @@ C_FORCE = [255, 60, 60]
 C_MOMENT = [60, 200, 255]
 C_OBSTACLE = [220, 80, 80, 150]
 C_INFLUENCE = [220, 80, 80, 50]
+C_ENVIRONMENT = [150, 120, 90, 200]
 
 _LEVEL_INFO, _LEVEL_WARN, _LEVEL_ERROR = "INFO", "WARN", "ERROR"
 
@@ -260,8 +263,13 @@ class Recorder:
         obstacles: bool,
         node_names: Sequence[str],
         settings: RecorderSettings,
+        environment: Sequence[EnvironmentObject] = (),
+        force_direction: np.ndarray | None = None,
     ) -> None:
         self.rec = rec
+        self.environment = list(environment)
+        #: hybrid_force's force direction in C_z axes (None: not a force-controlled run).
+        self.force_direction = None if force_direction is None else np.asarray(force_direction, dtype=float)
         self.robot = robot
         self.dof = n = robot.dof
         self.joint_space = joint_space
@@ -369,6 +377,7 @@ class Recorder:
         rec.log(bp.WRENCH_FORCE, rr.Arrows3D.from_fields(colors=C_FORCE, radii=0.006), static=True)
         rec.log(bp.WRENCH_MOMENT, rr.Arrows3D.from_fields(colors=C_MOMENT, radii=0.006), static=True)
         rec.log(bp.AVOIDANCE_FORCE, rr.Arrows3D.from_fields(colors=[255, 200, 0], radii=0.008), static=True)
+        self._log_environment()
         torque_names = ["τ commanded", "τ demand"] + (["τ_avd"] if self.obstacles else []) + ["+limit", "−limit"]
         torque_colors = [C_MEASURED, C_DEMAND] + ([C_AVOID] if self.obstacles else []) + [C_LIMIT, C_LIMIT]
         for i in range(self.dof):
@@ -396,6 +405,33 @@ class Recorder:
         shown = [name != "viewer" for name in self.node_names]
         for path in (bp.RT_LATENESS, bp.RT_COMPUTE, bp.RT_MISSES):
             self.rec.log(path, rr.SeriesLines(names=self.node_names, colors=colors, visible_series=shown), static=True)
+
+    def _log_environment(self) -> None:
+        """The plant's objects (plant.environment), in the world frame; and the force plots' series."""
+        for obj in self.environment:
+            w, x, y, z = matrix_to_quat(obj.T_world[:3, :3])
+            q = [x, y, z, w]
+            path = f"{bp.ENVIRONMENT}/{obj.name}"
+            if obj.shape == "box":
+                shape = rr.Boxes3D(
+                    half_sizes=[obj.mujoco_size],
+                    centers=[obj.T_world[:3, 3]],
+                    quaternions=[rr.Quaternion(xyzw=q)],
+                    colors=C_ENVIRONMENT,
+                    fill_mode="solid",
+                )
+            else:
+                shape = rr.Ellipsoids3D(
+                    half_sizes=[[obj.size[0]] * 3],
+                    centers=[obj.T_world[:3, 3]],
+                    colors=C_ENVIRONMENT,
+                    fill_mode="solid",
+                )
+            self.rec.log(path, shape, static=True)  # fmt: skip
+        if self.force_direction is not None:
+            self._series(bp.FORCE_ALONG, ["f_d set point", "f measured (wrist → WM)"], [C_DESIRED, C_MEASURED])
+            self._series(bp.FORCE_TRUE, ["f true (MuJoCo contact)"], [C_TRUE])
+            self._series(bp.FORCE_PHASE, ["phase"], [C_DEMAND])
 
     # -- C_z ---------------------------------------------------------------------------------------
     def _log_cz_transform(self) -> None:
@@ -445,6 +481,9 @@ class Recorder:
         has = lat >= 0
         if has.any():
             send(bp.RT_LATENCY, _times(ticks[has], b["sim_time_ns"][has], wall[has]), _scalars(lat[has] / 1e3))
+        if self.force_direction is not None:  # MuJoCo's contact force, world → C_z axes, along n
+            f_cz = b["contact_force"] @ self.kin.R_ref_world.T
+            send(bp.FORCE_TRUE, times, _scalars(f_cz @ self.force_direction))
         self._saturated.feed(~b["saturated"].astype(bool), ticks, self._event)
         self._braking.feed(b["drive_state"] != DRIVE_BRAKING, ticks, self._event)
         self.rows["hist.hw"] += n
@@ -512,6 +551,12 @@ class Recorder:
         send(bp.WM_AGE, times, _scalars(age))
         send(bp.WM_MANIP, times, _scalars(b["manipulability"]))
         send(bp.WM_DAMPING, times, _scalars(b["damping"]))
+        if self.force_direction is not None:
+            along = np.empty((n, 2))
+            along[:, 0] = b["f_d"][:, :3] @ self.force_direction
+            along[:, 1] = b["wrench"][:, :3] @ self.force_direction  # (NaN while the wrench is not valid)
+            send(bp.FORCE_ALONG, times, _scalars(along))
+            send(bp.FORCE_PHASE, times, _scalars(b["force_phase"].astype(float)))
         self._log_modes(b, ticks)
         self._log_scene(b, ticks)
         self.last_tick = int(ticks[-1])

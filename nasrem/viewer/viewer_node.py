@@ -40,6 +40,7 @@ import numpy as np
 
 from nasrem.config import SCHEMA, validate_section
 from nasrem.errors import ConfigError
+from nasrem.description.environment import parse_environment
 from nasrem.gds.record import RecordReader
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system
@@ -147,13 +148,25 @@ class ViewerNode(Node):
         joint_space = run["td"]["trajectory"]["space"] == "joint"
         obstacles = bool(run.get("obstacles"))
         cz = coordinate_system(robot, run)
-        bp = default_blueprint(robot.dof, cartesian=cz.kind != "joint", obstacles=obstacles)
+        force = run["td"]["servo_algorithm"] == "hybrid_force"
+        direction = np.asarray(run["td"]["force"]["direction"], dtype=float)
+        bp = default_blueprint(robot.dof, cartesian=cz.kind != "joint", obstacles=obstacles, force=force)
         self.rec, message = open_recording_stream(self.mode, ctx.run_id, bp, restarts=ctx.restarts)
         self.message = message
         self.rec.send_recording_name(
             f"{run['robot']} {run['td']['servo_algorithm']} ({ctx.clock.kind}) run {ctx.run_id}"
         )
-        self.recorder = Recorder(self.rec, robot, cz, joint_space, obstacles, self.node_names, settings)
+        self.recorder = Recorder(
+            self.rec,
+            robot,
+            cz,
+            joint_space,
+            obstacles,
+            self.node_names,
+            settings,
+            environment=parse_environment(run["plant"]["environment"]),
+            force_direction=direction / np.linalg.norm(direction) if force else None,
+        )
         self.recorder.log_static()
         # Ring readers from the oldest sample: a viewer that starts late (or restarts) loses nothing.
         self.rings: dict[str, RingReader] = {name: ctx.ring_reader(name, start="oldest") for name in RINGS}
