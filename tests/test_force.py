@@ -17,10 +17,10 @@ from nasrem.config.validation import load_config
 from nasrem.description.environment import parse_environment
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
+from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
 from nasrem.initial import with_start_configuration
 from nasrem.inprocess import InProcessNodeSet
-from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.interfaces.vocabulary import FAULT_DROPOUT, FAULT_GAUGE, ForcePhase, HoldReason, Mode
 from nasrem.requests import send_request
 from nasrem.run.force_metrics import ForceRecorder, force_metrics
@@ -406,7 +406,7 @@ def test_switching_away_from_hybrid_force_before_the_task_is_bumpless_and_refuse
     """A nasrem set to operational_space at 1 s (in the plan, before the force task) is applied, the
     torque stays continuous, and the force task never begins; the same switch while pressing is refused."""
     switch = {1000: ("td.servo_algorithm", "operational_space")}
-    force, _, s, answers = _run_force(["duration_s=4.5"], requests=switch)
+    _, _, s, answers = _run_force(["duration_s=4.5"], requests=switch)
     assert answers and answers[0][1] == 0, answers  # Status.OK: applied
     assert (s["force_phase"] == ForcePhase.NONE).all() and (s["mode"] == Mode.RUNNING).all()
     step = np.abs(np.diff(s["tau"], axis=0)).max(axis=1)

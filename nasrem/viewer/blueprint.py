@@ -152,7 +152,7 @@ def default_blueprint(dof: int, cartesian: bool = False, obstacles: bool = False
                     origin="/force",
                     contents=[f"/{FORCE_ALONG}", f"/{FORCE_TRUE}"],
                 ),
-                _plot("force task phase (0 none, 1 approach, 2 press, 3 slide, 4 release, 5 retract, 6 done, 7 aborted)",
+                _plot("force task phase (0 none 1 approach 2 press 3 slide 4 release 5 retract 6 done 7 aborted)",
                       f"/{FORCE_PHASE}"),
                 row_shares=[3, 1],
                 name="Force",

@@ -412,6 +412,7 @@ class Recorder:
             w, x, y, z = matrix_to_quat(obj.T_world[:3, :3])
             q = [x, y, z, w]
             path = f"{bp.ENVIRONMENT}/{obj.name}"
+            shape: rr.Boxes3D | rr.Ellipsoids3D
             if obj.shape == "box":
                 shape = rr.Boxes3D(
                     half_sizes=[obj.mujoco_size],

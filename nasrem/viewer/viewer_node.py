@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 
 from nasrem.config import SCHEMA, validate_section
-from nasrem.errors import ConfigError
 from nasrem.description.environment import parse_environment
+from nasrem.errors import ConfigError
 from nasrem.gds.record import RecordReader
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system
