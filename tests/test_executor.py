@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from nasrem.interfaces.vocabulary import ALGORITHM_IDS, ALGORITHM_NAMES, HoldReason, Mode
+from nasrem.interfaces.vocabulary import ALGORITHM_IDS, ALGORITHM_NAMES, POSITION_HOLDS, HoldReason, Mode
 from nasrem.td.executor import ServoExecutor, ServoInputs
 
 N = 3
@@ -142,7 +142,7 @@ def test_avoidance_torque_is_added(x):
 
 
 def test_every_algorithm_has_an_id():
-    names = {"pd", "pd_gravity", "computed_torque", "feedforward", "operational_space", "resolved_rate"}
+    names = {"pd", "pd_gravity", "computed_torque", "feedforward", "operational_space", "resolved_rate", "hybrid_force"}
     assert set(ALGORITHM_IDS) == names
     assert all(ALGORITHM_NAMES[i] == a for a, i in ALGORITHM_IDS.items())
     with pytest.raises(ValueError, match="unknown servo algorithm 'magic'; one of pd, pd_gravity"):
@@ -150,8 +150,16 @@ def test_every_algorithm_has_an_id():
 
 
 # ---- the safe hold ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("reason", [r for r in HoldReason if r != HoldReason.NONE])
-@pytest.mark.parametrize("alg", list(ALGORITHM_IDS))
+@pytest.mark.parametrize(
+    ("alg", "reason"),
+    # (hybrid_force holds its pose after a lost or missing contact instead: tests/test_force.py)
+    [
+        (a, r)
+        for a in ALGORITHM_IDS
+        for r in HoldReason
+        if r != HoldReason.NONE and not (a == "hybrid_force" and r in POSITION_HOLDS)
+    ],
+)
 def test_hold_is_gravity_minus_damping_and_says_why(x, alg, reason):
     ex = executor(alg)
     tau = ex.compute(x, reason)

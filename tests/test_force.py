@@ -122,6 +122,19 @@ def test_a_point_mass_against_a_spring_wall_settles_at_the_force_set_point() -> 
     np.testing.assert_allclose(pos[:2], x.T_d[:2, 3], atol=1e-6)
 
 
+def test_after_a_lost_contact_the_hold_is_the_position_law_at_the_latched_pose() -> None:
+    """A position hold (contact lost, no contact) is the law with no force direction: τ equals the
+    operational-space law's on the same (latched) set point, whatever the force task had asked."""
+    rng = np.random.default_rng(3)
+    x = _cartesian_inputs(rng)
+    x.force_controlled = True
+    ex = _executor()
+    tau = ex.compute(x, HoldReason.CONTACT_LOST).copy()
+    assert ex.mode == Mode.HOLD and ex.hold_reason == HoldReason.CONTACT_LOST and not x.force_controlled
+    ops = ServoExecutor(6, "operational_space", GAINS, np.full(6, 1e6), np.ones(6), np.zeros(6), 1e-3)
+    np.testing.assert_allclose(tau, ops.compute(x, HoldReason.NONE), atol=1e-9)
+
+
 # ---- the wrench chain ---------------------------------------------------------------------------------
 def test_the_wrench_chain_gives_mujocos_contact_force_with_an_offset_tool_and_a_rotated_sensor() -> None:
     """Gauges (the plant's sensor model) → SP's calibration → the world model's contact wrench at C_z's

@@ -592,7 +592,8 @@ def test_the_raw_joint_positions_are_the_counts_seen_through_the_transmission_wi
 @pytest.mark.parametrize("window", [1, 5, 8])
 def test_wrist_temporal_integration_is_the_moving_average_of_the_last_good_readings(window: int) -> None:
     """F = R_w (W - W₀) computed in numpy, averaged over the last ``window`` finite readings (fewer at the
-    start); a non-finite reading leaves the wrench and clears ``valid``. To 1e-12 relative."""
+    start); a non-finite reading leaves the wrench and clears ``valid``. To 1e-12 relative. (The readings
+    are a load's, R_w⁺ F + W₀: consistent across the gauges, as SP's comparator requires.)"""
     wrist = StrainGaugeWrist(default_gauge_calibration(8, seed=7), offsets=np.linspace(-0.2, 0.3, 8))
     sp = WristSensoryProcessing(wrist, window)
     R_w, W0 = np.array(wrist.calibration), np.array(wrist.offsets)
@@ -600,7 +601,7 @@ def test_wrist_temporal_integration_is_the_moving_average_of_the_last_good_readi
     good: list[np.ndarray] = []
     invalid = 0
     for k in range(400):
-        W = rng.normal(scale=2.0, size=8)
+        W = np.linalg.pinv(R_w) @ rng.normal(scale=2.0, size=6) + W0
         if rng.integers(10) == 0:
             W[rng.integers(8)] = rng.choice([np.nan, np.inf, -np.inf])
         before = sp.wrench.copy()

@@ -230,7 +230,8 @@ def test_the_wrist_window_sets_the_length_of_the_temporal_integration(bench: SpB
 
     def run(ticks: int, window: int, settled_after: int) -> None:
         for i in range(ticks):
-            W = bench.W0 + rng.normal(scale=50.0, size=8)
+            # readings of a load (consistent across the gauges: SP's comparator passes them)
+            W = bench.W0 + np.linalg.pinv(bench.R_w) @ rng.normal(scale=50.0, size=6)
             assert bench.step(Q0, np.zeros(6), W)
             wrenches.append(bench.R_w @ (W - bench.W0))
             value = bench.wrist_value
@@ -252,7 +253,7 @@ def test_a_wrist_window_below_one_is_taken_as_one(bench: SpBench, window: int) -
     """sp_node clamps it (``max(1, wrist_window)``): the wrench of each reading, unintegrated."""
     bench.still(5)
     bench.request(wrist_window=window)
-    W = bench.W0 + np.linspace(-20.0, 30.0, 8)
+    W = bench.W0 + np.linalg.pinv(bench.R_w) @ np.linspace(-20.0, 30.0, 6)  # a load's readings
     bench.step(Q0, np.zeros(6), W)
     assert int(bench.wrist_value["window"]) == 1
     np.testing.assert_allclose(bench.wrist_value["wrench"], bench.R_w @ (W - bench.W0), rtol=1e-12, atol=1e-12)
