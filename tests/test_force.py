@@ -428,3 +428,22 @@ def test_switching_away_from_hybrid_force_before_the_task_is_bumpless_and_refuse
     _, _, s, answers = _run_force(["duration_s=4.5"], requests={4000: ("td.servo_algorithm", "operational_space")})
     assert answers and answers[0][1] != 0 and "under way" in answers[0][2], answers
     assert s["force_phase"][-1] in (ForcePhase.PRESS, ForcePhase.SLIDE)
+
+
+def test_a_short_hold_pauses_the_task_and_a_long_one_ends_it() -> None:
+    """Holds for other reasons (a stale input, overload): up to td.force.max_pause_s the task pauses and
+    goes on in the same phase; longer, it ends with that reason."""
+    task = _task()
+    for _ in range(10):
+        _step(task, 0.0)
+    _step(task, 5.0)
+    _step(task, 5.0)
+    assert task.phase == ForcePhase.PRESS
+    t = task.t_phase
+    for _ in range(10):  # 10 ms of holds
+        task.held(HoldReason.STALE_KINEMATICS)
+    assert task.phase == ForcePhase.PRESS and task.t_phase == t
+    assert _step(task, float(task.p.direction @ task.f_d[:3])) == HoldReason.NONE
+    for _ in range(25):  # 25 ms > 20 ms
+        task.held(HoldReason.OVERLOAD)
+    assert task.phase == ForcePhase.ABORTED and task.hold_reason == HoldReason.OVERLOAD

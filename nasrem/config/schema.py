@@ -294,6 +294,12 @@ SCHEMA: dict[str, Any] = {
             "limit_n": _f(
                 60.0, "a wrench on the tool beyond this force [N] holds the arm (safety event force_limit)", 0.1, 1e4
             ),
+            "max_pause_s": _f(
+                0.02,
+                "a hold for another reason (stale inputs, overload) pauses the task; longer than this ends it [s]",
+                0.0,
+                10.0,
+            ),
             "contact_lost_fraction": _f(
                 0.25,
                 "contact lost: the force along the direction below this share of its set point ...",

@@ -24,8 +24,9 @@ beyond ``limit_n`` in any phase (``FORCE_LIMIT``); in a force-controlled phase, 
 contact point along n (``CONTACT_LOST``: without it the force law would dive into the missing surface;
 the arm then holds the pose where it was lost in position control, as after ``NO_CONTACT``, instead of
 the gravity-and-damping hold, which would let it coast on);
-from the approach on, no valid wrench (``WRIST_FAULT``); and any other hold while the tool is in contact
-or approaching (the surface may have moved meanwhile: the task is not resumed).
+from the approach on, no valid wrench (``WRIST_FAULT``); and any other hold (stale inputs, overload) that
+lasts longer than ``max_pause_s`` while the task is under way (a shorter one pauses it: the phase's time
+stands still while the executor holds, and it goes on after).
 
 All forces are the tool's on the environment [N] (:mod:`nasrem.wm.contact_wrench`), positions [m] in C_z.
 """
@@ -78,6 +79,7 @@ class ForceTaskParams:
     retract_s: float
     end_dwell_s: float
     limit_n: float
+    max_pause_s: float
     contact_lost_fraction: float
     contact_lost_s: float
     max_penetration_m: float
@@ -127,6 +129,7 @@ class ForceTask:
         self._low_s = 0.0
         self._travel = 0.0
         self._hold_T = np.eye(4)
+        self._held_s = 0.0  # how long the executor has held for another reason, without a running cycle
 
     @property
     def active(self) -> bool:
@@ -137,6 +140,15 @@ class ForceTask:
         self.phase = phase
         self.t_phase = 0.0
         self._p0[:] = p0
+
+    def held(self, reason: HoldReason) -> None:
+        """The executor held this cycle for another reason (stale inputs, overload): the task pauses (its
+        phase time stands still) and goes on when the executor runs again, unless the hold lasts longer
+        than ``max_pause_s`` while the task is under way: then it ends with that reason (the tool may have
+        left the surface, or the surface moved, meanwhile)."""
+        self._held_s += self.dt
+        if self.active and self._held_s > self.p.max_pause_s:
+            self.abort(reason)
 
     def abort(self, reason: HoldReason, T_meas: np.ndarray | None = None) -> None:
         """End the task on a safety event (latched: the executor holds from now on); for a position hold
@@ -164,6 +176,7 @@ class ForceTask:
         ``plan_done``: the position plan has reached its end; ``T_meas``: the tool's pose in C_z;
         ``wrench``: the tool's wrench on the environment in C_z axes, valid if ``wrench_valid``."""
         p = self.p
+        self._held_s = 0.0
         if self.phase == ForcePhase.ABORTED:
             if self.hold_reason in POSITION_HOLDS:  # the pose where it stopped, at rest
                 T_d[:] = self._hold_T

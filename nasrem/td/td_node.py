@@ -425,12 +425,11 @@ class ServoTaskDecompositionNode(Node):
 
     def _force_task(self, reason: HoldReason) -> HoldReason:
         """The force task's set points for this cycle, and the hold reason with its safety events: a hold
-        for any other reason while it is under way ends it too (the surface is not waited for)."""
+        for another reason pauses it (and ends it when it lasts longer than ``td.force.max_pause_s``)."""
         task, x = self.force_task, self.inputs
         assert task is not None
         if reason != HoldReason.NONE:
-            if task.active:
-                task.abort(reason)
+            task.held(reason)
             x.force_controlled = False
             return reason
         if task.phase == ForcePhase.NONE and self.executor.algorithm != "hybrid_force":
