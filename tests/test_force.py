@@ -447,3 +447,16 @@ def test_a_short_hold_pauses_the_task_and_a_long_one_ends_it() -> None:
     for _ in range(25):  # 25 ms > 20 ms
         task.held(HoldReason.OVERLOAD)
     assert task.phase == ForcePhase.ABORTED and task.hold_reason == HoldReason.OVERLOAD
+
+
+def test_force_metrics_skip_the_ticks_without_a_sample() -> None:
+    """A real-time arm that was late skips tick numbers: those ticks carry no force (NaN), not zero."""
+    params = ForceTaskParams.from_config(load_config(FORCE_CONFIG)["td"]["force"])
+    phase = np.full(200, ForcePhase.PRESS, dtype=np.uint8)
+    phase[150:] = ForcePhase.RELEASE
+    f = np.full(200, 20.0)
+    f[:5] = 0.0
+    f[5:10] = 26.0
+    f[100:103] = np.nan
+    m = force_metrics(phase, f, f, np.zeros(200), np.full(200, 2e-4), params, 1000.0, int(ForcePhase.DONE))
+    assert m["settle_s"] == pytest.approx(0.005) and m["rms_error_n"] == 0.0

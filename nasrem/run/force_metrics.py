@@ -104,10 +104,11 @@ def _against(force: np.ndarray, contact: int, release: int, f_set: float, rate_h
     seg = force[contact:release]
     if seg.size == 0 or np.isnan(seg).all():
         return {"settle_s": None, "rms_error_n": None, "overshoot_ratio": None}
-    err = np.nan_to_num(seg, nan=0.0) - f_set
-    outside = np.flatnonzero(np.abs(err) > SETTLE_BAND * f_set)
+    err = seg - f_set  # (NaN where a tick has no sample: a real-time arm that was late skips tick numbers)
+    outside = np.flatnonzero(np.abs(np.nan_to_num(err, nan=0.0)) > SETTLE_BAND * f_set)
     settle = int(outside[-1]) + 1 if outside.size else 0
     settled = err[settle:]
+    settled = settled[np.isfinite(settled)]
     return {
         "settle_s": _r(settle / rate_hz) if settle < seg.size else None,
         "rms_error_n": _r(float(np.sqrt(np.mean(settled**2)))) if settled.size else None,
