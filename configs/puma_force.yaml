@@ -42,7 +42,7 @@ td:
   force:
     direction: [0, 0, -1]        # press down on the table
     set_point_n: 20.0
-    approach_speed_m_s: 0.005
+    approach_speed_m_s: 0.0025     # slow enough that the impact does not bounce the tool off the table
     approach_max_travel_m: 0.02
     contact_n: 2.0
     ramp_s: 0.1

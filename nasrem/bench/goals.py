@@ -41,14 +41,15 @@ class BenchPlan:
     wm_rounds: int
     wm_inner: int
     viewer_s: float
+    force_runs: int = 0  # real-time runs of configs/puma_force.yaml (with one lockstep run; 0: none)
 
     @classmethod
     def quick(cls) -> BenchPlan:
-        return cls(1, 20, 50, 1500, 200, 2.0, 4.0, 15, 10, 0.0)
+        return cls(1, 20, 50, 1500, 200, 2.0, 4.0, 15, 10, 0.0, 1)
 
     @classmethod
     def full(cls, repeats: int = 3) -> BenchPlan:
-        return cls(repeats, 60, 100, 5000, 1000, 8.0, 20.0, 100, 30, 15.0)
+        return cls(repeats, 60, 100, 5000, 1000, 8.0, 20.0, 100, 30, 15.0, repeats)
 
 
 def evaluate_goals(r: dict[str, Any]) -> list[dict[str, Any]]:

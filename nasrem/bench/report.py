@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from nasrem.bench.force import format_force
 from nasrem.bench.goals import SERVO_CHAIN
 from nasrem.bench.machine import _f
 from nasrem.bench.viewer import format_viewer
@@ -126,6 +127,8 @@ def format_report(r: dict[str, Any]) -> str:
         cells = ", ".join(f"{row['term']} {row['nasrem_ns']:.0f}/{row['bare_ns']:.0f}" for row in entry["rows"])
         lines.append(f"  {name} ({entry['dof']} DOF): {cells}")
     lines += ["", *format_viewer(r["viewer"])]
+    if r.get("force"):
+        lines += ["", *format_force(r["force"])]
     lines += ["", "goals:"]
     for gl in r["goals"]:
         state = "met " if gl["met"] else ("MISS" if gl["met"] is False else "n/a ")

@@ -276,7 +276,7 @@ SCHEMA: dict[str, Any] = {
                 size=3,
             ),
             "set_point_n": _f(20.0, "force the tool exerts along the direction while pressing [N]", 0.1, 1000.0),
-            "approach_speed_m_s": _f(0.005, "approach: speed along the direction until contact [m/s]", 1e-4, 0.5),
+            "approach_speed_m_s": _f(0.0025, "approach: speed along the direction until contact [m/s]", 1e-4, 0.5),
             "approach_max_travel_m": _f(
                 0.03, "approach: no contact within this travel is a safety event (no_contact) [m]", 1e-4, 1.0
             ),

@@ -124,7 +124,8 @@ class ServoExecutor:
         self._a_x = np.zeros(6)
         self._F = np.zeros(6)
         self._Omega_bar = np.zeros((6, 6))
-        #: The force error's integral [N] (hybrid_force), reset whenever the force direction enters force control.
+        #: The force error's integral [N] (hybrid_force), reset whenever the force direction enters force control
+        #: from position control (not after a hold, which keeps it).
         self.f_integral = np.zeros(6)
         self._f_e = np.zeros(6)
         self._was_force = False
@@ -180,7 +181,7 @@ class ServoExecutor:
             np.multiply(self.hold_kv, x.qd, out=self.tau_demand)
             np.subtract(x.g, self.tau_demand, out=self.tau_demand)
             self.q_cmd_initialised = False
-            self._was_force = False
+            # (the force error's integral is kept: after a short hold the force law goes on where it was)
         else:
             self.mode = Mode.RUNNING
             self.hold_reason = HoldReason.NONE
