@@ -176,6 +176,12 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_bench)
 
 
+def _register_replay(sub: argparse._SubParsersAction) -> None:
+    from nasrem.run.replay import register
+
+    register(sub)
+
+
 #: Sub-command registrations contributed by other modules (run, clean, inspect, ...).
 _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_run,
@@ -186,6 +192,7 @@ _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_teleop,
     _register_soak,
     _register_bench,
+    _register_replay,
 ]
 
 

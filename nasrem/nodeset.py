@@ -44,6 +44,16 @@ FACTORIES = {
 }
 
 
+#: The arm's place in a replay (``cfg["replay"]``): the recording's sensor stream instead of the plant.
+REPLAY_SOURCE = "nasrem.replay.source_node:ReplaySourceNode"
+
+
+def factory_of(name: str, cfg: dict[str, Any]) -> str:
+    """The node's factory (``module:Class``) under ``cfg``: the replay source stands in for the arm in a
+    replay; every other node is the run's own."""
+    return REPLAY_SOURCE if name == "arm" and cfg.get("replay") else FACTORIES[name]
+
+
 def servo_period_ns(cfg: dict[str, Any]) -> int:
     return round(1e9 / cfg["servo"]["rate_hz"])
 
@@ -125,7 +135,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
         specs.append(
             NodeSpec(
                 name=n,
-                factory=FACTORIES[n],
+                factory=factory_of(n, cfg),
                 config=cfg,
                 schedule=Schedule(period, phase, wake_on=declared.wake_on, inputs=declared.inputs),
                 restart_policy=policy,

@@ -90,7 +90,7 @@ class ArmNode(Node):
         return Ports(
             inputs=[Input("td.command", 1)],
             watches=["fault.sensor"],
-            outputs=["hw.sensors", "hist.hw"],
+            outputs=["hw.sensors", "hist.hw", "hist.sensors"],
         )
 
     def configure(self, ctx: NodeContext) -> None:
@@ -104,6 +104,7 @@ class ArmNode(Node):
         self.clock = ctx.clock
         self.sensors = ctx.writer("hw.sensors")
         self.hist = ctx.ring_writer("hist.hw")
+        self.sensors_hist = ctx.ring_writer("hist.sensors")  # every published hw.sensors (a run's recording)
         self.sample = self.hist.new_sample()
         self.cmd_reader = ctx.reader("td.command")
         self.cmd = self.cmd_reader.new_value()
@@ -223,6 +224,7 @@ class ArmNode(Node):
         v.drive_state[...] = state
         v.cmd_age_cycles[...] = self.cmd_age
         self.sensors.publish(tick, Status.OK, t_sample_ns)
+        self.sensors_hist.append(self.sensors.value)
         self._sample_ticks[self._samples % len(self._sample_ticks)] = tick
         self._last_sample_tick = tick
         self._samples += 1

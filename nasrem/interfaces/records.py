@@ -67,7 +67,7 @@ def _dt(fields: list[tuple[Any, ...]]) -> np.dtype:
 def record_dtypes(dof: int) -> dict[str, np.dtype]:
     """The dtype of every record and ring sample for an N-DOF arm."""
     n = dof
-    return {
+    dts: dict[str, Any] = {
         "hw.sensors": _dt(
             [
                 ("tick", "i8"),
@@ -293,6 +293,8 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("end_tick", "i8"),  # last tick affected (inclusive)
             ]
         ),
+        # every hw.sensors sample as published (a run's recording reads it: nasrem.replay)
+        "hist.sensors": None,
         "hist.hw": _dt(
             [
                 ("tick", "i8"),
@@ -353,6 +355,8 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
             ]
         ),
     }
+    dts["hist.sensors"] = dts["hw.sensors"]
+    return dts
 
 
 #: The records written from outside the node set: ``nasrem set`` (cli), ``nasrem teleop``, and the

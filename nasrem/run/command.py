@@ -30,6 +30,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument(
+        "--record",
+        metavar="PATH",
+        help="write the run's native recording (Apache Arrow IPC: every servo cycle's sensors and histories) "
+        "for nasrem replay",
+    )
+    p.add_argument(
         "--skip-robot-check", action="store_true", help="no self-test of the robot before the first torque (experts)"
     )
 
@@ -44,7 +50,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--duration", f"must be >= 0 [s], got {args.duration}")
     duration = run_duration_s(cfg, args.duration)
     mode = parse_rerun_option(args.rerun)
-    summary = run(cfg, duration, quiet=args.quiet, rerun=mode)
+    record = getattr(args, "record", None)
+    if record is not None and not Path(record).resolve().parent.is_dir():
+        raise ConfigError("--record", f"no such folder for the recording: {Path(record).resolve().parent}")
+    summary = run(cfg, duration, quiet=args.quiet, rerun=mode, record=record)
     print_summary_table(summary)
     if "viewer" in summary:
         print(f"viewer: {summary['viewer']['how_to_open']}")

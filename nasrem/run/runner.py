@@ -13,6 +13,7 @@ from nasrem.errors import ConfigError
 from nasrem.nodeset import build_node_layout, build_node_specs, servo_period_ns
 from nasrem.run.monitor import RunMonitor
 from nasrem.run.preflight import refuse_shared_cores, startup_budget
+from nasrem.run.record import RunRecorder
 from nasrem.run.robot_check import check_before_the_first_torque
 from nasrem.run.status import StatusLine
 from nasrem.run.stopping import ControlledStop
@@ -42,6 +43,7 @@ def run(
     on_poll: Callable[[Supervisor, RunMonitor, Health], None] | None = None,
     on_end: Callable[[Supervisor, RunMonitor, dict[str, Any]], None] | None = None,
     rerun: RerunMode | None = None,
+    record: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run the node set of ``cfg`` for ``duration_s`` (0: until stopped) and return the summary.
 
@@ -49,6 +51,7 @@ def run(
     after the monitor has read the rings: fault injection and extra measurements hook in here.
     ``on_end(supervisor, monitor, summary)`` may add to the summary before the segment is closed.
     ``rerun``: where the live view goes (:func:`nasrem.viewer.parse_rerun_option`); None or off: no viewer.
+    ``record``: write the run's native recording there (:mod:`nasrem.run.record`, for ``nasrem replay``).
     """
     log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
     # The robot: what was defaulted or chosen for it, and its self-test before the first torque.
@@ -108,6 +111,9 @@ def run(
             sup.start()
             segment = sup.gds.path
             mon.attach(sup.gds)
+            recorder = RunRecorder(record, cfg) if record is not None else None
+            if recorder is not None:
+                recorder.attach(sup.gds)
             # Ctrl-C, nasrem stop, SIGTERM: the arm comes to rest before the processes stop.
             sup.controlled_stop = ControlledStop(sup.gds, mon, cfg)
 
@@ -116,6 +122,8 @@ def run(
                     status(health)
                 else:
                     mon.drain()
+                if recorder is not None:
+                    recorder.drain()
                 if on_poll is not None:
                     on_poll(sup, mon, health)
 
@@ -124,6 +132,8 @@ def run(
             if status is not None:
                 status.finish()
             summary = build_summary(cfg, mon, sup, time.monotonic() - t0, code)
+            if recorder is not None:
+                summary["recording"] = recorder.close(mon.servo_samples)
             if rerun is not None and rerun.enabled:
                 run_id = sup.gds.run_id
                 path = rerun.recording_path(run_id)

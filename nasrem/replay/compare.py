@@ -1,0 +1,142 @@
+"""Where a replay's decisions differ from the recording's: every field of ``hist.sp`` and ``hist.servo``,
+cycle by cycle.
+
+:class:`ReplayComparison` reads the replay's (or re-simulation's) history rings as the run goes and
+holds each sample against the recording's row of the same tick, field by field, bit for bit (NaN equal
+to NaN of the same bits). It keeps the first differing cycle with its record and field, how many cycles
+each field differs in, the per-joint torque differences (max and RMS), and the holds and SP faults that
+appear or disappear. :meth:`summary` is the run summary's ``replay`` section.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from nasrem.gds.global_data_system import GlobalDataSystem
+from nasrem.gds.ring import RingReader
+from nasrem.interfaces.vocabulary import HoldReason, Mode
+from nasrem.replay.recording import STREAMS, Recording
+
+COMPARED = ("sp", "servo")  # the streams the node set produces (the sensors are the replay's input)
+READ_CHUNK = 4096
+
+
+class ReplayComparison:
+    """The replay against its recording (module docstring), for ticks in [``from_tick``, ``to_tick``]."""
+
+    def __init__(self, rec: Recording, from_tick: int = 0, to_tick: int | None = None, mode: str = "replay") -> None:
+        self.rec = rec
+        self.mode = mode
+        self.from_tick = from_tick
+        self.to_tick = int(rec.ticks[-1]) if to_tick is None else to_tick
+        self.readers: dict[str, RingReader] = {}
+        self.compared = 0
+        self.first: dict[str, Any] | None = None
+        self.differing_cycles: dict[str, dict[str, int]] = {s: {} for s in COMPARED}
+        self.missing = {s: 0 for s in COMPARED}  # samples of the replay the recording has no row for
+        dof = rec.streams["servo"]["tau"].shape[1]
+        self.tau_max = np.zeros(dof)
+        self.tau_sq = np.zeros(dof)
+        self.tau_n = 0
+        self.holds = {"recorded": 0, "replayed": 0, "appeared": 0, "disappeared": 0}
+        self.hold_reasons: dict[str, dict[str, int]] = {"recorded": {}, "replayed": {}}
+        self.sp_invalid = {"recorded": 0, "replayed": 0}
+
+    def attach(self, gds: GlobalDataSystem) -> None:
+        for stream in COMPARED:
+            self.readers[stream] = gds.ring_reader(STREAMS[stream][0], start="oldest")
+        self._bufs = {s: r.new_buffer(READ_CHUNK) for s, r in self.readers.items()}
+
+    def drain(self) -> None:
+        for stream, reader in self.readers.items():
+            buf = self._bufs[stream]
+            while True:
+                n, _ = reader.read_new(buf)
+                if n:
+                    self._compare(stream, buf[:n])
+                if n < len(buf):
+                    break
+
+    def _compare(self, stream: str, got: np.ndarray) -> None:
+        key = STREAMS[stream][1]
+        ticks = got[key].astype(np.int64)
+        keep = (ticks >= self.from_tick) & (ticks <= self.to_tick)
+        got, ticks = got[keep], ticks[keep]
+        if not len(got):
+            return
+        idx = ticks - int(self.rec.ticks[0])
+        inside = (idx >= 0) & (idx < self.rec.rows)
+        ok = inside.copy()
+        ok[inside] = self.rec.present[stream][idx[inside]]
+        self.missing[stream] += int((~ok).sum())
+        got, idx, ticks = got[ok], idx[ok], ticks[ok]
+        want = self.rec.streams[stream][idx]
+        if stream == "servo":
+            self.compared += len(got)
+            self._servo_figures(got, want)
+        else:
+            bad_now = ~got["valid"].astype(bool).all(axis=1) | ~got["wrist_valid"].astype(bool)
+            bad_then = ~want["valid"].astype(bool).all(axis=1) | ~want["wrist_valid"].astype(bool)
+            self.sp_invalid["replayed"] += int(bad_now.sum())
+            self.sp_invalid["recorded"] += int(bad_then.sum())
+        for name in got.dtype.names or ():
+            a, b = np.ascontiguousarray(got[name]), np.ascontiguousarray(want[name])
+            # bit for bit (a NaN equals a NaN of the same bits): the fields' bytes per cycle
+            differs = (a.view(np.uint8).reshape(len(a), -1) != b.view(np.uint8).reshape(len(b), -1)).any(axis=1)
+            count = int(differs.sum())
+            if not count:
+                continue
+            d = self.differing_cycles[stream]
+            d[name] = d.get(name, 0) + count
+            k = int(np.argmax(differs))
+            if self.first is None or int(ticks[k]) < self.first["cycle"]:
+                self.first = {
+                    "cycle": int(ticks[k]),
+                    "t_s": round(int(ticks[k]) / float(self.rec.meta.get("rate_hz", 1000)), 4),
+                    "record": STREAMS[stream][0],
+                    "field": name,
+                    "recorded": np.asarray(b[k]).tolist(),
+                    "replayed": np.asarray(a[k]).tolist(),
+                }
+
+    def _servo_figures(self, got: np.ndarray, want: np.ndarray) -> None:
+        diff = got["tau"] - want["tau"]
+        np.maximum(self.tau_max, np.abs(diff).max(axis=0), out=self.tau_max)
+        self.tau_sq += (diff**2).sum(axis=0)
+        self.tau_n += len(diff)
+        held_now, held_then = got["mode"] == Mode.HOLD, want["mode"] == Mode.HOLD
+        self.holds["replayed"] += int(held_now.sum())
+        self.holds["recorded"] += int(held_then.sum())
+        self.holds["appeared"] += int((held_now & ~held_then).sum())
+        self.holds["disappeared"] += int((~held_now & held_then).sum())
+        for which, rows, held in (("replayed", got, held_now), ("recorded", want, held_then)):
+            for r in rows["hold_reason"][held]:
+                name = HoldReason(int(r)).name.lower()
+                self.hold_reasons[which][name] = self.hold_reasons[which].get(name, 0) + 1
+
+    def summary(self) -> dict[str, Any]:
+        identical = self.first is None and self.compared > 0 and not any(self.missing.values())
+        expected = self.to_tick - max(self.from_tick, int(self.rec.ticks[0])) + 1
+        out: dict[str, Any] = {
+            "mode": self.mode,
+            "open_loop": self.mode == "replay",
+            "identical": identical,
+            "cycles_compared": self.compared,
+            "cycles_expected": expected,
+            "from_cycle": self.from_tick,
+            "to_cycle": self.to_tick,
+            "first_differing_cycle": None if self.first is None else self.first["cycle"],
+            "first_difference": self.first,
+            "differing_cycles": {s: d for s, d in self.differing_cycles.items() if d},
+            "missing_samples": self.missing,
+            "max_abs_torque_difference_nm": [round(float(x), 9) for x in self.tau_max],
+            "rms_torque_difference_nm": [
+                round(math.sqrt(float(x) / self.tau_n), 9) if self.tau_n else None for x in self.tau_sq
+            ],
+            "holds": {**self.holds, "reasons": self.hold_reasons},
+            "sp_invalid_samples": self.sp_invalid,
+        }
+        return out

@@ -1,0 +1,72 @@
+"""The replay source: the arm's place in the node set, publishing a recording's sensor stream.
+
+In a replay (``nasrem replay``) this node runs under the arm's name and ports (the lockstep plan and
+the layout are the arm's), but instead of a plant it publishes each tick's recorded ``hw.sensors``
+sample byte for byte (and appends it to ``hist.sensors``), and the recorded ``hist.hw`` row (the plant's
+truth, for the run summary and the viewer). The torques the node set computes are read by no one: the
+replay is open loop, the recorded sensors do not react to changed settings (``--resimulate`` runs the
+plant instead). ``replay.rate`` paces it: 0 as fast as the node set goes, R: R times the servo rate.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from nasrem.gds.status import Status
+from nasrem.replay.recording import RecordingError, read_recording
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.runtime.ports import Ports
+from nasrem.runtime.schedule import Input
+
+
+class ReplaySourceNode(Node):
+    """The arm replaced by its recording (module docstring)."""
+
+    name = "arm"
+
+    @classmethod
+    def declare(cls, config: dict[str, Any]) -> Ports:
+        """The arm's ports (the lockstep plan and the layout stay the run's: tests/test_replay.py holds the
+        two declarations equal); the commands it waits for are read by no one."""
+        return Ports(
+            inputs=[Input("td.command", 1)],
+            watches=["fault.sensor"],
+            outputs=["hw.sensors", "hist.hw", "hist.sensors"],
+        )
+
+    def configure(self, ctx: NodeContext) -> None:
+        cfg: dict[str, Any] = ctx.config
+        rec = read_recording(cfg["replay"]["path"])
+        self.ticks0 = int(rec.ticks[0])
+        self.rows = rec.rows
+        self.sensors_rows, self.sensors_present = rec.streams["sensors"], rec.present["sensors"]
+        self.hw_rows, self.hw_present = rec.streams["hw"], rec.present["hw"]
+        self.sensors = ctx.writer("hw.sensors")
+        self.hist = ctx.ring_writer("hist.hw")
+        self.sensors_hist = ctx.ring_writer("hist.sensors")
+        if self.sensors.value.dtype != self.sensors_rows.dtype:
+            raise RecordingError(rec.path, "its sensor record does not fit this robot's (another robot or version)")
+        rate = float(cfg["replay"].get("rate", 0.0))
+        self.pace_ns = round(ctx.schedule.period_ns / rate) if rate > 0 else 0
+        self.t0_ns = time.monotonic_ns()
+        self._publish_row(-1)
+
+    def _publish_row(self, tick: int) -> None:
+        i = tick - self.ticks0
+        if not 0 <= i < self.rows:
+            return
+        if self.sensors_present[i]:
+            row = self.sensors_rows[i]
+            self.sensors.value[...] = row
+            self.sensors.publish(tick, Status.OK, int(row["t_sample_ns"]))
+            self.sensors_hist.append(self.sensors.value)
+        if tick >= 0 and self.hw_present[i]:
+            self.hist.append(self.hw_rows[i : i + 1])
+
+    def cycle(self, tick: int, t_ns: int) -> None:
+        if self.pace_ns:
+            wait = self.t0_ns + (tick + 1) * self.pace_ns - time.monotonic_ns()
+            if wait > 0:
+                time.sleep(wait * 1e-9)
+        self._publish_row(tick)

@@ -1,0 +1,170 @@
+"""``nasrem replay RECORDING``: a recorded run's sensor stream back through SP, WM and TD, compared with
+what they decided then.
+
+The node set runs in lockstep with the arm replaced by the recording (:mod:`nasrem.replay.source_node`),
+under the recorded configuration (or ``--config``), with ``--set`` changes; every field of ``hist.sp``
+and ``hist.servo`` is compared with the recording's, cycle by cycle (:mod:`nasrem.replay.compare`). With
+the recorded configuration a lockstep recording replays bit for bit (``replay.identical: true``). With
+changed settings the replay is open loop (the recorded sensors do not react to the changed torques);
+``--resimulate`` instead runs the plant again from the recording's configuration and start state with the
+changes, compared the same way. Exit 0 when the replay ran (``--fail-on-difference``: 1 when it differs),
+2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from nasrem.config import load_config
+from nasrem.config.validation import parse_override
+from nasrem.errors import ConfigError
+from nasrem.replay.compare import ReplayComparison
+from nasrem.replay.recording import Recording, RecordingError, read_recording
+from nasrem.requests import revalidate
+
+
+def replay_config(rec: Recording, config: str | None, sets: list[str]) -> dict[str, Any]:
+    """The configuration a replay runs: the recording's (or ``config``), with ``sets`` applied."""
+    if config is not None:
+        cfg = load_config(config, sets)
+        if str(cfg["robot"]) != str(rec.config["robot"]) or cfg["dof"] != rec.config["dof"]:
+            raise RecordingError(
+                rec.path,
+                f"a recording of robot {rec.config['robot']} ({rec.config['dof']} joints); {config} runs "
+                f"{cfg['robot']} ({cfg['dof']} joints)",
+            )
+    else:
+        cfg = dict(rec.config)
+        for item in sets:
+            key, value = parse_override(item)
+            if key == "robot" or key.startswith("robot."):
+                raise ConfigError("--set", f"{key}: a replay runs the recorded robot")
+            try:
+                cfg = revalidate(cfg, key, value)
+            except ConfigError as exc:
+                raise exc.with_source("--set") from None
+    cfg["start_q"] = rec.config.get("start_q")
+    cfg["clock"] = "lockstep"
+    cfg["robot_check"] = False  # (the recorded run checked its robot; the replay drives no plant)
+    return cfg
+
+
+def run_replay(
+    path: str,
+    config: str | None = None,
+    sets: list[str] | None = None,
+    from_s: float | None = None,
+    to_s: float | None = None,
+    rate: float = 0.0,
+    resimulate: bool = False,
+    rerun: Any = None,
+    quiet: bool = True,
+) -> dict[str, Any]:
+    """Replay (or re-simulate) a recording; the run summary with its ``replay`` section."""
+    from nasrem.run import run
+
+    rec = read_recording(path)
+    cfg = replay_config(rec, config, sets or [])
+    rate_hz = float(cfg["servo"]["rate_hz"])
+    if rate_hz != float(rec.config["servo"]["rate_hz"]):
+        raise ConfigError("servo.rate_hz", f"the recording runs at {rec.config['servo']['rate_hz']} Hz, not {rate_hz}")
+    last = int(rec.ticks[-1])
+    from_tick = 0 if from_s is None else round(from_s * rate_hz)
+    to_tick = last if to_s is None else min(last, round(to_s * rate_hz))
+    if not 0 <= from_tick <= to_tick:
+        raise ConfigError("--from", f"expected 0 <= --from <= --to within the recording's {last / rate_hz:g} s")
+    if not resimulate:
+        cfg["replay"] = {"path": str(Path(path).resolve()), "rate": rate}
+    comparison = ReplayComparison(rec, from_tick, to_tick, "resimulate" if resimulate else "replay")
+
+    def on_poll(sup: Any, mon: Any, health: Any) -> None:
+        if not comparison.readers:
+            comparison.attach(sup.gds)
+        comparison.drain()
+
+    def on_end(sup: Any, mon: Any, summary: dict[str, Any]) -> None:
+        if not comparison.readers:
+            comparison.attach(sup.gds)
+        comparison.drain()
+        summary["replay"] = {"recording": str(path), **comparison.summary()}
+
+    return run(cfg, to_tick / rate_hz, quiet=quiet, on_poll=on_poll, on_end=on_end, rerun=rerun)
+
+
+def print_replay(r: dict[str, Any]) -> None:
+    rp = r["replay"]
+    what = "re-simulation" if rp["mode"] == "resimulate" else "replay (open loop)"
+    if rp["identical"]:
+        print(
+            f"{what}: identical to the recording over {rp['cycles_compared']} cycles "
+            "(every field of hist.sp and hist.servo)"
+        )
+        return
+    f = rp["first_difference"]
+    where = f"first at cycle {f['cycle']} ({f['t_s']} s): {f['record']}.{f['field']}" if f else "no differing field"
+    print(f"{what}: differs from the recording over {rp['cycles_compared']} of {rp['cycles_expected']} cycles; {where}")
+    for stream, fields in rp["differing_cycles"].items():
+        top = sorted(fields.items(), key=lambda kv: -kv[1])[:6]
+        print(f"  {stream}: cycles differing per field: " + ", ".join(f"{k} {v}" for k, v in top))
+    print("  torque difference max [N m]: " + " ".join(f"{x:.4g}" for x in rp["max_abs_torque_difference_nm"]))
+    print(
+        "  torque difference RMS [N m]: "
+        + " ".join(f"{x:.4g}" for x in rp["rms_torque_difference_nm"] if x is not None)
+    )
+    h = rp["holds"]
+    print(
+        f"  hold cycles: recorded {h['recorded']}, replayed {h['replayed']} "
+        f"({h['appeared']} appeared, {h['disappeared']} disappeared)"
+    )
+    if any(rp["missing_samples"].values()):
+        print(f"  samples without a recorded row: {rp['missing_samples']}")
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    if args.rate is not None and args.rate < 0:
+        raise ConfigError("--rate", f"must be >= 0, got {args.rate}")
+    from nasrem.viewer.rerun_mode import parse_rerun_option
+
+    summary = run_replay(
+        args.recording,
+        config=args.config,
+        sets=args.set,
+        from_s=args.from_s,
+        to_s=args.to_s,
+        rate=args.rate or 0.0,
+        resimulate=args.resimulate,
+        rerun=parse_rerun_option(args.rerun or "off"),
+        quiet=args.quiet,
+    )
+    print_replay(summary)
+    if args.summary:
+        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"summary written to {args.summary}")
+    if summary["exit_code"]:
+        print(f"nasrem: replay failed: {summary['stop_reason']}", file=sys.stderr)
+        return int(summary["exit_code"])
+    return 1 if args.fail_on_difference and not summary["replay"]["identical"] else 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="a recorded run's sensor stream back through SP, WM and TD, compared")
+    p.add_argument("recording", help="a recording of nasrem run --record PATH")
+    p.add_argument("--config", help="run this configuration instead of the recorded one (same robot)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="change a key for the replay")
+    p.add_argument("--from", dest="from_s", type=float, metavar="S", help="compare from this time [s]")
+    p.add_argument("--to", dest="to_s", type=float, metavar="S", help="replay and compare up to this time [s]")
+    p.add_argument(
+        "--rate", type=float, metavar="R", help="pace at R times the servo rate (default 0: as fast as it goes)"
+    )
+    p.add_argument(
+        "--resimulate", action="store_true", help="run the plant again with the changes (closed loop) instead"
+    )
+    p.add_argument("--summary", metavar="PATH", help="write the summary (with its replay section) as JSON here")
+    p.add_argument("--rerun", metavar="MODE", help="live view of the replay, as for nasrem run (default off)")
+    p.add_argument("--fail-on-difference", action="store_true", help="exit 1 when the replay differs")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    p.set_defaults(func=cmd_replay)

@@ -1,0 +1,123 @@
+"""Recording and replay: a lockstep recording of every shipped configuration replays bit for bit; a
+changed setting shows where and by how much; the recording is lossless; bad input is refused clearly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from nasrem.cli import main
+from nasrem.config import load_config
+from nasrem.hw.arm_node import ArmNode
+from nasrem.replay.recording import RecordingError, read_recording
+from nasrem.replay.source_node import ReplaySourceNode
+from nasrem.run import run
+from nasrem.run.replay import run_replay
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted(p.name for p in (ROOT / "configs").glob("*.yaml"))
+DURATION_S = 0.6
+
+
+def _record(
+    config: str, path: Path, overrides: list[str] | None = None, duration: float = DURATION_S
+) -> dict[str, Any]:
+    cfg = load_config(ROOT / "configs" / config, overrides or [])
+    cfg["clock"] = "lockstep"
+    summary = run(cfg, duration, quiet=True, record=path)
+    assert summary["exit_code"] == 0, summary["stop_reason"]
+    return summary
+
+
+def test_the_replay_source_declares_the_arms_ports() -> None:
+    cfg = load_config(ROOT / "configs" / "puma.yaml")
+    assert ReplaySourceNode.declare(cfg) == ArmNode.declare(cfg)
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+def test_a_lockstep_recording_replays_bit_for_bit(tmp_path: Path, config: str) -> None:
+    path = tmp_path / "run.arrow"
+    recorded = _record(config, path)
+    rec = recorded["recording"]
+    # lossless: a row per tick (and the arm's sample before the first), every servo cycle in it
+    assert rec["lossless"] and rec["samples"]["servo"] == recorded["servo_cycles"]
+    assert rec["rows"] == recorded["servo_cycles"] + 1
+    replayed = run_replay(str(path))
+    r = replayed["replay"]
+    assert r["identical"], r["first_difference"]
+    assert r["cycles_compared"] == recorded["servo_cycles"]
+    assert replayed["servo_digest"] == recorded["servo_digest"]
+
+
+def test_changed_gains_differ_and_say_where(tmp_path: Path) -> None:
+    path = tmp_path / "run.arrow"
+    _record("puma.yaml", path)
+    r = run_replay(str(path), sets=["td.gains.kp=100"])["replay"]
+    assert not r["identical"] and r["first_difference"]["record"] == "hist.servo"
+    assert r["first_difference"]["field"] in ("tau", "tau_demand")
+    assert max(r["max_abs_torque_difference_nm"]) > 0.0
+    assert r["differing_cycles"]["servo"]["tau"] == r["cycles_compared"]
+    assert "sp" not in r["differing_cycles"]  # open loop: SP reads the same sensors
+    # closed loop: the plant follows the changed torques, so SP's state differs too
+    rs = run_replay(str(path), sets=["td.gains.kp=100"], resimulate=True)["replay"]
+    assert rs["mode"] == "resimulate" and not rs["identical"] and "sp" in rs["differing_cycles"]
+
+
+def test_from_to_compare_a_window_and_the_cli_exits_by_the_difference(tmp_path: Path, capsys: Any) -> None:
+    path = tmp_path / "run.arrow"
+    _record("puma.yaml", path)
+    r = run_replay(str(path), from_s=0.2, to_s=0.4)["replay"]
+    assert r["identical"] and r["cycles_compared"] == 201
+    assert main(["replay", str(path), "--quiet"]) == 0
+    assert main(["replay", str(path), "--quiet", "--set", "td.gains.kv=10", "--fail-on-difference"]) == 1
+    assert "differs from the recording" in capsys.readouterr().out
+
+
+def test_bad_recordings_are_refused_with_what_is_wrong(tmp_path: Path, capsys: Any) -> None:
+    path = tmp_path / "run.arrow"
+    _record("puma.yaml", path, duration=0.2)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.arrow"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(RecordingError, match="truncated or corrupted"):
+        read_recording(cut)
+    other = tmp_path / "other.arrow"
+    other.write_bytes(b"this is not an arrow file at all" * 10)
+    assert main(["replay", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert "not a readable recording" in err and "Traceback" not in err
+    assert main(["replay", str(tmp_path / "missing.arrow")]) == 2
+    assert main(["replay", str(path), "--config", str(ROOT / "configs" / "panda_shared.yaml")]) == 2
+    assert "a recording of robot puma560" in capsys.readouterr().err
+
+
+def test_a_recording_from_a_newer_format_is_refused(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.ipc as ipc
+
+    path = tmp_path / "run.arrow"
+    _record("puma.yaml", path, duration=0.1)
+    with pa.memory_map(str(path)) as src:
+        table = ipc.open_file(src).read_all()
+    meta = dict(table.schema.metadata)
+    meta[b"version"] = b"99"
+    newer = tmp_path / "newer.arrow"
+    with pa.OSFile(str(newer), "wb") as sink, ipc.new_file(sink, table.schema.with_metadata(meta)) as w:
+        w.write_table(table.replace_schema_metadata(meta))
+    with pytest.raises(RecordingError, match="version 99 is newer"):
+        read_recording(newer)
+
+
+def test_the_recording_holds_the_sensor_record_itself(tmp_path: Path) -> None:
+    """Raw encoder counts (whole numbers), gauges and sensor ids, as SP read them."""
+    path = tmp_path / "run.arrow"
+    _record("puma.yaml", path, duration=0.2)
+    rec = read_recording(path)
+    s = rec.streams["sensors"]
+    assert rec.present["sensors"].all() and rec.ticks[0] == -1
+    np.testing.assert_array_equal(s["counts"], np.rint(s["counts"]))
+    assert np.abs(s["gauges"]).max() > 0 and (s["sensor_ids"] > 0).all()
+    assert rec.config["start_q"] is not None and rec.meta["format"] == "nasrem-recording"
