@@ -12,7 +12,7 @@ import pytest
 from nasrem.cli import main
 from nasrem.config import load_config
 from nasrem.hw.arm_node import ArmNode
-from nasrem.replay.recording import RecordingError, read_recording
+from nasrem.interfaces.recording import RecordingError, read_recording
 from nasrem.replay.source_node import ReplaySourceNode
 from nasrem.run import run
 from nasrem.run.replay import run_replay
@@ -121,3 +121,20 @@ def test_the_recording_holds_the_sensor_record_itself(tmp_path: Path) -> None:
     np.testing.assert_array_equal(s["counts"], np.rint(s["counts"]))
     assert np.abs(s["gauges"]).max() > 0 and (s["sensor_ids"] > 0).all()
     assert rec.config["start_q"] is not None and rec.meta["format"] == "nasrem-recording"
+
+
+def test_the_viewer_shows_the_recording_beside_the_replay(tmp_path: Path) -> None:
+    from nasrem.viewer import blueprint as bp
+    from nasrem.viewer.rerun_mode import parse_rerun_option
+    from test_viewer import read_rows
+
+    path = tmp_path / "run.arrow"
+    recorded = _record("puma.yaml", path, duration=0.3)
+    out = tmp_path / "replay.rrd"
+    replayed = run_replay(str(path), rerun=parse_rerun_option(f"save:{out}"))
+    assert replayed["replay"]["identical"]
+    rows, _, _, _ = read_rows(out)
+    for i in range(6):
+        assert rows[f"/{bp.joint(i)}/torque/recorded"] == recorded["servo_cycles"]
+        assert rows[f"/{bp.joint(i)}/position/recorded"] == recorded["servo_cycles"]
+        assert rows[f"/{bp.joint(i)}/torque"] == replayed["servo_cycles"]

@@ -17,8 +17,8 @@ import numpy as np
 
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
+from nasrem.interfaces.recording import STREAMS, Recording
 from nasrem.interfaces.vocabulary import HoldReason, Mode
-from nasrem.replay.recording import STREAMS, Recording
 
 COMPARED = ("sp", "servo")  # the streams the node set produces (the sensors are the replay's input)
 READ_CHUNK = 4096

@@ -14,7 +14,7 @@ import time
 from typing import Any
 
 from nasrem.gds.status import Status
-from nasrem.replay.recording import RecordingError, read_recording
+from nasrem.interfaces.recording import RecordingError, read_recording
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input

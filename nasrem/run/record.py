@@ -1,7 +1,7 @@
 """``nasrem run ... --record PATH``: the run's native recording, written by the supervisor as it runs.
 
 It reads the history rings with readers of its own (from their oldest sample, so nothing before the
-first poll is lost) and writes them into the Arrow file of :mod:`nasrem.replay.recording`, off the
+first poll is lost) and writes them into the Arrow file of :mod:`nasrem.interfaces.recording`, off the
 servo chain: disk is touched only in the supervisor's process. Lost samples (the rings lapped the
 reader) are counted and reported with the rows written.
 """
@@ -16,7 +16,7 @@ from typing import Any
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.initial import with_start_configuration
-from nasrem.replay.recording import STREAMS, RecordingWriter
+from nasrem.interfaces.recording import STREAMS, RecordingWriter
 
 READ_CHUNK = 4096
 

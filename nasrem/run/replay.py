@@ -22,8 +22,8 @@ from typing import Any
 from nasrem.config import load_config
 from nasrem.config.validation import parse_override
 from nasrem.errors import ConfigError
+from nasrem.interfaces.recording import Recording, RecordingError, read_recording
 from nasrem.replay.compare import ReplayComparison
-from nasrem.replay.recording import Recording, RecordingError, read_recording
 from nasrem.requests import revalidate
 
 

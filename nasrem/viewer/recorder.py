@@ -35,6 +35,7 @@ import rerun as rr
 
 from nasrem.description.environment import EnvironmentObject
 from nasrem.gds.status import Status
+from nasrem.interfaces.recording import Recording
 from nasrem.interfaces.vocabulary import CZ_NAMES, DRIVE_BRAKING, SUPPORT_NAMES, HoldReason, Mode
 from nasrem.runtime.stats import NodeState, percentiles_from_histogram
 from nasrem.viewer import blueprint as bp
@@ -433,6 +434,27 @@ class Recorder:
             self._series(bp.FORCE_ALONG, ["f_d set point", "f measured (wrist → WM)"], [C_DESIRED, C_MEASURED])
             self._series(bp.FORCE_TRUE, ["f true (MuJoCo contact)"], [C_TRUE])
             self._series(bp.FORCE_PHASE, ["phase"], [C_DEMAND])
+
+    def log_recorded(self, rec: Recording) -> None:
+        """A replay's recording beside it (``nasrem replay --rerun``): the recorded θ and τ of every joint
+        as series of their own under each joint's position and torque plots, on the servo_cycle and
+        sim_time timelines, so recorded and replayed show on one timeline."""
+        have = rec.present["servo"]
+        b = rec.streams["servo"][have]
+        if not len(b):
+            return
+        ticks = b["src_tick"].astype(np.int64)
+        sim = rec.streams["hw"]["sim_time_ns"][have]
+        times = [
+            rr.TimeColumn("servo_cycle", sequence=ticks),
+            rr.TimeColumn("sim_time", duration=sim.astype(np.int64).astype("timedelta64[ns]")),
+        ]
+        for i in range(self.dof):
+            j = bp.joint(i)
+            self._series(f"{j}/position/recorded", ["θ recorded"], [C_RAW])
+            self._series(f"{j}/torque/recorded", ["τ recorded"], [C_RAW])
+            self.rec.send_columns(f"{j}/position/recorded", times, _scalars(b["q"][:, i]))
+            self.rec.send_columns(f"{j}/torque/recorded", times, _scalars(b["tau"][:, i]))
 
     # -- C_z ---------------------------------------------------------------------------------------
     def _log_cz_transform(self) -> None:

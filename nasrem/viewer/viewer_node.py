@@ -44,6 +44,7 @@ from nasrem.errors import ConfigError
 from nasrem.gds.record import RecordReader
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system
+from nasrem.interfaces.recording import read_recording
 from nasrem.runtime.control import SUPERVISOR_RECORD
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
@@ -168,6 +169,8 @@ class ViewerNode(Node):
             force_direction=direction / np.linalg.norm(direction) if force else None,
         )
         self.recorder.log_static()
+        if run.get("replay"):  # a replay: the recording's θ and τ beside the replayed ones
+            self.recorder.log_recorded(read_recording(run["replay"]["path"]))
         # Ring readers from the oldest sample: a viewer that starts late (or restarts) loses nothing.
         self.rings: dict[str, RingReader] = {name: ctx.ring_reader(name, start="oldest") for name in RINGS}
         self.bufs = {name: r.new_buffer(READ_CHUNK) for name, r in self.rings.items()}
