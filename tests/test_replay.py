@@ -124,9 +124,10 @@ def test_the_recording_holds_the_sensor_record_itself(tmp_path: Path) -> None:
 
 
 def test_the_viewer_shows_the_recording_beside_the_replay(tmp_path: Path) -> None:
+    from test_viewer import read_rows
+
     from nasrem.viewer import blueprint as bp
     from nasrem.viewer.rerun_mode import parse_rerun_option
-    from test_viewer import read_rows
 
     path = tmp_path / "run.arrow"
     recorded = _record("puma.yaml", path, duration=0.3)
@@ -138,3 +139,31 @@ def test_the_viewer_shows_the_recording_beside_the_replay(tmp_path: Path) -> Non
         assert rows[f"/{bp.joint(i)}/torque/recorded"] == recorded["servo_cycles"]
         assert rows[f"/{bp.joint(i)}/position/recorded"] == recorded["servo_cycles"]
         assert rows[f"/{bp.joint(i)}/torque"] == replayed["servo_cycles"]
+
+
+def test_a_nasrem_set_during_the_run_is_replayed_at_its_tick(tmp_path: Path) -> None:
+    """A request the executor applied at some tick of the recorded run (sent while it ran, at whatever
+    tick it arrived) is sent again by the replay so that it is applied at that same tick: bit for bit."""
+    from nasrem.gds.global_data_system import GlobalDataSystem
+    from nasrem.requests import send_request
+
+    sent: list[int] = []
+
+    def send_once(sup: Any, mon: Any, health: Any) -> None:
+        if not sent and mon.last_tick > 200:
+            cli = GlobalDataSystem.attach(sup.gds.name, sup.gds.layout, "cli")
+            sent.append(send_request(cli, "td.servo_algorithm", "pd_gravity"))
+            cli.close()
+
+    cfg = load_config(ROOT / "configs" / "puma.yaml")
+    cfg["clock"] = "lockstep"
+    path = tmp_path / "run.arrow"
+    recorded = run(cfg, 1.0, quiet=True, record=path, on_poll=send_once)
+    plain = run(cfg, 1.0, quiet=True)
+    assert sent and recorded["servo_digest"] != plain["servo_digest"]  # the switch changed the run
+    rec = read_recording(path)
+    ((tick, reqs),) = rec.requests.items()
+    assert tick > 200  # applied when it arrived, mid-run
+    assert reqs[0]["key"] == "td.servo_algorithm" and reqs[0]["owner"] == "td" and reqs[0]["status"] == 0
+    r = run_replay(str(path))["replay"]
+    assert r["identical"], r["first_difference"]

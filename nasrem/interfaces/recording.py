@@ -8,7 +8,11 @@ of its record, named ``<stream>.<field>`` (``docs/recording.md`` lists them):
   wrist gauges, sensor ids, stamps, the drives' state): what Sensory Processing read;
 - ``hw``: ``hist.hw`` (the plant's truth, the applied torque, latency, MuJoCo's contact force);
 - ``sp``: ``hist.sp`` (SP's filtered state and wrench);
-- ``servo``: ``hist.servo`` (the executor's set point, state, torque, mode, force task, ...).
+- ``servo``: ``hist.servo`` (the executor's set point, state, torque, mode, force task, ...);
+
+and ``requests`` (utf8, null on most rows): the ``nasrem set`` requests answered at that tick, a JSON
+list of ``{id, key, value, owner, status, message}`` (``owner``: td, wm, op or l2, whose cycle of that
+tick applied or refused it), which a replay sends again at the same tick.
 
 Scalars are Arrow columns of their numpy type; an array field is a fixed-size list of its flattened
 values, its shape in the field's metadata (``shape``, JSON). A tick a stream has no sample for (a late
@@ -74,8 +78,8 @@ def _arrow_type(base: np.dtype) -> pa.DataType:
 
 
 def schema_for(dtypes: dict[str, np.dtype], metadata: dict[str, str]) -> pa.Schema:
-    """The table's schema: ``tick`` and every stream's fields (module docstring)."""
-    fields = [pa.field("tick", pa.int64(), nullable=False)]
+    """The table's schema: ``tick``, the requests, and every stream's fields (module docstring)."""
+    fields = [pa.field("tick", pa.int64(), nullable=False), pa.field("requests", pa.utf8())]
     for stream, dtype in dtypes.items():
         for name, base, shape in _descr(dtype):
             t = _arrow_type(np.dtype(base))
@@ -89,9 +93,12 @@ class RecordingWriter:
     """Writes the streams' samples into the file as they come, joined by tick (module docstring).
 
     Samples arrive per stream in tick order (:meth:`add`); a tick's row is written once every stream has
-    passed it (or at :meth:`close`), so a row holds the samples of the same tick whichever stream came
-    first. ``rows`` counts the rows written, ``samples`` each stream's samples.
+    passed it by ``FLUSH_MARGIN`` ticks (or at :meth:`close`), so a row holds the samples of the same tick
+    whichever stream came first, and the answers of the slower nodes of that tick (:meth:`add_request`).
+    ``rows`` counts the rows written, ``samples`` each stream's samples.
     """
+
+    FLUSH_MARGIN = 256
 
     def __init__(self, path: str | Path, dtypes: dict[str, np.dtype], meta: dict[str, Any]) -> None:
         self.path = Path(path)
@@ -111,6 +118,7 @@ class RecordingWriter:
         self._pending: dict[str, list[np.ndarray]] = {s: [] for s in dtypes}
         self._latest = {s: -1 for s in dtypes}
         self._next = -1  # the first tick not yet written (-1: the arm's sample before the first tick)
+        self._requests: dict[int, list[dict[str, Any]]] = {}
         self.rows = 0
         self.samples = {s: 0 for s in dtypes}
 
@@ -122,13 +130,21 @@ class RecordingWriter:
         self.samples[stream] += len(samples)
         self._latest[stream] = int(samples[STREAMS[stream][1]][-1])
 
+    def add_request(self, tick: int, request: dict[str, Any]) -> None:
+        """A ``nasrem set`` request answered at ``tick`` (written with that tick's row)."""
+        if tick < self._next:  # (too late for its row: the margin was not enough; keep it with the next)
+            tick = self._next
+        self._requests.setdefault(int(tick), []).append(request)
+
     def flush(self, final: bool = False) -> None:
         """Write the rows every stream has passed (all of them when ``final``)."""
-        upto = (max(self._latest.values()) if final else min(self._latest.values())) + 1
+        latest = self._latest.values()
+        upto = max(latest) + 1 if final else min(latest) + 1 - self.FLUSH_MARGIN
         if upto <= self._next:
             return
         ticks = np.arange(self._next, upto, dtype=np.int64)
-        columns: list[pa.Array] = [pa.array(ticks)]
+        requests = [json.dumps(self._requests.pop(int(t))) if int(t) in self._requests else None for t in ticks]
+        columns: list[pa.Array] = [pa.array(ticks), pa.array(requests, type=pa.utf8())]
         for stream, dtype in self.dtypes.items():
             key = STREAMS[stream][1]
             chunks = self._pending[stream]
@@ -179,6 +195,7 @@ class Recording:
     ticks: np.ndarray  # (rows,) int64
     streams: dict[str, np.ndarray]  # stream -> structured array (rows,), zeros where absent
     present: dict[str, np.ndarray]  # stream -> (rows,) bool
+    requests: dict[int, list[dict[str, Any]]]  # tick -> the nasrem set requests answered at it
 
     @property
     def rows(self) -> int:
@@ -210,6 +227,11 @@ def read_recording(path: str | Path) -> Recording:
     except (KeyError, json.JSONDecodeError) as exc:
         raise RecordingError(p, f"its metadata is damaged ({exc})") from None
     ticks = table.column("tick").to_numpy()
+    requests: dict[int, list[dict[str, Any]]] = {}
+    if "requests" in table.column_names:
+        for t, text in zip(ticks, table.column("requests").to_pylist(), strict=True):
+            if text:
+                requests[int(t)] = json.loads(text)
     streams, present = {}, {}
     for stream, fields in descr.items():
         dtype = _dtype_of(fields)
@@ -230,4 +252,4 @@ def read_recording(path: str | Path) -> Recording:
                 rows[name][mask] = col.drop_null().to_numpy(zero_copy_only=False)
         streams[stream] = rows
         present[stream] = mask if mask is not None else np.zeros(len(ticks), dtype=bool)
-    return Recording(str(p), meta, config, ticks, streams, present)
+    return Recording(str(p), meta, config, ticks, streams, present, requests)

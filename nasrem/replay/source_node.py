@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.interfaces.recording import RecordingError, read_recording
 from nasrem.runtime.node import Node, NodeContext
@@ -47,12 +48,28 @@ class ReplaySourceNode(Node):
         self.sensors_hist = ctx.ring_writer("hist.sensors")
         if self.sensors.value.dtype != self.sensors_rows.dtype:
             raise RecordingError(rec.path, "its sensor record does not fit this robot's (another robot or version)")
+        # The recorded nasrem set requests, sent again so that their owner answers them at the recorded
+        # tick: the executor's in the same tick (it runs after this node), the slower nodes' (every 2+
+        # ticks, before or after this node) one tick earlier.
+        self.requests: dict[int, list[dict[str, Any]]] = {}
+        for tick, reqs in rec.requests.items():
+            for r in reqs:
+                self.requests.setdefault(tick if r["owner"] == "td" else tick - 1, []).append(r)
+        self._cli: GlobalDataSystem | None = None
+        if self.requests:
+            self._cli = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="cli")
         rate = float(cfg["replay"].get("rate", 0.0))
         self.pace_ns = round(ctx.schedule.period_ns / rate) if rate > 0 else 0
         self.t0_ns = time.monotonic_ns()
         self._publish_row(-1)
 
     def _publish_row(self, tick: int) -> None:
+        if self._cli is not None and tick in self.requests:
+            w = self._cli.writer("cmd.request")
+            for r in self.requests[tick]:
+                v = w.value
+                v["request_id"], v["key"], v["value"], v["pid"] = r["id"], r["key"].encode(), r["value"].encode(), 0
+                w.publish(r["id"], Status.OK)
         i = tick - self.ticks0
         if not 0 <= i < self.rows:
             return

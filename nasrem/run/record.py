@@ -19,11 +19,18 @@ from nasrem.initial import with_start_configuration
 from nasrem.interfaces.recording import STREAMS, RecordingWriter
 
 READ_CHUNK = 4096
+#: The processes that answer nasrem set requests, each on its own ack record.
+ACK_OWNERS = ("td", "wm", "op", "l2")
 
 
 def _jsonable(cfg: dict[str, Any]) -> dict[str, Any]:
     """The configuration as JSON can hold it (tuples as lists, numpy numbers as Python ones)."""
     return json.loads(json.dumps(cfg, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+def _text(field: Any) -> str:
+    """A fixed-width bytes field as text (its padding dropped)."""
+    return bytes(field.item() if hasattr(field, "item") else field).rstrip(b"\0").decode(errors="replace")
 
 
 class RunRecorder:
@@ -38,6 +45,13 @@ class RunRecorder:
         self.lost = {s: 0 for s in STREAMS}
 
     def attach(self, gds: GlobalDataSystem) -> None:
+        # The nasrem set requests (cmd.request) and their answers (the owners' acks, with the tick).
+        self._request_reader = gds.reader("cmd.request")
+        self._request_value = self._request_reader.new_value()
+        self._request_texts: dict[int, tuple[str, str]] = {}
+        self._ack_readers = {who: gds.reader(f"{who}.ack") for who in ACK_OWNERS}
+        self._ack_values = {who: r.new_value() for who, r in self._ack_readers.items()}
+        self._ack_seen = {who: 0 for who in ACK_OWNERS}
         dtypes = {}
         for stream, (ring, _) in STREAMS.items():
             self.readers[stream] = gds.ring_reader(ring, start="oldest")
@@ -54,10 +68,33 @@ class RunRecorder:
         self.writer = RecordingWriter(self.path, dtypes, meta)
         self._bufs = {s: r.new_buffer(READ_CHUNK) for s, r in self.readers.items()}
 
+    def _poll_requests(self) -> None:
+        """New requests and answers: each answer with its request's key and value (``nasrem set`` waits
+        for the answer before the next request, and the supervisor polls every 50 ms)."""
+        assert self.writer is not None
+        meta = self._request_reader.read(self._request_value)
+        if meta.seq and meta.consistent:
+            v = self._request_value
+            self._request_texts[int(v["request_id"])] = (_text(v["key"]), _text(v["value"]))
+        for who, reader in self._ack_readers.items():
+            m = reader.read(self._ack_values[who])
+            if not m.seq or not m.consistent or m.seq == self._ack_seen[who]:
+                continue
+            self._ack_seen[who] = m.seq
+            a = self._ack_values[who]
+            rid = int(a["request_id"])
+            key, value = self._request_texts.get(rid, ("", ""))
+            self.writer.add_request(
+                int(a["tick"]),
+                {"id": rid, "key": key, "value": value, "owner": who, "status": int(a["status"]),
+                 "message": _text(a["message"])},
+            )  # fmt: skip
+
     def drain(self) -> None:
         """Everything new in the rings into the file (the rows every stream has passed)."""
         if self.writer is None:
             return
+        self._poll_requests()
         for stream, reader in self.readers.items():
             buf = self._bufs[stream]
             while True:

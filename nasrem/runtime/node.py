@@ -83,6 +83,11 @@ class NodeContext:
         """The run's layout: every record and ring, with its type and writer."""
         return self._gds.layout
 
+    @property
+    def segment(self) -> str:
+        """The run's shared-memory segment (to attach under another process's name: a replay's requests)."""
+        return self._gds.name
+
     def _allowed(self, record: str, what: str) -> None:
         ports = self.ports
         if ports is None:
