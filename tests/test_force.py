@@ -415,7 +415,9 @@ def test_the_gauge_comparator_passes_sound_readings_and_rejects_a_gauge_out_of_l
     assert sp.inconsistent == 200
 
 
-def test_switching_away_from_hybrid_force_before_the_task_is_bumpless_and_refused_during_it() -> None:
+def test_switching_away_from_hybrid_force_before_the_task_is_bumpless_and_refused_during_it(
+    puma_force_run: Any,
+) -> None:
     """A nasrem set to operational_space at 1 s (in the plan, before the force task) is applied, the
     torque stays continuous, and the force task never begins; the same switch while pressing is refused."""
     switch = {1000: ("td.servo_algorithm", "operational_space")}
@@ -425,7 +427,9 @@ def test_switching_away_from_hybrid_force_before_the_task_is_bumpless_and_refuse
     step = np.abs(np.diff(s["tau"], axis=0)).max(axis=1)
     around = step[995:1100].max()
     assert around < 3.0 * step[500:990].max() + 0.05, (around, step[500:990].max())
-    _, _, s, answers = _run_force(["duration_s=4.5"], requests={4000: ("td.servo_algorithm", "operational_space")})
+    pressing = int(np.flatnonzero(puma_force_run[2]["force_phase"] == ForcePhase.PRESS)[0]) + 100
+    switch = {pressing: ("td.servo_algorithm", "operational_space")}
+    _, _, s, answers = _run_force([f"duration_s={(pressing + 200) / 1000}"], requests=switch)
     assert answers and answers[0][1] != 0 and "under way" in answers[0][2], answers
     assert s["force_phase"][-1] in (ForcePhase.PRESS, ForcePhase.SLIDE)
 

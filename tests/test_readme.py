@@ -50,6 +50,7 @@ def test_the_readme_lists_run_variations() -> None:
 @pytest.mark.parametrize("args", RUNS, ids=[" ".join(a[1:]) for a in RUNS])
 def test_each_run_variation_runs_with_the_settings_it_names(args: list[str], tmp_path: Path) -> None:
     summary = tmp_path / "s.json"
+    args = [str(tmp_path / Path(a).name) if i and args[i - 1] == "--record" else a for i, a in enumerate(args)]
     extra = ["--duration", "0.3", "--rerun", "off", "--quiet", "--summary", str(summary)]
     if "--lockstep" not in args:
         extra.append("--lockstep")
@@ -65,6 +66,25 @@ def test_each_run_variation_runs_with_the_settings_it_names(args: list[str], tmp
             assert s["servo_algorithm"] == value
         if key == "wm.dynamics.period_s":
             assert s["dynamics_period_s"] == pytest.approx(float(value))
+
+
+@pytest.mark.slow
+def test_the_readme_replay_commands_do_what_they_say(tmp_path: Path) -> None:
+    """Record as the README says, then each of its replays: identical as recorded, different with a change."""
+    (record,) = [a for a in RUNS if "--record" in a]
+    name = record[record.index("--record") + 1]
+    recording = tmp_path / name
+    record = [str(recording) if a == name else a for a in record]
+    assert nasrem([*record, "--duration", "0.3", "--rerun", "off", "--quiet"]).returncode == 0
+    replays = commands("replay ")
+    assert len(replays) >= 3
+    for args in replays:
+        summary = tmp_path / "s.json"
+        args = [str(recording) if a == name else a for a in args if a not in ("--summary", "s.json")]
+        proc = nasrem([*args, "--quiet", "--summary", str(summary)])
+        assert proc.returncode == 0, proc.stderr
+        identical = json.loads(summary.read_text())["replay"]["identical"]
+        assert identical == ("--set" not in args), args
 
 
 def test_robot_export_writes_files_mujoco_and_pinocchio_load(tmp_path: Path) -> None:
