@@ -24,14 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from nasrem.wm.forces import wrench_transform_matrix
+from nasrem.wm.representations import invert_transform
 from nasrem.wm.robot import Robot
-
-
-def _inverse(T: np.ndarray) -> np.ndarray:
-    Ti = np.eye(4)
-    Ti[:3, :3] = T[:3, :3].T
-    Ti[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return Ti
 
 
 class ContactWrench:
@@ -58,7 +52,7 @@ class ContactWrench:
 
     def set_tool_point(self, T_ee: np.ndarray) -> None:
         """Select the C_z tool point (flange frame); not in the servo cycle."""
-        T_point_tool = _inverse(np.asarray(T_ee, dtype=float)) @ self._T_flange_tool
+        T_point_tool = invert_transform(T_ee) @ self._T_flange_tool
         T_point_sensor = T_point_tool @ self._T_tool_sensor
         self._sensor_to_point = np.ascontiguousarray(wrench_transform_matrix(T_point_sensor))
         self._com[:] = T_point_tool[:3, :3] @ self._com_tool + T_point_tool[:3, 3]
