@@ -246,3 +246,17 @@ def test_a_command_one_period_late_is_no_miss_two_are() -> None:
     sup = OverloadSupervisor(_limits())
     assert _feed(sup, range(200), latency_ns=1_900_000)[-1] == 0 and sup.misses_in_window == 0
     assert _feed(sup, range(200, 206), latency_ns=2_100_000)[-1] == OVERLOAD_MISS_RATE
+
+
+# ---- start-up: no hold before the first motion -----------------------------------------------------
+def test_supports_late_for_the_first_samples_are_no_hold_but_later_they_are() -> None:
+    """Kinematics that have not yet caught up with the first samples (a real-time start: the supports'
+    first cycles are cold) are those of the configuration the arm still rests in: the executor runs its
+    law from its first cycle. The same gap once the arm moves is a stale_kinematics hold."""
+    cfg = _lockstep("puma_cartesian.yaml")
+    early = set(range(1, 8))
+    late = set(range(600, 607))
+    rows = _trace(cfg, lambda k: {"kinematics"} if k in early or k in late else set(), 700)
+    first = next(i for i, r in enumerate(rows) if r["mode"] != int(Mode.STARTING))
+    assert all(r["mode"] == int(Mode.RUNNING) for r in rows[first:600]), [r["reason"] for r in rows[first:20]]
+    assert any(r["reason"] == int(HoldReason.STALE_KINEMATICS) for r in rows[600:620])

@@ -64,6 +64,11 @@ from nasrem.wm.dynamics import FrictionModel
 from nasrem.wm.representations import so3_exp, so3_log
 from nasrem.wm.robot import Robot
 
+#: How far [rad or m] the arm may be from the configuration a support's terms were computed at for them
+#: to serve in the first START_CYCLES cycles whatever their age (ServoTaskDecompositionNode._current_at_start).
+START_TOLERANCE_RAD = 1e-3
+START_CYCLES = 50
+
 
 class ServoTaskDecompositionNode(Node):
     name = "executor"
@@ -141,6 +146,7 @@ class ServoTaskDecompositionNode(Node):
         if self.force_task is not None:
             self.inputs.force_direction[:] = self.force_task.p.direction
         self._wrench_valid = False
+        self._cycles = 0  # cycles computed so far (the start-up rule of _current_at_start)
         # Freshness limits [ticks].
         stale = cfg["wm"]["stale_after_periods"]
         self.stale_state = max(1, math.ceil(stale))
@@ -405,6 +411,16 @@ class ServoTaskDecompositionNode(Node):
             x.J_inv[:] = k.J_inv
             x.N_kin[:] = k.N
 
+    def _current_at_start(self, q_terms: np.ndarray) -> bool:
+        """In the first ``START_CYCLES`` cycles, a support's terms computed at a configuration the arm is
+        still in (within ``START_TOLERANCE_RAD``: the drives are off before the first command and it sags
+        by about 1e-4 rad in 5 ms) are current whatever their age: they are the terms of this state. In a
+        real-time start the first samples come before the supports' first cycles are warm, and holding
+        for them was a hold before the first motion."""
+        if self._cycles >= START_CYCLES:
+            return False
+        return bool(np.abs(np.asarray(q_terms) - self.inputs.q).max() <= START_TOLERANCE_RAD)
+
     def _hold_reason(self, src: int) -> HoldReason:
         """Why the executor holds for sample ``src`` (NONE: it runs its control law). The kinematics'
         absence or age counts only where the command depends on them (``needs_kinematics``, see
@@ -415,9 +431,9 @@ class ServoTaskDecompositionNode(Node):
             return HoldReason.NO_DATA
         if self.state.meta.status == Status.ERROR or bool(self._st.fault):
             return HoldReason.SENSOR_FAULT
-        if kin and src - int(self._kin.src_tick) > self.stale_state:
+        if kin and src - int(self._kin.src_tick) > self.stale_state and not self._current_at_start(self._kin.q):
             return HoldReason.STALE_KINEMATICS
-        if src - int(self._dyn.src_tick) > self.stale_dynamics:
+        if src - int(self._dyn.src_tick) > self.stale_dynamics and not self._current_at_start(self._dyn.q):
             return HoldReason.STALE_DYNAMICS
         if self.executor.algorithm in ("operational_space", "hybrid_force") and not bool(self._dyn.opspace_valid):
             return HoldReason.STALE_DYNAMICS
@@ -489,6 +505,7 @@ class ServoTaskDecompositionNode(Node):
             self.friction_model.compute(self._qd_friction, x.friction)
         e = self.executor
         tau = e.compute(x, reason)
+        self._cycles += 1
         c = self._cmd
         c.tick[...] = tick
         c.src_tick[...] = src
