@@ -123,11 +123,11 @@ class ServoExecutor:
         self._tau_posture = np.zeros(dof)
         self._a_x = np.zeros(6)
         self._F = np.zeros(6)
-        self._Omega_bar = np.zeros((6, 6))
-        #: The force error's integral [N] (hybrid_force), reset whenever the force direction enters force control
-        #: from position control (not after a hold, which keeps it).
-        self.f_integral = np.zeros(6)
-        self._f_e = np.zeros(6)
+        self._n6 = np.zeros(6)
+        self._tmp6 = np.zeros(6)
+        #: The force error's integral along the force direction [N] (hybrid_force), reset whenever the
+        #: direction enters force control from position control (not after a hold, which keeps it).
+        self.f_integral_n = 0.0
         self._was_force = False
         self._b = np.zeros(dof)
         self._tmp = np.zeros(dof)
@@ -266,33 +266,38 @@ class ServoExecutor:
             self._was_force = False
 
     def _hybrid_force(self, x: ServoInputs, out: np.ndarray) -> None:
-        """The hybrid position/force law of the module docstring into ``out`` [N m]."""
+        """The hybrid position/force law of the module docstring into ``out`` [N m], without allocating:
+        Ω̄ v = n (n·v) for the one force direction n (the translation rows), so the projections are dot
+        products and the force loop's integral is the scalar ∫ n·(f_d - f)."""
         pose_error(x.T, x.T_d, out=self.e_x)
         np.matmul(x.J, x.qd, out=self.xd)
         np.subtract(x.xd_d, self.xd, out=self.ed_x)
-        a, F = self._a_x, self._F
+        a, F, tmp = self._a_x, self._F, self._tmp6
         np.multiply(self.kp_x, self.e_x, out=a)
-        a += self.kv_x * self.ed_x
+        np.multiply(self.kv_x, self.ed_x, out=tmp)
+        a += tmp
         a += x.xdd_d
         if x.force_controlled:
-            n, Ob = x.force_direction, self._Omega_bar
-            Ob[:3, :3] = np.outer(n, n)
-            a -= Ob @ (a + self.kv_force * self.xd)  # Ω a - Ω̄ kv_f ẋ
+            n6 = self._n6
+            n6[:3] = x.force_direction
+            # Ω a - Ω̄ kv_f ẋ: the motion acceleration off n, the active damping along it
+            np.multiply(n6, float(n6 @ a) + self.kv_force * float(n6 @ self.xd), out=tmp)
+            a -= tmp
             np.matmul(x.Lambda, a, out=F)
             if not self._was_force:
-                self.f_integral[:] = 0.0
+                self.f_integral_n = 0.0
                 self._was_force = True
-            np.subtract(x.f_d, x.wrench, out=self._f_e)
-            np.matmul(Ob, self._f_e, out=self._f_e)
-            self.f_integral += (self.ki_force * self.period_s) * self._f_e
-            F += Ob @ x.f_d
-            F += self.kf_force * self._f_e
-            F += self.f_integral
+            f_d_n = float(n6 @ x.f_d)
+            e_n = f_d_n - float(n6 @ x.wrench)
+            self.f_integral_n += self.ki_force * self.period_s * e_n
+            np.multiply(n6, f_d_n + self.kf_force * e_n + self.f_integral_n, out=tmp)
+            F += tmp  # Ω̄ (f_d + kf e_f + ki ∫ e_f)
         else:
             np.matmul(x.Lambda, a, out=F)
         F += x.mu
         F += x.p
         np.matmul(x.J.T, F, out=out)
         posture_torque(x.q, x.qd, self.posture, self.k_posture, self.kv_posture, x.A, out=self._tau_posture)
-        out += x.N_T @ self._tau_posture
+        np.matmul(x.N_T, self._tau_posture, out=self._tmp)
+        out += self._tmp
         out -= x.friction
