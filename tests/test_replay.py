@@ -167,3 +167,20 @@ def test_a_nasrem_set_during_the_run_is_replayed_at_its_tick(tmp_path: Path) -> 
     assert reqs[0]["key"] == "td.servo_algorithm" and reqs[0]["owner"] == "td" and reqs[0]["status"] == 0
     r = run_replay(str(path))["replay"]
     assert r["identical"], r["first_difference"]
+
+
+def test_a_real_time_recording_replays_and_its_first_difference_is_attributed(tmp_path: Path) -> None:
+    """A real-time run (no timing is asserted: whatever the host does, the report says why the lockstep
+    replay differs where it first does in a deciding field, and the timing fields are set apart)."""
+    cfg = load_config(ROOT / "configs" / "puma.yaml", ["servo.startup_budget=off"])
+    path = tmp_path / "rt.arrow"
+    recorded = run(cfg, 1.0, quiet=True, record=path)
+    assert recorded["exit_code"] == 0 and recorded["recording"]["lossless"]
+    r = run_replay(str(path))["replay"]
+    assert r["recorded_clock"] == "realtime" and r["cycles_compared"] > 0
+    assert not r["identical"]  # command_age_ns is wall-clock time in the recording, lockstep in the replay
+    assert "command_age_ns" in r["differing_cycles"]["servo"]
+    if not r["identical_decisions"]:
+        a = r["attribution"]
+        assert a["cycle"] == r["first_differing_decision"]["cycle"]
+        assert a["cause"].startswith(("late sample", "stale term", "unexplained"))

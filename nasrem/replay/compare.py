@@ -21,6 +21,11 @@ from nasrem.interfaces.recording import STREAMS, Recording
 from nasrem.interfaces.vocabulary import HoldReason, Mode
 
 COMPARED = ("sp", "servo")  # the streams the node set produces (the sensors are the replay's input)
+#: Fields that carry wall-clock time in a real-time run (the command's age, the executor's own tick next
+#: to the sample's): they differ in any lockstep replay of a real-time recording, and decide nothing.
+TIMING_FIELDS = {"servo": {"command_age_ns", "tick"}, "sp": set()}
+#: How many ticks before a difference are searched for samples the recorded run skipped.
+LATE_WINDOW = 50
 READ_CHUNK = 4096
 
 
@@ -44,6 +49,11 @@ class ReplayComparison:
         self.holds = {"recorded": 0, "replayed": 0, "appeared": 0, "disappeared": 0}
         self.hold_reasons: dict[str, dict[str, int]] = {"recorded": {}, "replayed": {}}
         self.sp_invalid = {"recorded": 0, "replayed": 0}
+        # The first difference in a field that decides something (timing fields aside), and the replay's
+        # support ages by tick (to tell a stale term from a late sample there).
+        self.first_decision: dict[str, Any] | None = None
+        n = rec.rows
+        self._ages = np.full((n, 2), -1, dtype=np.int64)
 
     def attach(self, gds: GlobalDataSystem) -> None:
         for stream in COMPARED:
@@ -77,6 +87,8 @@ class ReplayComparison:
         if stream == "servo":
             self.compared += len(got)
             self._servo_figures(got, want)
+            self._ages[idx, 0] = got["dynamics_age_ticks"]
+            self._ages[idx, 1] = got["kinematics_age_ticks"]
         else:
             bad_now = ~got["valid"].astype(bool).all(axis=1) | ~got["wrist_valid"].astype(bool)
             bad_then = ~want["valid"].astype(bool).all(axis=1) | ~want["wrist_valid"].astype(bool)
@@ -92,15 +104,19 @@ class ReplayComparison:
             d = self.differing_cycles[stream]
             d[name] = d.get(name, 0) + count
             k = int(np.argmax(differs))
-            if self.first is None or int(ticks[k]) < self.first["cycle"]:
-                self.first = {
-                    "cycle": int(ticks[k]),
-                    "t_s": round(int(ticks[k]) / float(self.rec.meta.get("rate_hz", 1000)), 4),
-                    "record": STREAMS[stream][0],
-                    "field": name,
-                    "recorded": np.asarray(b[k]).tolist(),
-                    "replayed": np.asarray(a[k]).tolist(),
-                }
+            diff = {
+                "cycle": int(ticks[k]),
+                "t_s": round(int(ticks[k]) / float(self.rec.meta.get("rate_hz", 1000)), 4),
+                "record": STREAMS[stream][0],
+                "field": name,
+                "recorded": np.asarray(b[k]).tolist(),
+                "replayed": np.asarray(a[k]).tolist(),
+            }
+            if self.first is None or diff["cycle"] < self.first["cycle"]:
+                self.first = diff
+            decides = name not in TIMING_FIELDS[stream]
+            if decides and (self.first_decision is None or diff["cycle"] < self.first_decision["cycle"]):
+                self.first_decision = diff
 
     def _servo_figures(self, got: np.ndarray, want: np.ndarray) -> None:
         diff = got["tau"] - want["tau"]
@@ -138,5 +154,42 @@ class ReplayComparison:
             ],
             "holds": {**self.holds, "reasons": self.hold_reasons},
             "sp_invalid_samples": self.sp_invalid,
+            "recorded_clock": self.rec.meta.get("clock"),
+            "identical_decisions": self.first_decision is None and self.compared > 0,
+            "first_differing_decision": self.first_decision,
+            "attribution": self._attribution(),
         }
         return out
+
+    def _attribution(self) -> dict[str, Any] | None:
+        """Why the first deciding field differs, from what the recording says of that cycle: a sample
+        the recorded run skipped shortly before it (a late arm, SP or executor: SP then predicted over a
+        longer gap, the executor ran on an older state), or a support's term of another age (a stale
+        term) in the recorded cycle than in the replay's; else unexplained (e.g. a changed setting)."""
+        d = self.first_decision
+        if d is None:
+            return None
+        k = d["cycle"]
+        i = k - int(self.rec.ticks[0])
+        lo = max(int(-self.rec.ticks[0]), i - LATE_WINDOW)  # (from tick 0: only the arm has a row at -1)
+        skipped = {s: [int(t) for t in self.rec.ticks[lo : i + 1][~self.rec.present[s][lo : i + 1]]] for s in STREAMS}
+        skipped = {s: t for s, t in skipped.items() if t}
+        servo = self.rec.streams["servo"]
+        ages = {}
+        if self.rec.present["servo"][i]:
+            for j, term in enumerate(("dynamics", "kinematics")):
+                recorded, replayed = int(servo[f"{term}_age_ticks"][i]), int(self._ages[i, j])
+                if recorded != replayed:
+                    ages[term] = {"recorded_age_ticks": recorded, "replayed_age_ticks": replayed}
+        if skipped:
+            last = max(max(t) for t in skipped.values())
+            where = ", ".join(sorted(STREAMS[s][0] for s, t in skipped.items() if last in t))
+            cause = f"late sample: the recorded run has no {where} sample of tick {last}"
+        elif ages:
+            cause = "stale term: " + ", ".join(
+                f"{t} {a['recorded_age_ticks']} ticks old in the recording, {a['replayed_age_ticks']} in the replay"
+                for t, a in ages.items()
+            )
+        else:
+            cause = "unexplained by timing (a changed setting, or a difference further back)"
+        return {"cycle": k, "cause": cause, "skipped_ticks_before": skipped, "term_ages": ages}

@@ -120,6 +120,8 @@ def print_replay(r: dict[str, Any]) -> None:
         f"  hold cycles: recorded {h['recorded']}, replayed {h['replayed']} "
         f"({h['appeared']} appeared, {h['disappeared']} disappeared)"
     )
+    if rp.get("attribution") and rp["recorded_clock"] == "realtime":
+        print(f"  first deciding difference at cycle {rp['attribution']['cycle']}: {rp['attribution']['cause']}")
     if any(rp["missing_samples"].values()):
         print(f"  samples without a recorded row: {rp['missing_samples']}")
 
