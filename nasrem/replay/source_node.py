@@ -81,6 +81,11 @@ class ReplaySourceNode(Node):
         if tick >= 0 and self.hw_present[i]:
             self.hist.append(self.hw_rows[i : i + 1])
 
+    def shutdown(self) -> None:
+        if self._cli is not None:
+            self._cli.close()
+            self._cli = None
+
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.pace_ns:
             wait = self.t0_ns + (tick + 1) * self.pace_ns - time.monotonic_ns()
