@@ -66,9 +66,9 @@ def ticks_of(period_s: float, servo_ns: int, key: str) -> int:
     return ticks
 
 
-def node_class(name: str) -> type[Node]:
-    """The class of node ``name`` (imported on first use)."""
-    module_name, _, attr = FACTORIES[name].partition(":")
+def node_class(name: str, cfg: dict[str, Any] | None = None) -> type[Node]:
+    """The class of node ``name`` under ``cfg`` (imported on first use; a replay's arm is its source)."""
+    module_name, _, attr = (factory_of(name, cfg) if cfg is not None else FACTORIES[name]).partition(":")
     cls: type[Node] = getattr(importlib.import_module(module_name), attr)
     return cls
 
@@ -76,7 +76,7 @@ def node_class(name: str) -> type[Node]:
 def declared_ports(cfg: dict[str, Any]) -> dict[str, Ports]:
     """What every node of the node set declares under ``cfg`` (also the nodes this run does not start,
     e.g. avoidance without obstacles: their records are in every layout)."""
-    return {name: node_class(name).declare(cfg) for name in FACTORIES}
+    return {name: node_class(name, cfg).declare(cfg) for name in FACTORIES}
 
 
 def layout_writers(cfg: dict[str, Any]) -> dict[str, str]:

@@ -33,8 +33,11 @@ def _record(
 
 
 def test_the_replay_source_declares_the_arms_ports() -> None:
+    """The same inputs (the lockstep plan) and outputs (the layout) as the arm; it watches its control too."""
     cfg = load_config(ROOT / "configs" / "puma.yaml")
-    assert ReplaySourceNode.declare(cfg) == ArmNode.declare(cfg)
+    source, arm = ReplaySourceNode.declare(cfg), ArmNode.declare(cfg)
+    assert source.inputs == arm.inputs and source.outputs == arm.outputs and source.wake_on == arm.wake_on
+    assert set(source.watches) == {*arm.watches, "replay.control"}
 
 
 @pytest.mark.parametrize("config", CONFIGS)
@@ -184,3 +187,12 @@ def test_a_real_time_recording_replays_and_its_first_difference_is_attributed(tm
         a = r["attribution"]
         assert a["cycle"] == r["first_differing_decision"]["cycle"]
         assert a["cause"].startswith(("late sample", "stale term", "unexplained"))
+
+
+def test_step_runs_to_from_then_a_cycle_per_line(tmp_path: Path) -> None:
+    import io
+
+    path = tmp_path / "run.arrow"
+    _record("puma.yaml", path, duration=0.3)
+    r = run_replay(str(path), from_s=0.1, step=io.StringIO("\n\n5\nc\n"))["replay"]
+    assert r["identical"] and r["cycles_compared"] == 201

@@ -277,6 +277,11 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("rho0", "f8", (MAX_OBSTACLES,)),  # [m] distance of influence
             ]
         ),
+        "replay.control": _dt(
+            [
+                ("allowed_tick", "i8"),  # nasrem replay --step: the replay source publishes ticks up to this one
+            ]
+        ),
         "run.stop": _dt(
             [
                 ("kind", "u1"),  # STOP_* of nasrem.interfaces.vocabulary
@@ -367,6 +372,7 @@ EXTERNAL_WRITERS = {
     "op.device": "teleop",
     "fault.sensor": "supervisor",
     "run.stop": "supervisor",
+    "replay.control": "supervisor",
 }
 
 

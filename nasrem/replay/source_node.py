@@ -32,7 +32,7 @@ class ReplaySourceNode(Node):
         two declarations equal); the commands it waits for are read by no one."""
         return Ports(
             inputs=[Input("td.command", 1)],
-            watches=["fault.sensor"],
+            watches=["fault.sensor", "replay.control"],  # (the control: --step)
             outputs=["hw.sensors", "hist.hw", "hist.sensors"],
         )
 
@@ -58,6 +58,11 @@ class ReplaySourceNode(Node):
         self._cli: GlobalDataSystem | None = None
         if self.requests:
             self._cli = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="cli")
+        # --step: ticks are published up to replay.control's allowed_tick, the supervisor moving it on.
+        self.stepped = bool(cfg["replay"].get("step", False))
+        self.control = ctx.reader("replay.control")
+        self._control = self.control.new_value()
+        self._heartbeat = ctx.heartbeat
         rate = float(cfg["replay"].get("rate", 0.0))
         self.pace_ns = round(ctx.schedule.period_ns / rate) if rate > 0 else 0
         self.t0_ns = time.monotonic_ns()
@@ -86,7 +91,19 @@ class ReplaySourceNode(Node):
             self._cli.close()
             self._cli = None
 
+    def _wait_for_step(self, tick: int) -> None:
+        """Wait (beating the heartbeat) until the supervisor allows ``tick`` (``--step``)."""
+        while True:
+            meta = self.control.read(self._control)
+            if meta.seq and int(self._control["allowed_tick"]) >= tick:
+                return
+            if self._heartbeat is not None:
+                self._heartbeat()
+            time.sleep(0.02)
+
     def cycle(self, tick: int, t_ns: int) -> None:
+        if self.stepped:
+            self._wait_for_step(tick)
         if self.pace_ns:
             wait = self.t0_ns + (tick + 1) * self.pace_ns - time.monotonic_ns()
             if wait > 0:

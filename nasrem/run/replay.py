@@ -16,8 +16,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from nasrem.config import load_config
 from nasrem.config.validation import parse_override
@@ -63,8 +64,11 @@ def run_replay(
     resimulate: bool = False,
     rerun: Any = None,
     quiet: bool = True,
+    step: TextIO | None = None,
 ) -> dict[str, Any]:
-    """Replay (or re-simulate) a recording; the run summary with its ``replay`` section."""
+    """Replay (or re-simulate) a recording; the run summary with its ``replay`` section. ``step``: a
+    stream of lines (stdin for ``--step``): the replay runs to ``from_s`` and then advances a cycle per
+    empty line, N cycles for a line ``N``, to the end for ``c`` or at the end of the stream."""
     from nasrem.run import run
 
     rec = read_recording(path)
@@ -77,14 +81,19 @@ def run_replay(
     to_tick = last if to_s is None else min(last, round(to_s * rate_hz))
     if not 0 <= from_tick <= to_tick:
         raise ConfigError("--from", f"expected 0 <= --from <= --to within the recording's {last / rate_hz:g} s")
+    if resimulate and step is not None:
+        raise ConfigError("--step", "steps through a replay, not a re-simulation")
     if not resimulate:
-        cfg["replay"] = {"path": str(Path(path).resolve()), "rate": rate}
+        cfg["replay"] = {"path": str(Path(path).resolve()), "rate": rate, "step": step is not None}
     comparison = ReplayComparison(rec, from_tick, to_tick, "resimulate" if resimulate else "replay")
+    stepper = _Stepper(step, from_tick, to_tick) if step is not None else None
 
     def on_poll(sup: Any, mon: Any, health: Any) -> None:
         if not comparison.readers:
             comparison.attach(sup.gds)
         comparison.drain()
+        if stepper is not None:
+            stepper.poll(sup.gds, comparison, mon.last_tick)
 
     def on_end(sup: Any, mon: Any, summary: dict[str, Any]) -> None:
         if not comparison.readers:
@@ -93,6 +102,56 @@ def run_replay(
         summary["replay"] = {"recording": str(path), **comparison.summary()}
 
     return run(cfg, to_tick / rate_hz, quiet=quiet, on_poll=on_poll, on_end=on_end, rerun=rerun)
+
+
+class _Stepper:
+    """``--step``: moves replay.control's allowed tick on by the lines read from ``stream`` (a thread
+    reads them, the supervisor's poll publishes), and says where the replay is after each step."""
+
+    def __init__(self, stream: TextIO, from_tick: int, to_tick: int) -> None:
+        self.allowed = from_tick
+        self.to_tick = to_tick
+        self.published = -2
+        self.reported = -2
+        self._lock = threading.Lock()
+        print(
+            f"stepping: the replay runs to cycle {from_tick}, then Enter = one cycle, N = N cycles, c = to the end",
+            flush=True,
+        )
+        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
+
+    def _read(self, stream: TextIO) -> None:
+        for line in stream:
+            text = line.strip().lower()
+            with self._lock:
+                if text == "c":
+                    self.allowed = self.to_tick
+                elif text.isdigit():
+                    self.allowed = min(self.to_tick, self.allowed + int(text))
+                elif not text:
+                    self.allowed = min(self.to_tick, self.allowed + 1)
+            if self.allowed >= self.to_tick:
+                break
+        with self._lock:  # the end of the stream: run on to the end
+            self.allowed = self.to_tick
+
+    def poll(self, gds: Any, comparison: ReplayComparison, last_tick: int) -> None:
+        with self._lock:
+            allowed = self.allowed
+        if allowed != self.published:
+            w = gds.writer("replay.control")
+            w.value["allowed_tick"] = allowed
+            w.publish(allowed)
+            self.published = allowed
+        if last_tick >= self.published and self.reported != self.published:
+            self.reported = self.published
+            f = comparison.first
+            where = (
+                "identical so far"
+                if f is None
+                else f"first difference at cycle {f['cycle']}: {f['record']}.{f['field']}"
+            )
+            print(f"cycle {last_tick}: {where}", flush=True)
 
 
 def print_replay(r: dict[str, Any]) -> None:
@@ -140,7 +199,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         rate=args.rate or 0.0,
         resimulate=args.resimulate,
         rerun=parse_rerun_option(args.rerun or "off"),
-        quiet=args.quiet,
+        quiet=args.quiet or args.step,
+        step=sys.stdin if args.step else None,
     )
     print_replay(summary)
     if args.summary:
@@ -161,6 +221,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--to", dest="to_s", type=float, metavar="S", help="replay and compare up to this time [s]")
     p.add_argument(
         "--rate", type=float, metavar="R", help="pace at R times the servo rate (default 0: as fast as it goes)"
+    )
+    p.add_argument(
+        "--step", action="store_true", help="run to --from, then a cycle per Enter (N: N cycles, c: to the end)"
     )
     p.add_argument(
         "--resimulate", action="store_true", help="run the plant again with the changes (closed loop) instead"

@@ -15,6 +15,7 @@ allocation, no reconfiguration, no blocking calls (the clock does the waiting).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -62,6 +63,7 @@ class NodeContext:
         restarts: how many times the supervisor has restarted this node before.
         rt: what the real-time set-up achieved.
         ports: what the node declared; None: undeclared (the runtime's own test nodes), nothing checked.
+        heartbeat: beats the node's heartbeat while a cycle waits on purpose.
     """
 
     name: str
@@ -72,6 +74,9 @@ class NodeContext:
     restarts: int = 0
     rt: RtReport = field(default_factory=RtReport)
     ports: Ports | None = None
+    #: Beats the node's heartbeat (for a cycle that waits on purpose, e.g. a replay stepped by a person,
+    #: so the supervisor does not take it for hung); None outside a runtime.
+    heartbeat: Callable[[], None] | None = None
 
     @property
     def run_id(self) -> str:
