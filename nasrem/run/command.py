@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
 
 from nasrem.config import load_config
 from nasrem.errors import ConfigError
 from nasrem.run.runner import run, run_duration_s
-from nasrem.run.summary import print_summary_table
+from nasrem.run.summary import print_summary_table, report_summary
 from nasrem.viewer.rerun_mode import parse_rerun_option
 
 
@@ -57,12 +55,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print_summary_table(summary)
     if "viewer" in summary:
         print(f"viewer: {summary['viewer']['how_to_open']}")
-    if args.summary:
-        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
-        print(f"summary written to {args.summary}")
-    if summary["exit_code"]:
-        print(f"nasrem: run failed: {summary['stop_reason']}", file=sys.stderr)
-    return int(summary["exit_code"])
+    return report_summary(summary, args.summary)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -14,7 +14,6 @@ changes, compared the same way. Exit 0 when the replay ran (``--fail-on-differen
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import threading
 from pathlib import Path
@@ -26,6 +25,7 @@ from nasrem.errors import ConfigError
 from nasrem.interfaces.recording import Recording, RecordingError, read_recording
 from nasrem.replay.compare import ReplayComparison
 from nasrem.requests import revalidate
+from nasrem.run.summary import report_summary
 
 
 def replay_config(rec: Recording, config: str | None, sets: list[str]) -> dict[str, Any]:
@@ -203,11 +203,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         step=sys.stdin if args.step else None,
     )
     print_replay(summary)
-    if args.summary:
-        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
-        print(f"summary written to {args.summary}")
-    if summary["exit_code"]:
-        print(f"nasrem: replay failed: {summary['stop_reason']}", file=sys.stderr)
+    if report_summary(summary, args.summary, "nasrem: replay"):
         return int(summary["exit_code"])
     return 1 if args.fail_on_difference and not summary["replay"]["identical"] else 0
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -67,6 +69,17 @@ def _payload_summary(gds: GlobalDataSystem, cfg: dict[str, Any]) -> dict[str, An
         "filter_hz": p["filter_hz"],
         "forgetting": p["forgetting"],
     }
+
+
+def report_summary(summary: dict[str, Any], path: str | None, what: str = "nasrem: run") -> int:
+    """The end of a command that ran the node set: the summary written to ``path`` (when given) and the
+    reason when the run failed (``what failed: ...`` on stderr); returns the run's exit code."""
+    if path:
+        Path(path).write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"summary written to {path}")
+    if summary["exit_code"]:
+        print(f"{what} failed: {summary['stop_reason']}", file=sys.stderr)
+    return int(summary["exit_code"])
 
 
 def build_summary(

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-from pathlib import Path
 
 from nasrem.config import load_config
 from nasrem.errors import ConfigError
+from nasrem.run.summary import report_summary
 from nasrem.soak.faults import FAULT_SYNTAX, SoakOptions, parse_cores, parse_fault
 from nasrem.soak.report import print_soak_report
 from nasrem.soak.runner import run_soak
@@ -70,11 +69,7 @@ def cmd_soak(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.set)
     summary = run_soak(cfg, options, quiet=args.quiet)
     print_soak_report(summary)
-    if args.summary:
-        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
-        print(f"summary written to {args.summary}")
-    if summary["exit_code"]:
-        print(f"nasrem soak: run failed: {summary['stop_reason']}", file=sys.stderr)
+    report_summary(summary, args.summary, "nasrem soak: run")
     failed = [k for k, c in summary["checks"].items() if c["safety"] and not c["ok"]]
     if failed:
         print(f"nasrem soak: failed checks: {', '.join(failed)}", file=sys.stderr)
