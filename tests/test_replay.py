@@ -196,3 +196,24 @@ def test_step_runs_to_from_then_a_cycle_per_line(tmp_path: Path) -> None:
     _record("puma.yaml", path, duration=0.3)
     r = run_replay(str(path), from_s=0.1, step=io.StringIO("\n\n5\nc\n"))["replay"]
     assert r["identical"] and r["cycles_compared"] == 201
+
+
+def test_samples_the_recording_has_no_row_for_are_counted_not_compared() -> None:
+    """A chunk of replayed samples none of which the recording has (a real-time run skipped them)."""
+    from nasrem.interfaces.recording import Recording
+    from nasrem.interfaces.records import record_dtypes
+    from nasrem.replay.compare import ReplayComparison
+
+    dts = record_dtypes(6)
+    rows = 5
+    streams = {
+        s: np.zeros(rows, dtype=dts[ring])
+        for s, ring in (("sensors", "hist.sensors"), ("hw", "hist.hw"), ("sp", "hist.sp"), ("servo", "hist.servo"))
+    }
+    present = {s: np.zeros(rows, dtype=bool) for s in streams}
+    rec = Recording("x", {"rate_hz": "1000"}, {}, np.arange(-1, rows - 1), streams, present, {})
+    cmp = ReplayComparison(rec)
+    got = np.zeros(3, dtype=dts["hist.servo"])
+    got["src_tick"] = [0, 1, 2]
+    cmp._compare("servo", got)
+    assert cmp.missing["servo"] == 3 and cmp.compared == 0 and not cmp.summary()["identical"]

@@ -83,6 +83,8 @@ class ReplayComparison:
         ok[inside] = self.rec.present[stream][idx[inside]]
         self.missing[stream] += int((~ok).sum())
         got, idx, ticks = got[ok], idx[ok], ticks[ok]
+        if not len(got):  # (a real-time recording may have no row for any sample of this chunk)
+            return
         want = self.rec.streams[stream][idx]
         if stream == "servo":
             self.compared += len(got)
