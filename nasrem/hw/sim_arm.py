@@ -35,7 +35,6 @@ from nasrem.description.mjcf import (
     MjcfOptions,
     coulomb_split,
     load_plant,
-    tool_body_inertial,
 )
 from nasrem.description.robot_description import RobotDescription
 from nasrem.hw.wrist_gauges import WristGauges
@@ -46,13 +45,6 @@ SENSOR_JOINT_POSITION = 1
 SENSOR_JOINT_VELOCITY = 2
 SENSOR_JOINT_TORQUE = 3
 SENSOR_WRIST_GAUGE = 4
-
-
-def _quat(V: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) of the rotation matrix V."""
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(V).ravel())
-    return q
 
 
 def sensor_id(kind: int, manipulator: int, instance: int) -> int:
@@ -225,19 +217,6 @@ class SimulatedArm:
         self.data.qvel[:] = 0.0 if qd0 is None else qd0
         self.data.ctrl[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
-
-    def set_payload(self, mass_kg: float, com_m: tuple[float, float, float]) -> None:
-        """Change the payload the tool carries (the world model does not know); the tool's own body stays."""
-        b = self.tool_body
-        mass, com, inertia = tool_body_inertial(self.desc, MjcfOptions(payload_mass_kg=mass_kg, payload_com_m=com_m))
-        w, V = np.linalg.eigh(inertia)
-        if np.linalg.det(V) < 0:
-            V[:, 0] = -V[:, 0]
-        self.model.body_mass[b] = mass
-        self.model.body_ipos[b] = com
-        self.model.body_inertia[b] = np.maximum(w, 0.0)
-        self.model.body_iquat[b] = _quat(V)
-        mujoco.mj_setConst(self.model, self.data)
 
     def step(self, tau_cmd: np.ndarray) -> None:
         """Apply τ_cmd [N m] (clipped to the torque limits) for one period and integrate."""
