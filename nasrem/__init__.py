@@ -20,7 +20,26 @@ if TYPE_CHECKING:
     from nasrem.wm.robot import Robot
 
 __version__ = "0.1.0"
-__all__ = ["ConfigError", "NasremError", "Robot", "__version__", "load_robot"]
+__all__ = ["ConfigError", "NasremError", "Robot", "__version__", "connect", "load_robot"]
+
+
+def connect(target: str | None = None, name: str | None = None, **options: Any) -> Any:
+    """A handle on a run: the only live one on this machine, ``target`` (its run id or segment), or over
+    Zenoh through the run's bridge with ``"zenoh:<endpoint>"`` (e.g. ``zenoh:tcp/127.0.0.1:7447``;
+    ``options``: ``run``, ``user``, ``password``). Local: :class:`nasrem.client.Arm`; remote:
+    :class:`nasrem.bridge.remote.RemoteArm`, the same methods. ``name`` says who commands (in
+    ``rejected: busy (held by <name>)``)."""
+    if target is not None and target.startswith("zenoh:"):
+        from nasrem.bridge.remote import RemoteArm
+
+        return RemoteArm(target[len("zenoh:") :], name=name, **options)
+    from nasrem.client.local import Arm, ClientError
+    from nasrem.errors import GdsError
+
+    try:
+        return Arm(target, name)
+    except GdsError as exc:
+        raise ClientError(str(exc)) from None
 
 
 def load_robot(name_or_path: str | dict[str, Any]) -> Robot:

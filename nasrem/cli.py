@@ -182,6 +182,12 @@ def _register_replay(sub: argparse._SubParsersAction) -> None:
     register(sub)
 
 
+def _register_bridge(sub: argparse._SubParsersAction) -> None:
+    from nasrem.bridge.command import register
+
+    register(sub)
+
+
 #: Sub-command registrations contributed by other modules (run, clean, inspect, ...).
 _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_run,
@@ -193,6 +199,7 @@ _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _register_soak,
     _register_bench,
     _register_replay,
+    _register_bridge,
 ]
 
 

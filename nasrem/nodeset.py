@@ -13,7 +13,8 @@ inputs and real-time wake-ups. The servo chain follows the control law::
 
 Slower nodes run half a servo period after the tick: ``dynamics`` and ``avoidance`` every
 ``wm.dynamics.period_s`` (the executor takes their terms one tick after the state they came from),
-``coordinator`` every ``wm.coordinator.period_s``, ``operator`` and ``prim`` at their rates.
+``coordinator`` every ``wm.coordinator.period_s``, ``operator``, ``prim`` and ``l2`` (the Level-2
+command interface, :mod:`nasrem.l2`) at their rates.
 """
 
 from __future__ import annotations
@@ -41,8 +42,13 @@ FACTORIES = {
     "executor": "nasrem.td.td_node:ServoTaskDecompositionNode",
     "operator": "nasrem.operator.operator_node:OperatorNode",
     "prim": "nasrem.operator.prim_node:PrimNode",
+    "l2": "nasrem.l2.command_node:CommandInterfaceNode",
 }
 
+
+#: Nodes that relay input from outside the node set (clients' commands and sets): a lockstep run is
+#: bit-identical given the ticks at which their input lands, as it is for ``nasrem set`` and teleop.
+GATEWAYS = ("l2",)
 
 #: The arm's place in a replay (``cfg["replay"]``): the recording's sensor stream instead of the plant.
 REPLAY_SOURCE = "nasrem.replay.source_node:ReplaySourceNode"
@@ -102,6 +108,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     coord = ticks_of(cfg["wm"]["coordinator"]["period_s"], servo, "wm.coordinator.period_s") * servo
     op_ns = ticks_of(1.0 / cfg["operator"]["rate_hz"], servo, "operator.rate_hz") * servo
     prim_ns = ticks_of(1.0 / cfg["prim"]["rate_hz"], servo, "prim.rate_hz") * servo
+    l2_ns = ticks_of(1.0 / cfg["l2"]["rate_hz"], servo, "l2.rate_hz") * servo
     cores = cfg["servo"]["cores"]
     prio = cfg["servo"]["realtime_priority"]
     affinity = tuple(int(c) for c in cores) if cores else None
@@ -114,6 +121,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     grid = {
         "operator": (op_ns, slow_phase),
         "prim": (prim_ns, slow_phase),
+        "l2": (l2_ns, slow_phase),
         "coordinator": (coord, slow_phase),
         "dynamics": (dyn, slow_phase),
         "avoidance": (dyn, slow_phase),
@@ -125,9 +133,11 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     names = ["operator", "prim", "coordinator", "dynamics", "kinematics", "executor", "sp", "arm"]
     if cfg["obstacles"]:
         names.insert(2, "avoidance")
-    slow = {"operator", "prim", "coordinator", "dynamics", "avoidance"}
+    if not cfg.get("replay"):  # a replay's requests come from its recording (written as process l2)
+        names.insert(0, "l2")
+    slow = {"l2", "operator", "prim", "coordinator", "dynamics", "avoidance"}
     ports = declared_ports(cfg)
-    check_watches(ports, record_writers(ports, EXTERNAL_WRITERS), names)
+    check_watches(ports, record_writers(ports, EXTERNAL_WRITERS), names, gateways=GATEWAYS)
     specs = []
     for n in names:
         period, phase = grid[n]

@@ -141,12 +141,14 @@ def attach_as(segment: str, process: str) -> GlobalDataSystem:
     return GlobalDataSystem.attach(segment, layout, process=process)
 
 
-def send_request(gds: GlobalDataSystem, key: str, value_text: str) -> int:
-    """Write a request into ``cmd.request`` (as process ``cli``); returns its id."""
+def send_request(opener: RecordOpener, key: str, value_text: str, pid: int | None = None) -> int:
+    """Write a request into ``cmd.request``; returns its id. Only its one writer may: the Level-2
+    command interface (process ``l2``, which forwards every client's set, :mod:`nasrem.l2`), or in a
+    replay or a single-process test, whoever attaches as ``l2`` there."""
     import os
 
-    w = gds.writer("cmd.request")
-    reader = gds.reader("cmd.request")
+    w = opener.writer("cmd.request")
+    reader = opener.reader("cmd.request")
     current = reader.new_value()
     meta = reader.read(current)
     rid = (int(current["request_id"]) if meta.seq else 0) + 1
@@ -154,7 +156,7 @@ def send_request(gds: GlobalDataSystem, key: str, value_text: str) -> int:
     v["request_id"] = rid
     v["key"] = key.encode()
     v["value"] = value_text.encode()
-    v["pid"] = os.getpid()
+    v["pid"] = os.getpid() if pid is None else pid
     w.publish(rid, Status.OK)
     return rid
 

@@ -42,11 +42,12 @@ def test_set_without_an_answer_says_so_and_exits_with_its_own_code(idle_run: Glo
     out = capsys.readouterr().out.strip().splitlines()
     assert code == EXIT_NO_ANSWER == 3
     assert out == [
-        "td.gains.kp: NO ANSWER: no answer from the executor within 0.001 s; the request may still be applied: "
-        "check td.ack with nasrem inspect"
+        "td.gains.kp: NO ANSWER: no answer from the command interface (l2) within 0.001 s; the request may "
+        "still be applied: check l2.state with nasrem inspect"
     ]
-    # The request was written: the owner, had it been slow rather than absent, would still apply it.
-    r = idle_run.reader("cmd.request")
+    # The request was written to the client's slot: the command interface, had it been slow rather than
+    # absent, would still forward it to its owner.
+    r = idle_run.reader("l2.client0")
     v = r.new_value()
     assert r.read(v).seq and v["key"].item() == b"td.gains.kp" and v["value"].item() == b"100"
 

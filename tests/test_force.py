@@ -317,7 +317,7 @@ def _run_force(
     with InProcessNodeSet(cfg, "lockstep") as ns:
         hw, sv = ns.gds.ring_reader("hist.hw", start="oldest"), ns.gds.ring_reader("hist.servo", start="oldest")
         writer = ns.gds.writer("fault.sensor")
-        cli = GlobalDataSystem.attach(ns.gds.name, ns.layout, "cli")
+        cli = GlobalDataSystem.attach(ns.gds.name, ns.layout, "l2")
         ack = ns.gds.reader("td.ack")
         ack_value = ack.new_value()
         try:

@@ -36,7 +36,17 @@ def test_lockstep_run_counts_every_cycle_and_cleans_up() -> None:
     assert s["exit_code"] == 0, s["stop_reason"]
     assert s["servo_cycles"] == 1001 and s["arm_samples"] == 1001
     assert s["samples_lost"] == {"hist.hw": 0, "hist.servo": 0}
-    assert set(s["nodes"]) == {"operator", "prim", "arm", "sp", "coordinator", "kinematics", "dynamics", "executor"}
+    assert set(s["nodes"]) == {
+        "l2",
+        "operator",
+        "prim",
+        "arm",
+        "sp",
+        "coordinator",
+        "kinematics",
+        "dynamics",
+        "executor",
+    }
     assert s["nodes"]["executor"]["cycles"] == 1001
     assert s["nodes"]["dynamics"]["cycles"] == 84  # ticks 0, 12, ..., 996
     assert s["safety"]["torque_limit_violations"] == 0

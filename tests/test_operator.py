@@ -62,7 +62,7 @@ def stepped_with_request(
     written before tick ``at_tick`` (or before the tick after the first whose hist.servo sample makes
     ``when(sample)`` true); hist.servo of the run and the answer (tick, status, message) on ``ack``."""
     with InProcessNodeSet(cfg, "lockstep") as ns:
-        cli = GlobalDataSystem.attach(ns.gds.name, ns.layout, "cli")
+        cli = GlobalDataSystem.attach(ns.gds.name, ns.layout, "l2")
         ns.handles.append(cli)
         watch = ns.gds.ring_reader("hist.servo", start="oldest")
         buf = watch.new_buffer(64)

@@ -154,7 +154,7 @@ def test_a_nasrem_set_during_the_run_is_replayed_at_its_tick(tmp_path: Path) -> 
 
     def send_once(sup: Any, mon: Any, health: Any) -> None:
         if not sent and mon.last_tick > 200:
-            cli = GlobalDataSystem.attach(sup.gds.name, sup.gds.layout, "cli")
+            cli = GlobalDataSystem.attach(sup.gds.name, sup.gds.layout, "l2")
             sent.append(send_request(cli, "td.servo_algorithm", "pd_gravity"))
             cli.close()
 

@@ -17,7 +17,7 @@ from nasrem.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((ROOT / "scripts").glob("*.py"))
-COMMANDS = ["robot", "run", "clean", "inspect", "set", "stop", "teleop", "soak", "bench", "replay"]
+COMMANDS = ["robot", "run", "clean", "inspect", "set", "stop", "teleop", "soak", "bench", "replay", "bridge"]
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:

@@ -50,7 +50,7 @@ class SpBench:
         self.handles = [GlobalDataSystem.attach(self.ns.gds.name, self.ns.layout, "arm")]
         self.hw = self.handles[0].writer("hw.sensors")
         if with_coordinator:
-            self.handles.append(GlobalDataSystem.attach(self.ns.gds.name, self.ns.layout, "cli"))
+            self.handles.append(GlobalDataSystem.attach(self.ns.gds.name, self.ns.layout, "l2"))
             self.cli = self.handles[-1]
             self.ack = self.ns.gds.reader("wm.ack")
         else:

@@ -443,4 +443,47 @@ SCHEMA: dict[str, Any] = {
         "rate_hz": _f(50.0, "Level 2 (Prim) stand-in's rate [Hz]", 1.0, 1000.0),
         "obstacle_motion": Field("any", [], "scripted obstacle motion: [{index, amplitude: [m]*3, period_s, start_s}]"),
     },
+    # The Level-2 command interface (nasrem.l2): clients' commands, checked before they are accepted.
+    "l2": {
+        "rate_hz": _f(
+            100.0, "the command interface's rate [Hz] (it answers clients and feeds the executor)", 1.0, 1000.0
+        ),
+        "queue_depth": Field(
+            "int", 8, "accepted commands waiting for the executor at most (more: rejected: queue full)", 1, 1000
+        ),
+        "max_commands_per_s": _f(
+            50.0, "commands one client may send per second (more: rejected: too fast)", 0.1, 10000.0
+        ),
+        "torque_fraction": _f(0.8, "a path may need at most this share of each joint's torque limit", 0.05, 1.0),
+        "limit_margin": _f(0.01, "a path keeps this far inside each joint's limits [rad | m]", 0.0, 1.0),
+        "collision_margin_m": _f(0.005, "a path keeps the arm this far from itself and the environment [m]", 0.0, 1.0),
+        "lease_timeout_s": _f(
+            0.0, "a lease holder silent for this long loses the lease [s] (0: only when its process ends)", 0.0, 3600.0
+        ),
+    },
+    # The Zenoh bridge (nasrem.bridge; nasrem run --bridge zenoh, nasrem bridge): loopback, read-only by default.
+    "bridge": {
+        "listen": Field("any", ["tcp/127.0.0.1:7447"], "Zenoh endpoints the bridge listens on (default: loopback)"),
+        "connect": Field("any", [], "Zenoh endpoints (routers, peers) the bridge connects to"),
+        "commands": Field(
+            "bool", False, "take commands and sets over Zenoh (off: read-only; on a non-loopback listen it needs auth)"
+        ),
+        "records": Field(
+            "any",
+            {"sp.joint_state": 100, "td.command": 100, "td.setpoint": 100, "td.progress": 20, "l2.state": 10},
+            "records published under nasrem/<run>/rec/<record>, each at most at its rate [Hz]",
+        ),
+        "rate_hz": _f(200.0, "the bridge's publishing loop [Hz]", 1.0, 2000.0),
+        "auth": {
+            "dictionary_file": Field(
+                "str", None, "Zenoh user-password authentication: user:password lines", nullable=True
+            ),
+            "user": Field("str", None, "the bridge's own user name, when its peers check it", nullable=True),
+            "password": Field("str", None, "the bridge's own password", nullable=True),
+        },
+        "access_control": Field(
+            "any", None, "Zenoh's access_control section (rules, subjects, policies)", nullable=True
+        ),
+        "zenoh": Field("any", {}, "more Zenoh configuration: {path: value}, e.g. TLS (transport/link/tls/...)"),
+    },
 }

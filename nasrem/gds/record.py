@@ -207,7 +207,10 @@ class RecordWriter:
         return s
 
     def close(self) -> None:
-        """Release the views into the segment."""
+        """Release the views into the segment, and the record: another process may now be its writer
+        (a client slot handed on, :mod:`nasrem.interfaces.client_slots`)."""
+        if self._q[_WRITER_PID] == os.getpid():
+            self._q[_WRITER_PID] = 0
         self._dst.release()
         self._cb.release()
 

@@ -29,7 +29,14 @@ record                 writer          content (§ of the note)
 ``op.setpoint``        ``operator``    the input device's z_0, ż_0, z̈_0, f_0 in C_o (§2.4.1)
 ``l2.obstacles``       ``prim``        obstacle spheres and avoidance constants (WM L2 → WM L1, §2.3)
 ``op.device``          ``teleop``      key displacements from a person at ``nasrem teleop`` (the live input device)
-``cmd.request``        ``cli``         a parameter change asked for at run time (``nasrem set``)
+``cmd.request``        ``l2``          a parameter change asked for at run time (``nasrem set``, a client's set)
+``l2.client<k>``      a client        one client's message: a command, a set, the lease (its slot: an
+                                       open-file-description lock on the segment, :mod:`nasrem.interfaces.client_slots`)
+``l2.reply<k>``       ``l2``          the answer to it: the command's id and status, or the set's request id
+``l2.command``         ``l2``          an accepted command, as joint points and durations, for the executor
+``td.progress``        ``executor``    which command the plan is in, which are done or aborted
+``l2.state``           ``l2``          who holds the command lease, the queue, whether commands are taken
+``hist.l2``            ``l2``          ring: every status of every command
 ``td.ack`` …           the applier     the status returned for each request (§2): ``td.ack`` (executor),
                                        ``wm.ack`` (coordinator), ``op.ack`` (operator), ``l2.ack`` (prim)
 ``fault.sensor``       ``supervisor``  sensor faults to inject at the arm's readings (soak tests)
@@ -52,9 +59,11 @@ import numpy as np
 
 from nasrem.errors import ConfigError
 from nasrem.gds.layout import Layout, RecordSpec, RingSpec
-from nasrem.interfaces.vocabulary import MAX_OBSTACLES, N_GAUGES
+from nasrem.interfaces.vocabulary import MAX_CLIENTS, MAX_COMMAND_POINTS, MAX_OBSTACLES, N_GAUGES
 
 HISTORY_CAPACITY = 1 << 16  # samples: 65 s at 1 kHz
+#: Rings of events rather than samples, and their capacity.
+EVENT_RING_CAPACITY = {"hist.l2": 4096}
 KEY_BYTES = 96
 VALUE_BYTES = 256
 MESSAGE_BYTES = 200
@@ -62,6 +71,29 @@ MESSAGE_BYTES = 200
 
 def _dt(fields: list[tuple[Any, ...]]) -> np.dtype:
     return np.dtype(fields)
+
+
+def _l2_client(n: int) -> np.dtype:
+    """A client's message to the Level-2 command interface (``l2.client<k>``): one at a time, each
+    answered on ``l2.reply<k>`` before the next is written."""
+    return _dt(
+        [
+            ("seq", "i8"),  # the client's message number (the broker answers each once)
+            ("kind", "i4"),  # CommandKind
+            ("pid", "i8"),
+            ("name", "S32"),  # who the client is (in "rejected: busy (held by <name>)")
+            ("take_over", "u1"),  # LEASE: take it from another client
+            ("n_points", "i4"),  # MOVE_JOINTS: 1 (the goal); WAYPOINTS: the waypoints
+            ("points", "f8", (MAX_COMMAND_POINTS, n)),  # joint positions [rad | m]
+            ("durations", "f8", (MAX_COMMAND_POINTS,)),  # WAYPOINTS: each segment's duration [s]
+            ("duration_s", "f8"),  # MOVE_*: the move's duration [s] (0: from speed)
+            ("speed", "f8"),  # MOVE_*: share of the joints' velocity and acceleration limits (0: default)
+            ("T", "f8", (4, 4)),  # MOVE_POSE: the tool pose goal
+            ("frame", "S16"),  # MOVE_POSE: "world" (C_z = world) or "tool" (relative to the tool now)
+            ("key", f"S{KEY_BYTES}"),  # SET
+            ("value", f"S{VALUE_BYTES}"),  # SET: YAML text
+        ]
+    )
 
 
 def record_dtypes(dof: int) -> dict[str, np.dtype]:
@@ -277,6 +309,58 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("rho0", "f8", (MAX_OBSTACLES,)),  # [m] distance of influence
             ]
         ),
+        # The Level-2 command interface (nasrem.l2): one slot per client process, its answers, the
+        # commands the executor takes, its progress, the lease, and every status event.
+        **{f"l2.client{k}": _l2_client(n) for k in range(MAX_CLIENTS)},
+        **{
+            f"l2.reply{k}": _dt(
+                [
+                    ("seq", "i8"),  # the client message this answers
+                    ("command_id", "i8"),  # the id given to a command (0: none)
+                    ("status", "i4"),  # CommandStatus
+                    ("request_id", "i8"),  # a set: its cmd.request id (its owner answers on ack_record)
+                    ("ack_record", "S16"),
+                    ("message", f"S{MESSAGE_BYTES}"),
+                ]
+            )
+            for k in range(MAX_CLIENTS)
+        },
+        "l2.command": _dt(
+            [
+                ("command_id", "i8"),
+                ("kind", "i4"),  # CommandKind: MOVE_* / WAYPOINTS carry points; HOLD, RESUME, ABORT none
+                ("n_points", "i4"),  # points[0] is where the plan will be when the command starts
+                ("points", "f8", (MAX_COMMAND_POINTS, n)),  # joint positions [rad | m]
+                ("durations", "f8", (MAX_COMMAND_POINTS,)),  # [s] of each segment (n_points - 1)
+            ]
+        ),
+        "td.progress": _dt(
+            [
+                ("tick", "i8"),
+                ("seen_id", "i8"),  # the newest l2.command the executor has processed (any kind)
+                ("taken_id", "i8"),  # the newest motion command the executor took into its plan
+                ("active_id", "i8"),  # the command the plan is in (0: none)
+                ("done_id", "i8"),  # the newest command that reached its goal
+                ("done_error", "f8"),  # its largest joint error at the goal [rad | m]
+                ("aborted_to", "i8"),  # every taken command up to this id and not done is aborted
+                ("rejected_id", "i8"),  # the newest command the executor refused (its start had moved)
+                ("held", "u1"),  # a commanded hold is in force
+                ("plan_end_q", "f8", (n,)),  # where the plan ends once every taken command is done
+                ("plan_end_s", "f8"),  # the plan time of that end [s]
+                ("plan_time_s", "f8"),
+            ]
+        ),
+        "l2.state": _dt(
+            [
+                ("lease_slot", "i4"),  # the slot holding the command lease (NO_SLOT: none)
+                ("lease_name", "S32"),
+                ("lease_pid", "i8"),
+                ("last_id", "i8"),  # the newest command id given
+                ("queued", "i4"),  # accepted commands not yet taken by the executor
+                ("accepting", "u1"),  # the run takes motion commands (autonomous or shared, a joint plan)
+                ("why_not", f"S{MESSAGE_BYTES}"),  # why it does not
+            ]
+        ),
         "replay.control": _dt(
             [
                 ("allowed_tick", "i8"),  # nasrem replay --step: the replay source publishes ticks up to this one
@@ -332,6 +416,17 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("wrist_valid", "u1"),
             ]
         ),
+        # every status of every command (the broker's events): accepted, active, done, aborted, rejected
+        "hist.l2": _dt(
+            [
+                ("tick", "i8"),
+                ("command_id", "i8"),
+                ("slot", "i4"),
+                ("kind", "i4"),  # CommandKind
+                ("status", "i4"),  # CommandStatus
+                ("message", f"S{MESSAGE_BYTES}"),
+            ]
+        ),
         "hist.servo": _dt(
             [
                 ("tick", "i8"),
@@ -368,7 +463,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
 #: soak's fault injection and the stop requests (the supervisor). Every other record's writer is the
 #: node that declares it among its outputs (:meth:`nasrem.runtime.node.Node.declare`).
 EXTERNAL_WRITERS = {
-    "cmd.request": "cli",
+    **{f"l2.client{k}": "client" for k in range(MAX_CLIENTS)},
     "op.device": "teleop",
     "fault.sensor": "supervisor",
     "run.stop": "supervisor",
@@ -388,5 +483,9 @@ def build_layout(dof: int, writers: Mapping[str, str], extra_records: list[Recor
     if unknown:
         raise ConfigError("ports.outputs", f"{', '.join(unknown)}: not records of nasrem.interfaces.records")
     records = [RecordSpec(name, dts[name], writers[name]) for name in dts if not name.startswith("hist.")]
-    rings = [RingSpec(name, dts[name], HISTORY_CAPACITY, writers[name]) for name in dts if name.startswith("hist.")]
+    rings = [
+        RingSpec(name, dts[name], EVENT_RING_CAPACITY.get(name, HISTORY_CAPACITY), writers[name])
+        for name in dts
+        if name.startswith("hist.")
+    ]
     return Layout(records=records + list(extra_records or []), rings=rings)

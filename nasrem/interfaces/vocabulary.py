@@ -13,7 +13,7 @@ N_GAUGES = 8
 MAX_OBSTACLES = 8
 
 #: Names of the processes of the node set, in start order.
-NODE_NAMES = ("operator", "prim", "arm", "sp", "coordinator", "kinematics", "dynamics", "avoidance", "executor")
+NODE_NAMES = ("l2", "operator", "prim", "arm", "sp", "coordinator", "kinematics", "dynamics", "avoidance", "executor")
 
 # wm.activation bits: the support computations of fig. 5.
 SUPPORT_KINEMATICS = 1 << 0
@@ -164,3 +164,47 @@ OVERLOAD_NAMES = {
 def overload_causes(bits: int) -> list[str]:
     """The names of the OVERLOAD_* bits set in ``bits``."""
     return [name for bit, name in OVERLOAD_NAMES.items() if bits & bit]
+
+
+# The Level-2 command interface (nasrem.l2): client slots, commands and their statuses.
+MAX_CLIENTS = 4  # l2.client<k> / l2.reply<k> slots: processes that may command the arm at once
+MAX_COMMAND_POINTS = 64  # joint points of one accepted command (its start included)
+NO_SLOT = -1
+# td.progress held: what the plan clock does for Level 2
+HELD_NONE = 0
+HELD_HOLD = 1  # a commanded hold: decelerated to rest on the path, the law holding there
+HELD_ABORTING = 2  # an abort: decelerating, then every taken command is dropped
+
+
+class CommandKind(IntEnum):
+    """What a client asks for on its slot (``l2.client<k>.kind``)."""
+
+    NONE = 0
+    MOVE_JOINTS = 1  # to a joint goal in a duration or at a speed
+    MOVE_POSE = 2  # to a tool pose (4x4) in a named frame, along the straight line
+    WAYPOINTS = 3  # through joint waypoints, each with its segment duration
+    HOLD = 4  # decelerate along the path and stand still (the command stays active)
+    RESUME = 5  # go on after a hold
+    ABORT = 6  # decelerate, then drop the active and every queued command
+    SET = 7  # a parameter change (nasrem set): forwarded to cmd.request, answered by the key's owner
+    LEASE = 8  # take the command lease (``take_over``: from another client)
+    RELEASE = 9  # give the lease back
+
+
+class CommandStatus(IntEnum):
+    """A command's status (``hist.l2`` events, ``l2.reply``): §2, every request receives a status."""
+
+    NONE = 0
+    ACCEPTED = 1  # validated and queued
+    ACTIVE = 2  # the executor's plan is in it
+    DONE = 3  # the plan reached its goal
+    ABORTED = 4  # stopped before its goal (abort, a controlled stop, a client's abort)
+    REJECTED = 5  # refused, never applied (the message says why)
+    OK = 6  # a hold, resume, lease or release was carried out; a set was forwarded
+
+
+STATUS_NAMES = {s: s.name.lower() for s in CommandStatus}
+#: The statuses after which a command's status does not change any more.
+FINAL_STATUSES = frozenset({CommandStatus.DONE, CommandStatus.ABORTED, CommandStatus.REJECTED, CommandStatus.OK})
+#: The frames a MOVE_POSE goal may be given in (``l2.client.frame``).
+POSE_FRAMES = ("world", "tool")

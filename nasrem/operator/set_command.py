@@ -1,7 +1,9 @@
 """``nasrem set KEY=VALUE``: change a parameter of a running system and print its status (§2).
 
-Attaches to the running segment (the only live one, or ``--segment NAME``) as process ``cli``, writes
-the request, and waits for the acknowledgement of the process that owns the key. Exit codes (the highest
+Connects to the running system (the only live one, or ``--segment NAME``) as a client of its Level-2
+command interface (:mod:`nasrem.client`), which forwards the request to ``cmd.request`` (one writer, so
+two ``nasrem set`` at once do not race), and waits for the acknowledgement of the process that owns
+the key. Exit codes (the highest
 over the assignments):
 
 - 0: applied;
@@ -16,10 +18,11 @@ from __future__ import annotations
 import argparse
 import sys
 
+from nasrem.client.local import Arm
 from nasrem.errors import ConfigError, GdsError
 from nasrem.gds.cleanup import list_segments
 from nasrem.gds.status import Status
-from nasrem.requests import ANSWERED_BY, ack_record_for, attach_as, send_request, wait_for_answer
+from nasrem.requests import ack_record_for
 
 #: Exit code when no answer came within the timeout (the request may still be applied).
 EXIT_NO_ANSWER = 3
@@ -40,20 +43,9 @@ def live_segment(name: str | None) -> str:
 def set_parameter(segment: str, key: str, value_text: str, timeout_s: float = 2.0) -> tuple[int, str]:
     """Send one change and wait for its answer: (Status code, message); NO_DATA when none came in time
     (the request stays in ``cmd.request``: its owner may still apply it)."""
-    ack = ack_record_for(key)
-    gds = attach_as(segment, "cli")
-    try:
-        rid = send_request(gds, key, value_text)
-        answer = wait_for_answer(gds, ack, rid, timeout_s)
-        if answer is None:
-            owner = ANSWERED_BY.get(ack, f"the writer of {ack}")
-            return Status.NO_DATA, (
-                f"no answer from the {owner} within {timeout_s:g} s; the request may still be applied: "
-                f"check {ack} with nasrem inspect"
-            )
-        return int(answer["status"]), answer["message"].item().decode("utf-8", "replace")
-    finally:
-        gds.close()
+    ack_record_for(key)  # a key no process owns is refused here, before connecting
+    with Arm(segment, name="nasrem set") as arm:
+        return arm.set_request(key, value_text, timeout_s)
 
 
 def cmd_set(args: argparse.Namespace) -> int:

@@ -57,7 +57,7 @@ class ReplaySourceNode(Node):
                 self.requests.setdefault(tick if r["owner"] == "td" else tick - 1, []).append(r)
         self._cli: GlobalDataSystem | None = None
         if self.requests:
-            self._cli = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="cli")
+            self._cli = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="l2")
         # --step: ticks are published up to replay.control's allowed_tick, the supervisor moving it on.
         self.stepped = bool(cfg["replay"].get("step", False))
         self.control = ctx.reader("replay.control")

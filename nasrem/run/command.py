@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from nasrem.config import load_config
 from nasrem.errors import ConfigError
+from nasrem.initial import initial_configuration
+from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
 from nasrem.run.runner import run, run_duration_s
 from nasrem.run.summary import print_summary_table, report_summary
 from nasrem.viewer.rerun_mode import parse_rerun_option
@@ -34,8 +37,33 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "for nasrem replay",
     )
     p.add_argument(
+        "--bridge",
+        choices=("zenoh",),
+        help="serve the run over Zenoh beside the node set (the bridge section: loopback, read-only by default)",
+    )
+    p.add_argument(
+        "--idle",
+        action="store_true",
+        help="no trajectory: hold the start configuration and wait for commands (nasrem.connect()), until Ctrl-C",
+    )
+    p.add_argument(
         "--skip-robot-check", action="store_true", help="no self-test of the robot before the first torque (experts)"
     )
+
+
+def idle(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``--idle``: the run holds its start configuration (a joint plan of one waypoint) until stopped,
+    and takes its motion from Level-2 commands. A force task has no plan to wait in: refused."""
+    if cfg["td"]["servo_algorithm"] == "hybrid_force":
+        raise ConfigError("--idle", "td.servo_algorithm hybrid_force runs a force task, not commands; pick another law")
+    q0 = [float(x) for x in initial_configuration(cfg)]
+    td = {**cfg["td"], "trajectory": {**cfg["td"]["trajectory"], "space": "joint", "generate": "none"}}
+    td["trajectory"].update(waypoints=[q0], segment_s=[1.0], dwell_s=0.0)
+    if td["servo_algorithm"] in CARTESIAN_ALGORITHMS:
+        raise ConfigError(
+            "--idle", f"commands are joint plans; td.servo_algorithm {td['servo_algorithm']} is Cartesian"
+        )
+    return {**cfg, "td": td, "duration_s": 0.0}
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -44,14 +72,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfg["robot_check"] = False
     if args.lockstep:
         cfg["clock"] = "lockstep"
+    if getattr(args, "idle", False):
+        cfg = idle(cfg)
     if args.duration is not None and args.duration < 0:
         raise ConfigError("--duration", f"must be >= 0 [s], got {args.duration}")
     duration = run_duration_s(cfg, args.duration)
     mode = parse_rerun_option(args.rerun)
+    bridge = getattr(args, "bridge", None)
+    if bridge is not None:
+        from nasrem.bridge.settings import check_bridge
+
+        check_bridge(cfg["bridge"])  # before any process starts
     record = getattr(args, "record", None)
     if record is not None and not Path(record).resolve().parent.is_dir():
         raise ConfigError("--record", f"no such folder for the recording: {Path(record).resolve().parent}")
-    summary = run(cfg, duration, quiet=args.quiet, rerun=mode, record=record)
+    summary = run(cfg, duration, quiet=args.quiet, rerun=mode, record=record, bridge=bridge is not None)
     print_summary_table(summary)
     if "viewer" in summary:
         print(f"viewer: {summary['viewer']['how_to_open']}")

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from nasrem.bridge.process import BridgeProcess
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
 from nasrem.nodeset import build_node_layout, build_node_specs, servo_period_ns
@@ -44,6 +45,7 @@ def run(
     on_end: Callable[[Supervisor, RunMonitor, dict[str, Any]], None] | None = None,
     rerun: RerunMode | None = None,
     record: str | Path | None = None,
+    bridge: bool = False,
 ) -> dict[str, Any]:
     """Run the node set of ``cfg`` for ``duration_s`` (0: until stopped) and return the summary.
 
@@ -52,6 +54,7 @@ def run(
     ``on_end(supervisor, monitor, summary)`` may add to the summary before the segment is closed.
     ``rerun``: where the live view goes (:func:`nasrem.viewer.parse_rerun_option`); None or off: no viewer.
     ``record``: write the run's native recording there (:mod:`nasrem.run.record`, for ``nasrem replay``).
+    ``bridge``: serve the run over Zenoh beside it (``cfg["bridge"]``, :mod:`nasrem.bridge`).
     """
     log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
     # The robot: what was defaulted or chosen for it, and its self-test before the first torque.
@@ -116,8 +119,11 @@ def run(
                 recorder.attach(sup.gds)
             # Ctrl-C, nasrem stop, SIGTERM: the arm comes to rest before the processes stop.
             sup.controlled_stop = ControlledStop(sup.gds, mon, cfg)
+            zenoh_bridge = BridgeProcess(sup.gds.name, cfg["bridge"], log) if bridge else None
 
             def on_tick(health: Health) -> None:
+                if zenoh_bridge is not None:
+                    zenoh_bridge.poll()
                 if status is not None:
                     status(health)
                 else:
@@ -132,6 +138,8 @@ def run(
             if status is not None:
                 status.finish()
             summary = build_summary(cfg, mon, sup, time.monotonic() - t0, code)
+            if zenoh_bridge is not None:
+                summary["bridge"] = zenoh_bridge.stop()
             if recorder is not None:
                 summary["recording"] = recorder.close(mon.servo_samples)
             if rerun is not None and rerun.enabled:

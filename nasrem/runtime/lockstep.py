@@ -108,6 +108,8 @@ class LockstepPlan:
                     continue  # own record, or written outside the node set (constant during the run)
                 pp, pf = grids[producer]
                 add(name, Dependency(producer, pp, pf, inp.lag_ticks, f"input {inp.record} lag {inp.lag_ticks}"))
+                if not inp.holds_back:
+                    continue
                 cp, cf = grids[name]
                 add(
                     producer,

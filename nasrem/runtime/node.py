@@ -93,6 +93,11 @@ class NodeContext:
         """The run's shared-memory segment (to attach under another process's name: a replay's requests)."""
         return self._gds.name
 
+    @property
+    def segment_path(self) -> str:
+        """The segment's file, ``/dev/shm/<segment>`` (client slots lock its bytes: nasrem.interfaces.client_slots)."""
+        return self._gds.path
+
     def _allowed(self, record: str, what: str) -> None:
         ports = self.ports
         if ports is None:

@@ -88,12 +88,18 @@ def record_writers(declared: Mapping[str, Ports], external: Mapping[str, str]) -
     return writers
 
 
-def check_watches(declared: Mapping[str, Ports], writers: Mapping[str, str], planned: Iterable[str]) -> None:
+def check_watches(
+    declared: Mapping[str, Ports], writers: Mapping[str, str], planned: Iterable[str], gateways: Iterable[str] = ()
+) -> None:
     """Refuse a watch that would make a lockstep run depend on scheduling: a node that writes records
-    watching one written by a node of the lockstep plan (``planned``); it must declare an input."""
-    in_plan = set(planned)
+    watching one written by a node of the lockstep plan (``planned``); it must declare an input.
+
+    ``gateways``: nodes that relay input from outside the node set (clients' commands), which arrives
+    when it arrives whatever the schedule: their outputs are watched like a record written outside the
+    node set, and what they watch is their own affair."""
+    in_plan = set(planned) - set(gateways)
     for node, ports in declared.items():
-        if not ports.outputs:
+        if not ports.outputs or node in gateways:
             continue  # an observer: what it reads changes nothing the node set computes
         for record in ports.watches:
             writer = writers.get(record)

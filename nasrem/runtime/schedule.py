@@ -19,10 +19,16 @@ class Input:
     ``Input("hw.sample", 0)``: at tick k the reader needs the producer's value of tick k (the last tick
     <= k at which the producer was due). ``Input("td.command", 1)``: it needs the value of tick k-1
     (the arm computes tick k from the executor's command of tick k-1).
+
+    ``holds_back``: the producer waits for this reader before it writes the next value (lockstep's
+    back-pressure, so the reader sees the value of its tick). False: the reader only keeps pace with
+    the producer and may see a newer value; the producer never waits for it (a gateway such as the
+    Level-2 command interface, which must not hold the servo chain).
     """
 
     record: str
     lag_ticks: int = 0
+    holds_back: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.record, str) or not self.record:

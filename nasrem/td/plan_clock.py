@@ -84,6 +84,9 @@ class PlanClock:
         self._stop_s0 = 0.0
         self._stop_rate0 = 0.0
         self._stop_anchored = False
+        # A commanded hold (brake): a stop that ends at rest with the law still running, until release.
+        self._brake = False
+        self.braked = False
         self._tmp = np.zeros(dim)  # the scaling's scratch, one value per component of the plan
 
     @property
@@ -104,7 +107,10 @@ class PlanClock:
     def stop(self, tick: int, ramp_ticks: int) -> None:
         """A controlled stop from sample ``tick`` on: ṡ falls from its value at that sample to 0 over
         ``ramp_ticks`` (>= 1) with the smoothstep (peak |s̈| = 1.875 ṡ₀ / T), then the clock pauses for
-        good. Paused already: stopped at once."""
+        good. Paused or braked already: stopped at once."""
+        if self.braked:
+            self.braked = False
+            self.pause()
         if self.paused:
             self._stop_ticks = -1
             return
@@ -112,12 +118,41 @@ class PlanClock:
         self._stop_ticks = max(1, ramp_ticks)
         self._stop_anchored = False
 
+    def brake(self, tick: int, ramp_ticks: int) -> None:
+        """A commanded hold (Level 2's HOLD or ABORT) from sample ``tick`` on: ṡ falls to 0 over
+        ``ramp_ticks`` as in :meth:`stop`, but the clock then stands at rate 0 while the executor keeps
+        running its law on the set point there (:attr:`braked`), until :meth:`release`. Paused
+        already: braked at once (the resume after the pause keeps it braked)."""
+        if self.braked or self.stopped:
+            return
+        if self.paused:
+            self.braked = True
+            return
+        self._brake = True
+        self.stop(tick, ramp_ticks)
+
+    def release(self, tick: int, ramp_ticks: int) -> None:
+        """End a commanded hold at sample ``tick``: ṡ rises from where it is back to 1 over ``ramp_ticks``."""
+        if not (self.braked or self._brake) or self.stopped:
+            return
+        rate0 = self.rate
+        self._brake = self.braked = False
+        self._stop_ticks = 0
+        if not self.paused:
+            self._ramp_tick = tick
+            self._ramp_ticks = max(1, ramp_ticks)
+            self._ramp_s0 = self.s
+            self._ramp_rate0 = rate0
+
     def pause(self) -> None:
         """The executor holds: s stays where the last running cycle left it, ṡ = 0 (a hold in the
-        middle of a controlled stop ends it: stopped where it is)."""
+        middle of a controlled stop ends it: stopped where it is; of a brake: braked where it is)."""
         self.paused = True
         self._ramp_ticks = 0
-        if self._stop_ticks > 0:
+        if self._stop_ticks > 0 and self._brake:
+            self._brake, self.braked = False, True
+            self._stop_ticks = 0
+        elif self._stop_ticks > 0:
             self._stop_ticks = -1
         self.rate = self.rate_d = self.rate_dd = 0.0
 
@@ -136,6 +171,8 @@ class PlanClock:
         if ramp_ticks < 1:
             raise ValueError(f"ramp_ticks must be >= 1, got {ramp_ticks}")
         self.paused = False
+        if self.braked:  # a commanded hold outlasts the executor's own hold: stay at rate 0
+            return
         self._ramp_tick = tick
         self._ramp_ticks = ramp_ticks
         self._ramp_s0 = self.s
@@ -145,6 +182,9 @@ class PlanClock:
         """s, ṡ, s̈, s⃛ for sample ``tick`` of a running cycle."""
         if self.paused:
             raise RuntimeError("PlanClock.advance while paused: resume first")
+        if self.braked:
+            self.rate = self.rate_d = self.rate_dd = 0.0
+            return
         if self._stop_ticks > 0 and self._stop_anchored:
             self._advance_stopping(tick)
             return
@@ -181,8 +221,13 @@ class PlanClock:
         n, r0 = self._stop_ticks, self._stop_rate0
         k = tick - self._stop_tick
         T = n * self.dt
-        if k >= n:  # at rest on the path: paused for good
+        if k >= n:  # at rest on the path: paused for good (braked: standing, the law running)
             self.s = self._stop_s0 + T * r0 * 0.5
+            if self._brake:
+                self._brake, self.braked = False, True
+                self._stop_ticks = 0
+                self.rate = self.rate_d = self.rate_dd = 0.0
+                return
             self._stop_ticks = -1
             self.pause()
             return

@@ -53,6 +53,7 @@ from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
+from nasrem.td.command_plan import CommandFollower, CommandPlan
 from nasrem.td.executor import ServoExecutor, ServoInputs
 from nasrem.td.force_task import FRICTION_SMOOTHING_RAD_S, ForceTask, ForceTaskParams
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
@@ -93,8 +94,8 @@ class ServoTaskDecompositionNode(Node):
                 Input("op.params", operator_lag),
                 Input("op.setpoint", operator_lag),
             ],
-            watches=["cmd.request", "run.stop"],
-            outputs=["td.params", "td.setpoint", "td.command", "td.ack", "hist.servo"],
+            watches=["cmd.request", "run.stop", "l2.command"],
+            outputs=["td.params", "td.setpoint", "td.command", "td.ack", "td.progress", "hist.servo"],
             wake_on=["wm.kinematics" if kin_first else "sp.joint_state"],
         )
 
@@ -132,7 +133,13 @@ class ServoTaskDecompositionNode(Node):
             robot, FRICTION_SMOOTHING_RAD_S if td["servo_algorithm"] == "hybrid_force" else 0.0
         )
         self._qd_friction = np.zeros(n)
-        self.trajectory: JointTrajectory | CartesianTrajectory = make_trajectory(cfg)
+        # A joint plan takes Level-2 commands after its configured part (nasrem.td.command_plan).
+        traj = td["trajectory"]
+        self.trajectory: JointTrajectory | CartesianTrajectory = (
+            CommandPlan(traj["waypoints"], traj["segment_s"], traj["dwell_s"])
+            if traj["space"] == "joint"
+            else make_trajectory(cfg)
+        )
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
         # Whether the kinematics' age is a reason to hold (the algorithm can change while running).
         self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
@@ -197,6 +204,14 @@ class ServoTaskDecompositionNode(Node):
         self._fill_params(cfg)
         self.params_out.publish(-1, Status.OK)
         self.plan_clock, restored_tick = self._restore_plan_clock(g, n if self.joint_space else 6)
+        self.commands: CommandFollower | None = None
+        if isinstance(self.trajectory, CommandPlan):
+            self.commands = CommandFollower(
+                self.trajectory, g.reader("l2.command"), g.writer("td.progress"), self.dt, self._stop_ramp_ticks
+            )
+            if self._previous_progress is not None:
+                self.commands.restore(self._previous_progress, self._previous_q_d, self.plan_clock.s)
+            self.commands.publish(restored_tick)
         self._plan(restored_tick, running=None)
         self.setpoint_out.publish(restored_tick, Status.OK)
         self.last_src = -2
@@ -234,7 +249,10 @@ class ServoTaskDecompositionNode(Node):
             return
         self.stop_kind = kind
         if kind == STOP_CONTROLLED and self.op_algorithm == OP_ALGORITHMS["autonomous"]:
-            self.plan_clock.stop(src, self._stop_ramp_ticks)
+            ramp = (
+                self._stop_ramp_ticks if self.commands is None else max(self._stop_ramp_ticks, self.commands.stop_ticks)
+            )
+            self.plan_clock.stop(src, ramp)
         elif kind in (STOP_CONTROLLED, STOP_NOW):
             self.plan_clock.pause()
             self.plan_clock.stop(src, 1)  # paused: stopped at once
@@ -252,6 +270,12 @@ class ServoTaskDecompositionNode(Node):
         prev = reader.new_value()
         meta = reader.read(prev)
         reader.close()
+        self._previous_q_d = prev["q_d"].copy()
+        progress = g.reader("td.progress")
+        self._previous_progress: np.ndarray | None = progress.new_value()
+        if not (progress.read(self._previous_progress).seq and meta.consistent and meta.seq):
+            self._previous_progress = None
+        progress.close()
         self._restore_at_first_cycle = False
         # The last sample the plan ran at: a resume goes on no further along the plan than it would
         # have gone since then without the hold.
@@ -488,6 +512,8 @@ class ServoTaskDecompositionNode(Node):
             self.plan_clock.hold_at(src * self.dt)
             self._last_running_src = src
         self._poll_stop(src)
+        if self.commands is not None:
+            self.commands.take(src, self.plan_clock)
         reason = HoldReason.STOPPED if self.plan_clock.stopped else self._hold_reason(src)
         sup = self.supervisor
         if sup.state_too_old(self.clock.now_ns() - int(st.t_sample_ns)) and reason == HoldReason.NONE:
@@ -495,6 +521,8 @@ class ServoTaskDecompositionNode(Node):
         elif sup.causes and reason == HoldReason.NONE:
             reason = HoldReason.OVERLOAD
         self._plan(src, running=reason == HoldReason.NONE)
+        if self.commands is not None:
+            self.commands.follow(src, self.plan_clock, x.q)
         self._job_assignment()
         if self.force_task is not None:
             reason = self._force_task(reason)

@@ -1,0 +1,452 @@
+"""The Level-2 command interface (§2.2: in autonomous operation job assignment takes its commands from
+Level 2's task decomposition): the one process through which clients command the servo level.
+
+Each client writes its own slot ``l2.client<k>`` (claimed with a lock, :mod:`nasrem.interfaces.client_slots`) one
+message at a time, and this process answers each on ``l2.reply<k>``:
+
+- a motion (a joint goal with a duration or speed, a tool pose in a frame, a waypoint list) is checked
+  (:mod:`nasrem.l2.validation`) from where the plan will be when it starts, and accepted into a
+  queue (at most ``l2.queue_depth`` accepted and not done, at most ``l2.max_commands_per_s`` per
+  client) or rejected with the reason; accepted ones go to the executor on
+  ``l2.command`` one at a time (each once the executor has seen the one before), and the executor's
+  ``td.progress`` turns into their statuses: ``active``, ``done``, ``aborted``;
+- hold, resume and abort go to the executor the same way (an abort is answered once the arm stands);
+- a set (``nasrem set``, a client's ``set``) is forwarded to ``cmd.request``, one at a time, each once
+  the one before is answered, so two clients setting at once never share a record; its owner answers it;
+- the command lease: one client commands at a time. A motion takes the lease when it is free; another
+  client is ``rejected: busy (held by <name>)`` unless it takes the lease over explicitly. The lease
+  is freed when its holder releases it or its process ends (its slot's lock goes with it).
+
+Commands are refused with the reason when the run does not take them: teleoperation (the operator
+drives the set point), a Cartesian plan (commands are joint plans), the force task, a stopping run.
+Every status is appended to ``hist.l2``; ``l2.state`` says who holds the lease.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from nasrem.errors import ConfigError
+from nasrem.gds.status import Status
+from nasrem.gds.views import LatestValue
+from nasrem.initial import initial_configuration
+from nasrem.interfaces.client_slots import SlotWatch
+from nasrem.interfaces.records import MESSAGE_BYTES
+from nasrem.interfaces.vocabulary import (
+    HELD_ABORTING,
+    MAX_CLIENTS,
+    NO_SLOT,
+    OP_ALGORITHMS,
+    POSE_FRAMES,
+    CommandKind,
+    CommandStatus,
+    HoldReason,
+)
+from nasrem.l2.validation import Checked, CommandValidator, Rejected
+from nasrem.requests import ack_record_for, send_request
+from nasrem.runtime.node import Node, NodeContext
+from nasrem.runtime.ports import Ports
+from nasrem.runtime.schedule import Input
+
+ACK_RECORDS = ("td.ack", "wm.ack", "op.ack", "l2.ack")
+MOTIONS = (CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS)
+#: A forwarded set not answered by its owner in this long [s] no longer blocks the next one.
+SET_ANSWER_TIMEOUT_S = 2.0
+
+
+def _kind(v: np.ndarray) -> CommandKind:
+    """A client message's kind (NONE for a number that is no CommandKind)."""
+    k = int(v["kind"])
+    return CommandKind(k) if k in CommandKind._value2member_map_ else CommandKind.NONE
+
+
+def _text(b: Any) -> str:
+    return bytes(b).decode("utf-8", "replace").rstrip("\0")
+
+
+@dataclass
+class _Command:
+    command_id: int
+    slot: int
+    kind: CommandKind
+    status: CommandStatus
+    checked: Checked | None = None
+
+
+class CommandInterfaceNode(Node):
+    name = "l2"
+
+    @classmethod
+    def declare(cls, config: dict[str, Any]) -> Ports:
+        """Clients' slots and the executor's progress come from outside its cycle: all watched. In
+        lockstep it keeps pace with the arm through the executor's command of the tick before (without
+        an input it would run through all its ticks at once, before any client came), never holding
+        the executor back (``holds_back=False``)."""
+        return Ports(
+            inputs=[Input("td.command", 1, holds_back=False)],
+            watches=[
+                *(f"l2.client{k}" for k in range(MAX_CLIENTS)),
+                *ACK_RECORDS,
+                "td.progress",
+                "op.params",
+            ],
+            outputs=[
+                "cmd.request",
+                *(f"l2.reply{k}" for k in range(MAX_CLIENTS)),
+                "l2.command",
+                "l2.state",
+                "hist.l2",
+            ],
+        )
+
+    def configure(self, ctx: NodeContext) -> None:
+        cfg = ctx.config
+        self.cfg = cfg
+        self.ctx = ctx
+        l2 = cfg["l2"]
+        self.period_s = ctx.schedule.period_ns * 1e-9
+        self.validator = CommandValidator(cfg, initial_configuration(cfg))
+        self.queue_depth = int(l2["queue_depth"])
+        self.min_gap_s = 1.0 / float(l2["max_commands_per_s"])
+        self.lease_timeout_s = float(l2["lease_timeout_s"])
+        self.joint_plan = cfg["td"]["trajectory"]["space"] == "joint"
+        self.force_task = cfg["td"]["servo_algorithm"] == "hybrid_force"
+        self.clients = [ctx.reader(f"l2.client{k}") for k in range(MAX_CLIENTS)]
+        self.client_values = [r.new_value() for r in self.clients]
+        self.replies = [ctx.writer(f"l2.reply{k}") for k in range(MAX_CLIENTS)]
+        self.answered = [int(self._reply_seq(k)) for k in range(MAX_CLIENTS)]
+        self.last_message_s = [0.0] * MAX_CLIENTS
+        self.last_motion_s = [0.0] * MAX_CLIENTS
+        self.tokens = [float(self.queue_depth)] * MAX_CLIENTS
+        self.command_out = ctx.writer("l2.command")
+        self.state_out = ctx.writer("l2.state")
+        self.events = ctx.ring_writer("hist.l2")
+        self.event = self.events.new_sample()
+        self.progress = LatestValue(ctx.reader("td.progress"))
+        self.op_params = LatestValue(ctx.reader("op.params"))
+        self.td_command = LatestValue(ctx.reader("td.command"))
+        self.slots = SlotWatch(ctx.segment_path)
+        self._acks = {name: LatestValue(ctx.reader(name)) for name in ACK_RECORDS}
+        self._pending_set: tuple[int, str, int, float] | None = None  # (slot, ack record, request id, sent)
+        self.commands: dict[int, _Command] = {}
+        self.queue: list[_Command] = []
+        self.sent_id = 0  # the newest l2.command published
+        self.last_id = 0
+        self.lease_slot = NO_SLOT
+        self.lease_name = ""
+        self.lease_pid = 0
+        self.abort_slot: tuple[int, int] | None = None  # (slot, seq) of an abort answered once done
+        self.abort_id = 0
+        self.tick = -1
+        st = self.state_out.value
+        st["lease_slot"] = NO_SLOT
+        self._publish_state()
+
+    def _reply_seq(self, k: int) -> int:
+        return int(self.replies[k].value["seq"])
+
+    # ---- the cycle ----------------------------------------------------------------------------------
+    def cycle(self, tick: int, t_ns: int) -> None:
+        self.tick = tick
+        self.op_params.poll()
+        self.td_command.poll()
+        if self.progress.poll():
+            self._follow_progress()
+        self._check_slots()
+        self._check_set_answer()
+        for k in range(MAX_CLIENTS):
+            self._serve(k)
+        self._send_next()
+        self._publish_state()
+
+    def _why_not_motion(self) -> str | None:
+        """Why the run takes no motion command now (None: it does)."""
+        if not self.joint_plan:
+            return "the run's plan is Cartesian (td.trajectory.space: cartesian); commands are joint plans"
+        if self.force_task:
+            return "the force task owns the plan (td.servo_algorithm: hybrid_force)"
+        if self.op_params.published and int(self.op_params.value["op_algorithm"]) == OP_ALGORITHMS["teleoperation"]:
+            return "teleoperation: the operator drives the set point (operator.algorithm)"
+        if self.td_command.published and int(self.td_command.value["hold_reason"]) == HoldReason.STOPPED:
+            return "the run is stopping"
+        if not self.progress.published:
+            return "the executor has not started"
+        return None
+
+    # ---- clients --------------------------------------------------------------------------------------
+    def _check_slots(self) -> None:
+        """A lease whose holder's process ended (its slot's lock is gone) is freed."""
+        if self.lease_slot == NO_SLOT:
+            return
+        gone = not self.slots.held(self.lease_slot)
+        silent = (
+            self.lease_timeout_s > 0 and time.monotonic() - self.last_message_s[self.lease_slot] > self.lease_timeout_s
+        )
+        if gone or silent:
+            why = "its process ended" if gone else f"silent for {self.lease_timeout_s:g} s"
+            self._log(
+                0, self.lease_slot, CommandKind.RELEASE, CommandStatus.OK, f"lease of {self.lease_name} freed: {why}"
+            )
+            self.lease_slot, self.lease_name, self.lease_pid = NO_SLOT, "", 0
+
+    def _serve(self, k: int) -> None:
+        reader = self.clients[k]
+        if not reader.seq():
+            return
+        v = self.client_values[k]
+        meta = reader.read(v)
+        if not meta.consistent or int(v["seq"]) <= self.answered[k]:
+            return
+        kind = _kind(v)
+        now = time.monotonic()
+        if kind in MOTIONS and not self._within_rate(k, now):
+            rate = f"{1 / self.min_gap_s:g}"
+            self._reply(k, v, 0, CommandStatus.REJECTED, f"too fast: at most {rate} commands per second")
+            return
+        if kind == CommandKind.SET and self._pending_set is not None:
+            return  # the set before is not answered yet: this one waits (the client waits for its reply)
+        if kind == CommandKind.ABORT and self.abort_slot is not None:
+            return
+        self.last_message_s[k] = now
+        name = _text(v["name"]) or f"pid {int(v['pid'])}"
+        if kind == CommandKind.LEASE:
+            self._lease(k, v, name)
+            return
+        if kind == CommandKind.RELEASE:
+            if self.lease_slot == k:
+                self.lease_slot, self.lease_name, self.lease_pid = NO_SLOT, "", 0
+            self._reply(k, v, 0, CommandStatus.OK, "lease released")
+            return
+        if kind == CommandKind.NONE:
+            self._reply(k, v, 0, CommandStatus.REJECTED, f"unknown command kind {int(v['kind'])}")
+            return
+        if self.lease_slot not in (NO_SLOT, k):
+            self._reply(k, v, 0, CommandStatus.REJECTED, f"busy (held by {self.lease_name})")
+            return
+        if kind == CommandKind.SET:
+            self._forward_set(k, v)
+            return
+        why = self._why_not_motion()
+        if why is not None:
+            self._reply(k, v, 0, CommandStatus.REJECTED, why)
+            return
+        if self.lease_slot == NO_SLOT:
+            self._take_lease(k, name, int(v["pid"]))
+        if kind in MOTIONS:
+            self._motion(k, v, kind)
+        else:
+            self._hold_resume_abort(k, v, kind)
+
+    def _within_rate(self, k: int, now: float) -> bool:
+        """A token bucket per client: bursts up to the queue's depth, ``l2.max_commands_per_s`` sustained."""
+        rate = 1.0 / self.min_gap_s
+        elapsed = now - self.last_motion_s[k] if self.last_motion_s[k] else float("inf")
+        self.tokens[k] = min(float(self.queue_depth), self.tokens[k] + elapsed * rate)
+        self.last_motion_s[k] = now
+        if self.tokens[k] < 1.0:
+            return False
+        self.tokens[k] -= 1.0
+        return True
+
+    def _lease(self, k: int, v: np.ndarray, name: str) -> None:
+        if self.lease_slot not in (NO_SLOT, k) and not bool(v["take_over"]):
+            self._reply(k, v, 0, CommandStatus.REJECTED, f"busy (held by {self.lease_name})")
+            return
+        before = self.lease_name if self.lease_slot not in (NO_SLOT, k) else None
+        self._take_lease(k, name, int(v["pid"]))
+        self._reply(k, v, 0, CommandStatus.OK, f"lease taken over from {before}" if before else "lease held")
+
+    def _take_lease(self, k: int, name: str, pid: int) -> None:
+        self.lease_slot, self.lease_name, self.lease_pid = k, name, pid
+        self._log(0, k, CommandKind.LEASE, CommandStatus.OK, f"lease held by {name}")
+
+    def _plan_end(self) -> np.ndarray:
+        """Where the plan will be when the next accepted command starts."""
+        for queued in reversed(self.queue):
+            if queued.checked is not None:
+                return queued.checked.points[-1]
+        if self.sent_id > int(self.progress.value["seen_id"]) and self.sent_id in self.commands:
+            c = self.commands[self.sent_id].checked
+            if c is not None:
+                return c.points[-1]
+        return np.array(self.progress.value["plan_end_q"], dtype=float)
+
+    def _motion(self, k: int, v: np.ndarray, kind: CommandKind) -> None:
+        if self.abort_slot is not None:
+            self._reply(k, v, 0, CommandStatus.REJECTED, "an abort is under way")
+            return
+        waiting = sum(
+            c.kind in MOTIONS and c.status in (CommandStatus.ACCEPTED, CommandStatus.ACTIVE)
+            for c in self.commands.values()
+        )
+        if waiting >= self.queue_depth:
+            self._reply(k, v, 0, CommandStatus.REJECTED, f"queue full ({waiting} commands accepted and not done)")
+            return
+        start = self._plan_end()
+        n = int(v["n_points"])
+        try:
+            if kind == CommandKind.MOVE_JOINTS:
+                checked = self.validator.move_joints(start, v["points"][0], float(v["duration_s"]), float(v["speed"]))
+            elif kind == CommandKind.WAYPOINTS:
+                checked = self.validator.waypoints(start, v["points"][:n], v["durations"][:n])
+            else:
+                frame = _text(v["frame"]) or "world"
+                if frame not in POSE_FRAMES:
+                    raise Rejected(f"frame {frame!r}: one of {', '.join(POSE_FRAMES)}")
+                checked = self.validator.move_pose(start, v["T"], frame, float(v["duration_s"]), float(v["speed"]))
+        except Rejected as exc:
+            self._reply(k, v, 0, CommandStatus.REJECTED, str(exc))
+            return
+        cid = self._new_id()
+        cmd = _Command(cid, k, kind, CommandStatus.ACCEPTED, checked)
+        self.commands[cid] = cmd
+        self.queue.append(cmd)
+        T = float(checked.durations.sum())
+        self._reply(k, v, cid, CommandStatus.ACCEPTED, f"accepted: {T:.3g} s, {len(checked.points) - 1} segments")
+        self._log(cid, k, kind, CommandStatus.ACCEPTED, f"{T:.3g} s")
+
+    def _hold_resume_abort(self, k: int, v: np.ndarray, kind: CommandKind) -> None:
+        cid = self._new_id()
+        self.commands[cid] = _Command(cid, k, kind, CommandStatus.ACCEPTED)
+        if kind == CommandKind.ABORT:
+            for c in self.queue:  # never sent: aborted here
+                self._set_status(c, CommandStatus.ABORTED, "aborted before it started")
+            self.queue.clear()
+            self.abort_slot = (k, int(v["seq"]))
+            self.abort_id = cid
+            self.answered[k] = int(v["seq"])  # answered when the arm stands (_follow_progress)
+        else:
+            self._reply(
+                k, v, cid, CommandStatus.OK, "hold: decelerating to rest" if kind == CommandKind.HOLD else "resumed"
+            )
+        self.queue.insert(0, self.commands[cid])  # before any queued motion
+
+    def _forward_set(self, k: int, v: np.ndarray) -> None:
+        key, value = _text(v["key"]), _text(v["value"])
+        try:
+            ack = ack_record_for(key)
+        except ConfigError as exc:
+            self._reply(k, v, 0, CommandStatus.REJECTED, str(exc))
+            return
+        # cmd.request's writer is opened here, at the first set: a single-process test or a replay that
+        # writes it itself (as process l2) has no client, so this process never takes it from them.
+        rid = send_request(self.ctx, key, value, pid=int(v["pid"]))
+        self._pending_set = (k, ack, rid, time.monotonic())
+        r = self.replies[k].value
+        r["request_id"] = rid
+        r["ack_record"] = ack.encode()
+        self._reply(k, v, 0, CommandStatus.OK, f"forwarded as request {rid}; {ack} answers it")
+
+    def _check_set_answer(self) -> None:
+        if self._pending_set is None:
+            return
+        _, ack, rid, sent = self._pending_set
+        reader = self._acks[ack]
+        reader.poll()
+        answered = reader.published and int(reader.value["request_id"]) >= rid
+        if answered or time.monotonic() - sent > SET_ANSWER_TIMEOUT_S:
+            self._pending_set = None
+
+    # ---- the executor ---------------------------------------------------------------------------------
+    def _send_next(self) -> None:
+        """The next queued command to the executor, once it has seen the one before."""
+        if not self.queue or not self.progress.published:
+            return
+        if self.sent_id and int(self.progress.value["seen_id"]) < self.sent_id:
+            return
+        cmd = self.queue.pop(0)
+        out = self.command_out.value
+        out["command_id"] = cmd.command_id
+        out["kind"] = int(cmd.kind)
+        if cmd.checked is not None:
+            pts, durs = cmd.checked.points, cmd.checked.durations
+            out["n_points"] = len(pts)
+            out["points"][: len(pts)] = pts
+            out["durations"][: len(durs)] = durs
+        else:
+            out["n_points"] = 0
+        self.sent_id = cmd.command_id
+        self.command_out.publish(self.tick, Status.OK)
+
+    def _follow_progress(self) -> None:
+        p = self.progress.value
+        active, done, aborted_to, rejected = (int(p[f]) for f in ("active_id", "done_id", "aborted_to", "rejected_id"))
+        for cid, c in list(self.commands.items()):
+            if c.status in (CommandStatus.DONE, CommandStatus.ABORTED, CommandStatus.REJECTED, CommandStatus.OK):
+                continue
+            if c.kind not in MOTIONS:
+                if cid <= int(p["seen_id"]) and c.kind != CommandKind.ABORT:
+                    self._set_status(c, CommandStatus.OK, c.kind.name.lower())
+                continue
+            if cid == rejected:
+                self._set_status(c, CommandStatus.REJECTED, "the plan moved before it started (an abort)")
+            elif cid <= done:
+                err = float(p["done_error"]) if cid == done else float("nan")
+                self._set_status(c, CommandStatus.DONE, f"at the goal (largest joint error {err:.2g})")
+            elif cid <= aborted_to and cid <= int(p["taken_id"]):
+                self._set_status(c, CommandStatus.ABORTED, "aborted")
+            elif cid == active and c.status == CommandStatus.ACCEPTED:
+                self._set_status(c, CommandStatus.ACTIVE, "")
+        if self.abort_slot is not None and int(p["seen_id"]) >= self.abort_id and int(p["held"]) != HELD_ABORTING:
+            k, seq = self.abort_slot
+            self.abort_slot = None
+            self._set_status(self.commands[self.abort_id], CommandStatus.OK, "aborted: the arm stands")
+            self._write_reply(k, seq, self.abort_id, CommandStatus.OK, "aborted: the arm stands")
+
+    def _set_status(self, c: _Command, status: CommandStatus, message: str) -> None:
+        c.status = status
+        self._log(c.command_id, c.slot, c.kind, status, message)
+
+    # ---- records --------------------------------------------------------------------------------------
+    def _new_id(self) -> int:
+        self.last_id += 1
+        return self.last_id
+
+    def _reply(self, k: int, v: np.ndarray, cid: int, status: CommandStatus, message: str) -> None:
+        self.answered[k] = int(v["seq"])
+        self._write_reply(k, int(v["seq"]), cid, status, message)
+        if status == CommandStatus.REJECTED:
+            self._log(
+                cid,
+                k,
+                _kind(v),
+                status,
+                message,
+            )
+
+    def _write_reply(self, k: int, seq: int, cid: int, status: CommandStatus, message: str) -> None:
+        r = self.replies[k].value
+        r["seq"] = seq
+        r["command_id"] = cid
+        r["status"] = int(status)
+        r["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
+        self.replies[k].publish(self.tick, Status.OK if status != CommandStatus.REJECTED else Status.ERROR)
+
+    def _log(self, cid: int, slot: int, kind: CommandKind, status: CommandStatus, message: str) -> None:
+        e = self.event
+        e["tick"] = self.tick
+        e["command_id"] = cid
+        e["slot"] = slot
+        e["kind"] = int(kind)
+        e["status"] = int(status)
+        e["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
+        self.events.append(e)
+
+    def _publish_state(self) -> None:
+        st = self.state_out.value
+        st["lease_slot"] = self.lease_slot
+        st["lease_name"] = self.lease_name.encode()[:31]
+        st["lease_pid"] = self.lease_pid
+        st["last_id"] = self.last_id
+        st["queued"] = len(self.queue)
+        why = self._why_not_motion()
+        st["accepting"] = why is None
+        st["why_not"] = (why or "").encode()[: MESSAGE_BYTES - 1]
+        self.state_out.publish(self.tick, Status.OK)
+
+    def shutdown(self) -> None:
+        self.slots.close()

@@ -1,0 +1,236 @@
+"""The plan of a run that takes Level-2 commands (§2.2: in autonomous operation job assignment takes
+its commands from Level 2): the configured joint plan, then each accepted command appended to it.
+
+A command arrives as joint points (its first is where the plan then ends) with segment durations
+(:mod:`nasrem.l2`, which validated them). It is appended after the last one, or at the plan's present
+time when the plan already rests at its end, as quintic segments through the points
+(:mod:`nasrem.td.planner`'s scheme: velocities at the inner points, at rest at both ends), so one
+command follows the next without a step in position, velocity or acceleration. The plan's time is the
+executor's (:mod:`nasrem.td.plan_clock`), so a hold of the executor pauses the commands as it pauses
+the configured plan, and a commanded hold (``brake``) slows it to rest along the path.
+
+Sampling is allocation-free; appending a command builds its segments once (not in the steady cycle).
+"""
+
+from __future__ import annotations
+
+import bisect
+from typing import Any
+
+import numpy as np
+
+from nasrem.interfaces.vocabulary import HELD_ABORTING, HELD_HOLD, HELD_NONE, CommandKind
+from nasrem.td.planner import JointTrajectory, _PiecewiseQuintic
+
+#: How far [rad | m] a command's first point may be from the plan's end for it to be taken.
+START_MATCH_TOLERANCE = 1e-9
+
+
+class CommandPlan(JointTrajectory):
+    """θ_d(s): the configured joint plan, then the commands appended to it (see the module docstring)."""
+
+    def __init__(self, waypoints: list[list[float]], segment_s: list[float], dwell_s: float = 0.0) -> None:
+        super().__init__(waypoints, segment_s, dwell_s)
+        self._pieces: list[_PiecewiseQuintic] = []
+        self._starts: list[float] = []
+        self.ids: list[int] = []
+        self.end_time = float(self._pq.t_knots[-1])
+        self.end = self._pq.points[-1].copy()
+
+    @property
+    def commands(self) -> int:
+        return len(self._pieces)
+
+    def piece_times(self, i: int) -> tuple[float, float]:
+        """Plan time [s] at which command ``i`` (in append order) starts and ends."""
+        k = self._pieces[i].t_knots
+        return float(k[0]), float(k[-1])
+
+    def append(self, command_id: int, points: np.ndarray, durations: np.ndarray, s_now: float) -> float:
+        """Append a command (``points[0]`` must be :attr:`end`); returns the plan time it starts at."""
+        t0 = max(s_now, self.end_time)
+        piece = _PiecewiseQuintic(np.array(points, dtype=float), np.array(durations, dtype=float), t0)
+        self._pieces.append(piece)
+        self._starts.append(t0)
+        self.ids.append(command_id)
+        self.end_time = float(piece.t_knots[-1])
+        self.end[:] = piece.points[-1]
+        return t0
+
+    def end_of(self, i: int) -> np.ndarray:
+        """The goal of command ``i`` (append order)."""
+        return self._pieces[i].points[-1]
+
+    def cut(self, s: float, here: np.ndarray | None = None) -> None:
+        """Drop every command from plan time ``s`` on and rest at the plan's position there (an abort,
+        once the plan clock has brought the set point to rest at ``s``), or at ``here``."""
+        if here is None:
+            self.sample(s)
+            here = self.pos.copy()
+        self._pieces.clear()
+        self._starts.clear()
+        self.ids.clear()
+        rest = _PiecewiseQuintic(np.vstack([here, here]), np.array([1e-3]), s)
+        self._pieces.append(rest)
+        self._starts.append(s)
+        self.ids.append(0)
+        self.end_time = s
+        self.end[:] = here
+
+    def sample(self, t: float) -> None:
+        if not self._starts or t < self._starts[0]:
+            self._pq.eval(t, self.pos, self.vel, self.acc, self.jerk)
+            return
+        i = bisect.bisect_right(self._starts, t) - 1
+        self._pieces[i].eval(t, self.pos, self.vel, self.acc, self.jerk)
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        out = self._pq.positions(t)
+        for t0, piece in zip(self._starts, self._pieces, strict=True):
+            later = t >= t0
+            if later.any():
+                out[later] = piece.positions(t[later])
+        return out
+
+
+#: A command is done when the plan is at its goal and the arm within this of it [rad | m] ...
+DONE_TOLERANCE = 2e-3
+#: ... or this long [s] after the plan reached the goal (the message then gives the error).
+DONE_SETTLE_S = 0.5
+
+
+def stop_ramp_ticks(peak_v: np.ndarray, peak_a: np.ndarray, period_s: float) -> int:
+    """Ticks of a controlled stop from a plan with these peak rates: the smoothstep's s̈ = 1.875 / T adds
+    at most the plan's own peak acceleration (T = 1.875 max(v / a)), at least 50 ms."""
+    ratio = np.divide(peak_v, peak_a, out=np.zeros_like(peak_v), where=peak_a > 0)
+    return max(round(0.05 / period_s), int(np.ceil(1.875 * float(ratio.max(initial=0.0)) / period_s)))
+
+
+class CommandFollower:
+    """The executor's side of the Level-2 command interface: it takes ``l2.command`` into the plan,
+    carries out holds, resumes and aborts with the plan clock, and reports on ``td.progress`` which
+    command the plan is in and which are done, aborted or refused.
+
+    Args:
+        plan: the run's joint plan.
+        command: the ``l2.command`` reader; progress: the ``td.progress`` writer.
+        period_s: the servo period [s].
+    """
+
+    def __init__(self, plan: CommandPlan, command: Any, progress: Any, period_s: float, stop_ticks: int) -> None:
+        self.plan = plan
+        self.dt = period_s
+        self._reader = command
+        self._value = command.new_value()
+        self._seq = command.seq()  # what was there before this process started is not taken again
+        self._progress = progress
+        self._p = progress.value
+        self._next = 0  # the next command (append order) not yet done
+        self._done_since = -1.0  # plan time at which the plan reached the next command's goal
+        self._abort_pending = False
+        self.stop_ticks = stop_ticks  # the current controlled-stop ramp (the run.stop one follows it)
+        self._ramps: list[int] = []
+        self._p["plan_end_q"][:] = plan.end
+        self._p["plan_end_s"] = plan.end_time
+
+    def restore(self, previous: np.ndarray, q_d: np.ndarray, s: float) -> None:
+        """A restarted executor: the last progress of its predecessor. Its commands are lost with it
+        (counted as aborted) and the plan rests at the last set point ``q_d`` from plan time ``s`` on,
+        where the arm is, instead of going back to the configured plan; a command it never saw is
+        taken now."""
+        for f in ("seen_id", "taken_id", "done_id", "rejected_id"):
+            self._p[f] = previous[f]
+        if int(previous["taken_id"]) > int(previous["done_id"]):
+            self._p["aborted_to"] = previous["taken_id"]
+        if int(previous["taken_id"]) > 0:
+            self.plan.cut(s, np.array(q_d, dtype=float))
+            self._next = self.plan.commands
+            self._ramps = [0]
+            self._p["plan_end_q"][:] = self.plan.end
+            self._p["plan_end_s"] = self.plan.end_time
+        self._reader.read(self._value)
+        if int(self._value["command_id"]) > int(previous["seen_id"]):
+            self._seq = -1
+
+    def publish(self, tick: int) -> None:
+        self._p["tick"] = tick
+        self._progress.publish(tick, 0)
+
+    def take(self, src: int, pc: Any) -> None:
+        """A new ``l2.command``, if any, into the plan (at sample ``src``, plan clock ``pc``)."""
+        seq = self._reader.seq()
+        if seq == self._seq or seq & 1:
+            return
+        meta = self._reader.read(self._value)
+        if not meta.consistent:
+            return
+        self._seq = meta.seq
+        v, p, plan = self._value, self._p, self.plan
+        cid, kind = int(v["command_id"]), int(v["kind"])
+        if kind in (CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS):
+            m = int(v["n_points"])
+            points = v["points"][:m]
+            if self._abort_pending or np.abs(points[0] - plan.end).max() > START_MATCH_TOLERANCE:
+                p["rejected_id"] = cid  # the plan's end moved since it was validated (an abort)
+            else:
+                plan.append(cid, points, v["durations"][: m - 1], pc.s)
+                traj = JointTrajectory(points.tolist(), v["durations"][: m - 1].tolist())
+                ramp = stop_ramp_ticks(*traj.peak_rates(100), self.dt)
+                self._ramps.append(ramp)
+                self.stop_ticks = max(self.stop_ticks, ramp)
+                p["taken_id"] = cid
+        elif kind == CommandKind.HOLD:
+            pc.brake(src, self.stop_ticks)
+            p["held"] = HELD_HOLD
+        elif kind == CommandKind.RESUME:
+            pc.release(src, self.stop_ticks)
+            p["held"] = HELD_NONE
+        elif kind == CommandKind.ABORT:
+            pc.brake(src, self.stop_ticks)
+            self._abort_pending = True
+            p["held"] = HELD_ABORTING
+        p["seen_id"] = cid
+        p["plan_end_q"][:] = plan.end
+        p["plan_end_s"] = plan.end_time
+        self.publish(src)
+
+    def follow(self, src: int, pc: Any, q: np.ndarray) -> None:
+        """After planning sample ``src``: which command the plan is in, which are done; an abort's end."""
+        plan, p = self.plan, self._p
+        if self._abort_pending:
+            if not pc.braked:
+                return
+            plan.cut(pc.s)
+            self._abort_pending = False
+            self._next = plan.commands
+            self._ramps = [0]
+            p["aborted_to"] = p["taken_id"]
+            p["active_id"] = 0
+            p["held"] = HELD_NONE
+            pc.release(src, 1)
+            p["plan_end_q"][:] = plan.end
+            p["plan_end_s"] = plan.end_time
+            self.publish(src)
+            return
+        if self._next >= plan.commands:
+            return
+        t0, t1 = plan.piece_times(self._next)
+        s = pc.s
+        cid = plan.ids[self._next]
+        if s >= t0 and int(p["active_id"]) != cid:
+            p["active_id"] = cid
+            self.publish(src)
+        if s < t1:
+            return
+        if self._done_since < 0.0:
+            self._done_since = s
+        err = float(np.abs(q - plan.end_of(self._next)).max())
+        if err <= DONE_TOLERANCE or s - self._done_since >= DONE_SETTLE_S:
+            p["done_id"] = cid
+            p["done_error"] = err
+            p["active_id"] = 0
+            self._next += 1
+            self._done_since = -1.0
+            if self._next < plan.commands:
+                self.stop_ticks = max(self._ramps[self._next :], default=self.stop_ticks)
+            self.publish(src)

@@ -1,0 +1,375 @@
+"""The Zenoh bridge: a run's records and commands for other machines, read-only by default, refusing
+to open the arm to the network without authentication and access control.
+
+Two processes on loopback stand in for two hosts: the run with its bridge (``nasrem run ...
+--bridge zenoh``) and a client process (``nasrem.connect("zenoh:tcp/127.0.0.1:PORT")``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nasrem.bridge.payload import RECORD_SCHEMA, SchemaMismatch, check_schema, record_document
+from nasrem.bridge.settings import check_bridge, endpoint_host
+from nasrem.cli import main
+from nasrem.config import load_config
+from nasrem.config.validation import validate_section
+from nasrem.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+IDLE = ROOT / "configs" / "puma_idle.yaml"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def settings(**over: object) -> dict:
+    return validate_section("bridge", over)
+
+
+# ---- who may command the arm -------------------------------------------------------------------------------
+def test_the_default_bridge_is_loopback_and_read_only() -> None:
+    s = settings()
+    assert s["commands"] is False and all(endpoint_host(e) in ("127.0.0.1", "::1") for e in s["listen"])
+    check_bridge(s)
+
+
+def test_commands_on_a_network_address_need_authentication_and_access_control(tmp_path: Path) -> None:
+    exposed = {"listen": ["tcp/0.0.0.0:7447"], "commands": True}
+    with pytest.raises(ConfigError, match=r"bridge\.listen.*tcp/0\.0\.0\.0:7447 is not loopback.*authentication"):
+        check_bridge(settings(**exposed))
+    check_bridge(settings(listen=["tcp/0.0.0.0:7447"]))  # read-only: exposed, but nobody can move the arm
+    users = tmp_path / "users.txt"
+    users.write_text("alice:secret\n")
+    auth = {"dictionary_file": str(users), "user": None, "password": None}
+    with pytest.raises(ConfigError, match="access-control rules"):
+        check_bridge(settings(**exposed, auth=auth))
+    check_bridge(settings(**exposed, auth=auth, access_control={"enabled": True, "default_permission": "deny"}))
+
+
+def test_a_run_that_would_open_the_arm_to_the_network_refuses_to_start(capsys) -> None:
+    code = main(
+        ["run", str(IDLE), "--lockstep", "--duration", "1", "--rerun", "off", "--bridge", "zenoh",
+         "--set", "bridge.listen=[tcp/0.0.0.0:7447]", "--set", "bridge.commands=true"]
+    )  # fmt: skip
+    assert code == 2
+    assert "bridge.listen" in capsys.readouterr().err
+
+
+def test_a_record_document_is_plain_json_with_its_schema() -> None:
+    cfg = load_config(IDLE)
+    from nasrem.interfaces.records import record_dtypes
+
+    value = np.zeros((), dtype=record_dtypes(cfg["dof"])["sp.joint_state"])
+    value["q"] = [0.1, 0.2, 0.3, 0.4, 0.5, np.nan]
+    doc = json.loads(json.dumps(record_document("r1", "sp.joint_state", value, 4, 2, 1000, 0)))
+    assert doc["schema"] == RECORD_SCHEMA and doc["fields"]["q"] == [0.1, 0.2, 0.3, 0.4, 0.5, None]
+    with pytest.raises(SchemaMismatch, match=r"the peer speaks nasrem.record/2, this side nasrem.record/1"):
+        check_schema({**doc, "schema": "nasrem.record/2"}, RECORD_SCHEMA)
+
+
+# ---- a run with its bridge, and a client on another "host" --------------------------------------------------
+def _segments() -> set[str]:
+    return {n for n in os.listdir("/dev/shm") if n.startswith("nasrem_")}
+
+
+@contextmanager
+def bridged_run(port: int, *sets: str, summary: Path | None = None) -> Iterator[subprocess.Popen]:
+    before = _segments()
+    args = [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", "400", "--rerun", "off",
+            "--quiet", "--bridge", "zenoh", "--set", f"bridge.listen=[tcp/127.0.0.1:{port}]"]  # fmt: skip
+    if summary is not None:
+        args += ["--summary", str(summary)]
+    for s in sets:
+        args += ["--set", s]
+    run = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        yield run
+    finally:
+        run.send_signal(signal.SIGINT)
+        try:
+            run.wait(60)
+        except subprocess.TimeoutExpired:
+            run.kill()
+            run.wait()
+        assert _segments() - before == set()
+
+
+def remote(code: str, port: int, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    """Run ``code`` in a process of its own: ``ENDPOINT`` is the bridge's address."""
+    return subprocess.run(
+        [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + code, *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+CONNECT = """
+import sys, time, json, numpy as np, nasrem
+from nasrem.client.local import ClientError
+def connect(**kw):
+    for _ in range(600):  # the run and its bridge may still be starting
+        try:
+            arm = nasrem.connect(ENDPOINT, **kw)
+            if arm.state().mode == "running":
+                return arm
+            arm.close()
+        except ClientError:
+            pass
+        time.sleep(0.1)
+    raise SystemExit("no bridge")
+"""
+
+MOVE_AND_CHECK = (
+    CONNECT
+    + """
+arm = connect(name="planner")
+q = arm.state().q
+cmd = arm.move_joints(q + 0.2, duration=2.0)
+print("first", cmd.status, flush=True)
+print("final", cmd.wait(timeout=120), flush=True)
+print("error", float(np.abs(arm.state().q - (q + 0.2)).max()), flush=True)
+bad = arm.move_joints(q + np.array([3.5, 0, 0, 0, 0, 0]), duration=2.0)
+print("bad", bad.status, flush=True)
+time.sleep(0.5)
+print("still", float(np.abs(arm.state().q - (q + 0.2)).max()), flush=True)
+print("inspect", "sp.joint_state" in arm.inspect(), flush=True)
+arm.close()
+"""
+)
+
+PLAIN_ZENOH = """
+import json, zenoh  # no nasrem: what a program in any language would do
+conf = zenoh.Config()
+conf.insert_json5("mode", '"peer"')
+conf.insert_json5("connect/endpoints", json.dumps([ENDPOINT[len("zenoh:"):]]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+s = zenoh.open(conf)
+got = []
+sub = s.declare_subscriber("nasrem/*/rec/sp.joint_state", lambda sample: got.append(
+    (str(sample.encoding), json.loads(sample.payload.to_bytes()))))
+import time
+deadline = time.time() + 30
+while len(got) < 5 and time.time() < deadline:
+    time.sleep(0.05)
+encoding, doc = got[-1]
+print(encoding, doc["schema"], doc["record"], len(doc["fields"]["q"]), doc["fields"]["src_tick"] > 0, flush=True)
+sub.undeclare()
+s.close()
+"""
+
+
+@pytest.mark.slow
+def test_a_remote_client_moves_the_idle_arm_over_zenoh() -> None:
+    port = free_port()
+    with bridged_run(port, "bridge.commands=true"):
+        out = remote(MOVE_AND_CHECK, port)
+        lines = dict(line.split(" ", 1) for line in out.stdout.strip().splitlines())
+        assert out.returncode == 0, out.stdout + out.stderr
+        assert lines["first"] == "accepted" and lines["final"] == "done"
+        assert float(lines["error"]) < 5e-3
+        assert lines["bad"].startswith("rejected: the goal: joint 1 at 3.5 is outside its limits")
+        assert float(lines["still"]) < 5e-3 and lines["inspect"] == "True"
+        # A program that is not nasrem decodes a record with Zenoh and a JSON parser.
+        plain = remote(PLAIN_ZENOH, port)
+        assert plain.returncode == 0, plain.stderr
+        assert plain.stdout.split() == [
+            "application/json;nasrem.record/1",
+            "nasrem.record/1",
+            "sp.joint_state",
+            "6",
+            "True",
+        ]
+
+
+DOOMED = (
+    CONNECT
+    + """
+arm = connect(name="doomed")
+q = arm.state().q
+cmd = arm.move_joints(q + 0.2, duration=3.0)
+print(cmd.id, cmd.status, flush=True)
+time.sleep(300)
+"""
+)
+
+SECOND = (
+    CONNECT
+    + """
+arm = connect(name="second")
+q = arm.state().q
+print("busy", arm.move_joints(q, duration=1.0).status, flush=True)
+import subprocess
+deadline = time.time() + 60
+while time.time() < deadline and arm.state().lease_holder:  # the first client's token vanishes
+    time.sleep(0.05)
+print("freed", arm.state().lease_holder == "", flush=True)
+print("moved", arm.move_joints(arm.state().q - 0.1, duration=1.0).wait(120), flush=True)
+"""
+)
+
+
+@pytest.mark.slow
+def test_a_second_remote_client_is_busy_and_a_killed_ones_lease_is_freed() -> None:
+    port = free_port()
+    with bridged_run(port, "bridge.commands=true"):
+        doomed = subprocess.Popen(
+            [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + DOOMED],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        assert doomed.stdout is not None
+        _, status = doomed.stdout.readline().split()
+        assert status in ("accepted", "active")
+        second = subprocess.Popen(
+            [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + SECOND],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        assert second.stdout is not None
+        assert second.stdout.readline().strip() == "busy rejected: busy (held by doomed (zenoh))"
+        doomed.send_signal(signal.SIGKILL)
+        doomed.wait()
+        out, err = second.communicate(timeout=180)
+        assert second.returncode == 0, err
+        assert out.split() == ["freed", "True", "moved", "done"]
+
+
+READ_ONLY = (
+    CONNECT
+    + """
+arm = connect()
+q = arm.state().q
+print(arm.move_joints(q + 0.2, duration=1.0).status, flush=True)
+print(arm.set("td.gains.kp", 300), flush=True)
+time.sleep(1.0)
+print(float(np.abs(arm.state().q - q).max()) < 2e-3, flush=True)
+"""
+)
+
+
+@pytest.mark.slow
+def test_without_commands_on_the_bridge_refuses_to_move_the_arm() -> None:
+    port = free_port()
+    with bridged_run(port):
+        out = remote(READ_ONLY, port)
+        lines = out.stdout.strip().splitlines()
+        assert out.returncode == 0, out.stderr
+        assert lines[0].startswith("rejected: the bridge is read-only (bridge.commands: false)")
+        assert lines[1].startswith("rejected: the bridge is read-only")
+        assert lines[2] == "True"
+
+
+AUTH = """
+import nasrem, time
+from nasrem.client.local import ClientError
+for _ in range(600):  # once the bridge is up
+    try:
+        arm = nasrem.connect(ENDPOINT, user="alice", password="secret")
+        break
+    except ClientError:
+        time.sleep(0.1)
+print("with credentials", arm.state().mode)
+try:
+    nasrem.connect(ENDPOINT)
+    print("connected without credentials")
+except ClientError as exc:
+    print("refused" if str(exc).startswith("cannot reach a nasrem bridge at tcp/127.0.0.1:") else str(exc))
+"""
+
+
+@pytest.mark.slow
+def test_with_authentication_configured_a_peer_without_credentials_is_refused(tmp_path: Path) -> None:
+    users = tmp_path / "users.txt"
+    users.write_text("alice:secret\n")
+    port = free_port()
+    with bridged_run(port, f"bridge.auth.dictionary_file={users}"):
+        out = remote(AUTH, port)
+        assert out.returncode == 0, out.stderr
+        lines = out.stdout.strip().splitlines()
+        assert lines[0] == "with credentials running"
+        assert lines[1] == "refused"
+
+
+HOLD_LEASE = (
+    CONNECT
+    + """
+arm = connect(name="holder")
+print(arm.take_lease(), flush=True)
+time.sleep(300)
+"""
+)
+
+MOVE_AFTER = (
+    CONNECT
+    + """
+arm = connect(name="after")
+deadline = time.time() + 60
+while arm.state().lease_holder and time.time() < deadline:
+    time.sleep(0.05)
+print("freed", arm.state().lease_holder == "", flush=True)
+print("moved", arm.move_joints(arm.state().q + 0.1, duration=1.0).wait(120), flush=True)
+arm.close()
+"""
+)
+
+
+def _bridge_pids() -> list[int]:
+    pids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                cmd = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"nasrem" in cmd and b"bridge" in cmd and b"--segment" in cmd:
+                pids.append(int(entry))
+    return pids
+
+
+@pytest.mark.slow
+def test_a_bridge_killed_with_sigkill_frees_its_leases_and_is_started_again(tmp_path: Path) -> None:
+    port = free_port()
+    summary = tmp_path / "summary.json"
+    with bridged_run(port, "bridge.commands=true", summary=summary) as run:
+        holder = subprocess.Popen(
+            [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + HOLD_LEASE],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert holder.stdout is not None and holder.stdout.readline().strip() == "ok"
+            (pid,) = _bridge_pids()
+            os.kill(pid, signal.SIGKILL)
+            # Its slot's lock went with it: the lease is freed; nasrem run starts the bridge again.
+            out = remote(MOVE_AFTER, port)
+            assert out.returncode == 0, out.stderr
+            assert out.stdout.split() == ["freed", "True", "moved", "done"]
+            assert len(_bridge_pids()) == 1 and _bridge_pids()[0] != pid
+        finally:
+            holder.kill()
+            holder.wait()
+        run.send_signal(signal.SIGINT)
+        run.wait(60)
+    s = json.loads(summary.read_text())
+    assert s["exit_code"] == 0 and s["bridge"]["restarts"] == 1 and s["bridge"]["exits"] == [-9]
