@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from typing import Any
@@ -37,6 +38,8 @@ def cmd_bridge(args: argparse.Namespace) -> int:
     settings = json.loads(args.settings_json) if args.settings_json else bridge_settings(args.config, args.set)
     check_bridge(settings)
     segment = live_segment(args.segment)
+    if settings["nice"]:
+        os.nice(int(settings["nice"]))  # beside the servo chain on the same cores: it yields to it
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     signal.signal(signal.SIGINT, lambda *_: stopping.append(1))

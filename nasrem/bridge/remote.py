@@ -13,6 +13,7 @@ import atexit
 import os
 import queue
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -20,9 +21,18 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from nasrem.bridge.payload import COMMAND_SCHEMA, INFO_SCHEMA, RECORD_SCHEMA, command_request, dumps, loads
+from nasrem.bridge.payload import (
+    COMMAND_SCHEMA,
+    INFO_SCHEMA,
+    RECORD_SCHEMA,
+    SchemaMismatch,
+    command_request,
+    dumps,
+    loads,
+)
 from nasrem.bridge.settings import client_config
 from nasrem.client.local import ANSWER_TIMEOUT_S, ArmState, ClientError
+from nasrem.interfaces.vocabulary import STATUS_NAMES, CommandStatus
 
 #: How long [s] a query waits for the bridge (a command's answer waits for the run's checks).
 QUERY_TIMEOUT_S = 5.0
@@ -63,30 +73,54 @@ class RemoteCommand:
         self.id = int(answer.get("id", 0))
         self._name = str(answer["status"])
         self.message = str(answer.get("message", ""))
-        self._final = self._name in ("rejected", "done", "aborted", "ok", "error")
+
+    def _refresh(self, query: bool = False) -> None:
+        """The newest status: from the bridge's events, or (``query``) by asking it."""
+        if self._name in _FINAL or not self.id:
+            return
+        got = self.arm._statuses.get(self.id)
+        if got is not None:
+            self._name, self.message = got
+        elif query:
+            a = self.arm._command("status", id=self.id)
+            self._name, self.message = str(a["status"]), str(a.get("message", ""))
 
     @property
     def status(self) -> str:
-        if not self._final and self.id:
-            a = self.arm._command("status", id=self.id)
-            self._name, self.message, self._final = str(a["status"]), str(a.get("message", "")), bool(a.get("final"))
+        self._refresh(query=True)
         return f"{self._name}: {self.message}" if self._name in ("rejected", "error") else self._name
 
     @property
     def final(self) -> bool:
-        self.status  # noqa: B018 (refreshes)
-        return self._final
+        self._refresh()
+        return self._name in _FINAL
 
     def wait(self, timeout: float | None = None) -> str:
+        """Wait on the bridge's status events until the command is done, aborted or rejected (or
+        ``timeout`` [s] passed; asks the bridge once a second in case an event was lost)."""
         deadline = None if timeout is None else time.monotonic() + timeout
-        while not self.final:
-            if deadline is not None and time.monotonic() >= deadline:
-                break
-            time.sleep(POLL_S)
+        next_query = time.monotonic() + 1.0
+        with self.arm._changed:
+            while not self.final:
+                now = time.monotonic()
+                if deadline is not None and now >= deadline:
+                    break
+                if now >= next_query:
+                    self.arm._changed.release()
+                    try:
+                        self._refresh(query=True)
+                    finally:
+                        self.arm._changed.acquire()
+                    next_query = now + 1.0
+                    continue
+                self.arm._changed.wait(min(next_query, deadline or next_query) - now)
         return self.status
 
     def __repr__(self) -> str:
         return f"RemoteCommand({self.id}, {self.status!r})"
+
+
+_FINAL = ("rejected", "done", "aborted", "ok", "error")
 
 
 class RemoteArm:
@@ -120,6 +154,14 @@ class RemoteArm:
         self.prefix = f"nasrem/{self.run}"
         self.name = (name or f"{os.path.basename(sys.argv[0]) or 'python'}-{os.getpid()}").replace("/", "_")
         self._token = self.session.liveliness().declare_token(f"{self.prefix}/client/{self.name}")
+        # Command statuses as the bridge publishes them: waiting is on these, not on queries.
+        self._statuses: dict[int, tuple[str, str]] = {}
+        self._changed = threading.Condition()
+        # (Called on Zenoh's own thread, not a Python thread of its making, which would keep the
+        # interpreter from exiting before atexit closes the session.)
+        self._events_sub = self.session.declare_subscriber(
+            f"{self.prefix}/events", zenoh.handlers.Callback(self._on_event, indirect=False)
+        )
         self._closed = False
         atexit.register(self.close)  # a Zenoh session left open at the interpreter's exit can hang it
 
@@ -134,6 +176,18 @@ class RemoteArm:
         if len(infos) > 1:
             raise ClientError(f"several runs answer at {self.endpoint}: {', '.join(i['run'] for i in infos)}; pick one")
         return infos[0]
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        try:
+            f = loads(sample.payload.to_bytes(), RECORD_SCHEMA)["fields"]
+        except SchemaMismatch:
+            return
+        with self._changed:
+            self._statuses[int(f["command_id"])] = (
+                STATUS_NAMES.get(CommandStatus(int(f["status"])), "?"),
+                str(f["message"]),
+            )
+            self._changed.notify_all()
 
     # ---- state and records --------------------------------------------------------------------------
     def _get(self, key: str, timeout: float = QUERY_TIMEOUT_S) -> bytes:
@@ -184,7 +238,9 @@ class RemoteArm:
             if with_room:
                 inbox.put_nowait(bytes(sample.payload.to_bytes()))
 
-        sub = self.session.declare_subscriber(f"{self.prefix}/rec/{record}", on_sample)
+        sub = self.session.declare_subscriber(
+            f"{self.prefix}/rec/{record}", zenoh.handlers.Callback(on_sample, indirect=False)
+        )
         period, next_t = 1.0 / rate_hz, 0.0
         try:
             while True:
@@ -260,6 +316,7 @@ class RemoteArm:
         self._closed = True
         atexit.unregister(self.close)
         try:
+            self._events_sub.undeclare()
             self._token.undeclare()
         finally:
             self.session.close()

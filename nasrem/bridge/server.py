@@ -8,6 +8,7 @@ writes one the chain reads: the chain never waits for it. Its Zenoh session (:mo
 key expression                         kind         what
 =====================================  ===========  ==========================================================
 ``nasrem/<run>/rec/<record>``          publication  each record of ``bridge.records`` at its rate, when it changed
+``nasrem/<run>/events``                publication  every status of every command (``hist.l2``'s events, as records)
 ``nasrem/<run>/query/info``            queryable    the run id, DOF, records published, schema versions, commands on
 ``nasrem/<run>/query/get/<record>``    queryable    any record's newest value
 ``nasrem/<run>/query/inspect``         queryable    ``nasrem inspect``'s text
@@ -89,6 +90,10 @@ class Bridge:
         self._command_thread.start()
         self._client_watch = s.liveliness().declare_subscriber(f"{self.prefix}/client/**", self._on_client_liveliness)
         self._tokens: dict[str, Any] = {"bridge": s.liveliness().declare_token(f"{self.prefix}/alive/bridge")}
+        # Every command's status events as they come (hist.l2): a remote client waits on them, not by polling.
+        self._events = self.gds.ring_reader("hist.l2", start="now")
+        self._events_buf = self._events.new_buffer(256)
+        self._events_pub = s.declare_publisher(f"{self.prefix}/events", encoding=encoding(RECORD_SCHEMA))
         self._next_tokens = 0.0
 
     # ---- publications ---------------------------------------------------------------------------------
@@ -110,6 +115,10 @@ class Bridge:
             doc = record_document(self.run, record, value, meta.seq, meta.cycle, meta.t_ns, meta.status)
             pub.put(dumps(doc))
             self.published += 1
+        n, _ = self._events.read_new(self._events_buf)
+        for e in self._events_buf[:n]:
+            doc = record_document(self.run, "hist.l2", e, 0, int(e["tick"]), 0, 0)
+            self._events_pub.put(dumps(doc))
         if now >= self._next_tokens:
             self._next_tokens = now + TOKEN_REFRESH_S
             self._refresh_tokens()

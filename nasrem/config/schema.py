@@ -470,10 +470,11 @@ SCHEMA: dict[str, Any] = {
         ),
         "records": Field(
             "any",
-            {"sp.joint_state": 100, "td.command": 100, "td.setpoint": 100, "td.progress": 20, "l2.state": 10},
+            {"sp.joint_state": 100, "td.command": 50, "td.setpoint": 50, "td.progress": 20, "l2.state": 10},
             "records published under nasrem/<run>/rec/<record>, each at most at its rate [Hz]",
         ),
-        "rate_hz": _f(200.0, "the bridge's publishing loop [Hz]", 1.0, 2000.0),
+        "rate_hz": _f(100.0, "the bridge's publishing loop [Hz] (a record's own rate is at most this)", 1.0, 2000.0),
+        "nice": Field("int", 10, "the bridge process's niceness: it yields the cores to the servo chain", 0, 19),
         "auth": {
             "dictionary_file": Field(
                 "str", None, "Zenoh user-password authentication: user:password lines", nullable=True
