@@ -106,7 +106,8 @@ def bridged_run(port: int, *sets: str, summary: Path | None = None) -> Iterator[
         except subprocess.TimeoutExpired:
             run.kill()
             run.wait()
-        assert _segments() - before == set()
+        assert _segments() - before == set()  # nothing left in /dev/shm: no segment, no Zenoh memory
+        assert not [n for n in os.listdir("/dev/shm") if n.endswith(".zenoh")]
 
 
 def remote(code: str, port: int, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -160,6 +161,7 @@ conf = zenoh.Config()
 conf.insert_json5("mode", '"peer"')
 conf.insert_json5("connect/endpoints", json.dumps([ENDPOINT[len("zenoh:"):]]))
 conf.insert_json5("scouting/multicast/enabled", "false")
+conf.insert_json5("transport/shared_memory/enabled", "false")  # (Zenoh's own memory would stay in /dev/shm)
 s = zenoh.open(conf)
 got = []
 sub = s.declare_subscriber("nasrem/*/rec/sp.joint_state", lambda sample: got.append(

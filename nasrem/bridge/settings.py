@@ -82,6 +82,8 @@ def _config(mode: str, listen: list[str], connect: list[str]) -> zenoh.Config:
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     # Only the endpoints configured: no multicast discovery of (or by) whatever else is on the network.
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # No Zenoh shared memory: the payloads are small, and its segments were left behind in /dev/shm.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     return conf
 
 
