@@ -129,14 +129,37 @@ def _register_clean(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
+    if args.segment is not None and args.segment.startswith("zenoh:"):
+        return _inspect_over_zenoh(args.segment, args.once, args.interval)
     from nasrem.gds.inspect import inspect_main
 
     return int(inspect_main(args.segment, once=args.once, interval_s=args.interval) or 0)
 
 
+def _inspect_over_zenoh(target: str, once: bool, interval_s: float) -> int:
+    """``nasrem inspect zenoh:<endpoint>``: the same text, from a run's bridge on another host."""
+    import time
+
+    import nasrem
+
+    with nasrem.connect(target) as arm:
+        while True:
+            text = arm.inspect()
+            if once:
+                print(text)
+                return 0
+            print("\x1b[H\x1b[2J" + text, flush=True)
+            time.sleep(interval_s)
+
+
 def _register_inspect(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("inspect", help="attach read-only to a running system and print its records live")
-    p.add_argument("segment", nargs="?", help="segment name (default: the only live run; else the list of segments)")
+    p.add_argument(
+        "segment",
+        nargs="?",
+        help="segment name (default: the only live run; else the list of segments), or zenoh:<endpoint> for a "
+        "run's bridge on another host",
+    )
     p.add_argument("--once", action="store_true", help="print one snapshot and exit")
     p.add_argument("--interval", type=float, default=0.5, metavar="S", help="refresh period [s]")
     p.set_defaults(func=_cmd_inspect)

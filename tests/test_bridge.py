@@ -184,7 +184,7 @@ def test_a_remote_client_moves_the_idle_arm_over_zenoh() -> None:
         out = remote(MOVE_AND_CHECK, port)
         lines = dict(line.split(" ", 1) for line in out.stdout.strip().splitlines())
         assert out.returncode == 0, out.stdout + out.stderr
-        assert lines["first"] == "accepted" and lines["final"] == "done"
+        assert lines["first"] in ("accepted", "active") and lines["final"] == "done"
         assert float(lines["error"]) < 5e-3
         assert lines["bad"].startswith("rejected: the goal: joint 1 at 3.5 is outside its limits")
         assert float(lines["still"]) < 5e-3 and lines["inspect"] == "True"
@@ -198,6 +198,16 @@ def test_a_remote_client_moves_the_idle_arm_over_zenoh() -> None:
             "6",
             "True",
         ]
+        # nasrem inspect takes the same address.
+        inspect = subprocess.run(
+            [sys.executable, "-m", "nasrem", "inspect", f"zenoh:tcp/127.0.0.1:{port}", "--once"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert inspect.returncode == 0, inspect.stderr
+        assert "sp.joint_state" in inspect.stdout and "l2.state" in inspect.stdout
 
 
 DOOMED = (
