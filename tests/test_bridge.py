@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -385,3 +386,43 @@ def test_a_bridge_killed_with_sigkill_frees_its_leases_and_is_started_again(tmp_
         run.wait(60)
     s = json.loads(summary.read_text())
     assert s["exit_code"] == 0 and s["bridge"]["restarts"] == 1 and s["bridge"]["exits"] == [-9]
+
+
+@pytest.mark.slow
+def test_nasrem_bridge_attaches_to_a_live_run(tmp_path: Path) -> None:
+    """``nasrem bridge`` serves a run started without ``--bridge``; it ends when the run does."""
+    port = free_port()
+    before = _segments()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", "400", "--rerun", "off",
+         "--quiet", "--idle"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    bridge = None
+    try:
+        deadline = time.monotonic() + 60
+        while len(_segments() - before) != 1 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        (segment,) = _segments() - before
+        bridge = subprocess.Popen(
+            [sys.executable, "-m", "nasrem", "bridge", "--segment", segment,
+             "--set", f"bridge.listen=[tcp/127.0.0.1:{port}]"],
+            cwd=ROOT,
+            stderr=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        out = remote(READ_ONLY, port)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.splitlines()[0].startswith("rejected: the bridge is read-only")
+        run.send_signal(signal.SIGINT)
+        run.wait(60)
+        bridge.wait(30)  # the run's end ends the bridge
+        assert bridge.returncode == 0
+    finally:
+        for p in (run, bridge):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+    assert _segments() - before == set()

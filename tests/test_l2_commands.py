@@ -458,3 +458,22 @@ def test_the_examples_run_against_a_lockstep_run(tmp_path: Path) -> None:
             run.wait(60)
         except subprocess.TimeoutExpired:
             run.kill()
+
+
+def test_run_idle_holds_the_start_and_waits_for_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``nasrem run CONFIG --idle``: the demo's start configuration, held, no trajectory of its own."""
+    from nasrem.cli import main
+
+    summary = tmp_path / "s.json"
+    code = main(
+        ["run", str(ROOT / "configs" / "puma.yaml"), "--idle", "--lockstep", "--duration", "1", "--rerun", "off",
+         "--quiet", "--summary", str(summary)]
+    )  # fmt: skip
+    import json
+
+    s = json.loads(summary.read_text())
+    assert code == 0 and s["servo_cycles"] == 1001
+    assert s["tracking"]["max_joint_error_rad"] < 1e-3 and max(s["tracking"]["peak_joint_speed_rad_s"]) < 0.01
+    capsys.readouterr()
+    assert main(["run", str(ROOT / "configs" / "puma_force.yaml"), "--idle", "--lockstep", "--duration", "1"]) == 2
+    assert "hybrid_force runs a force task" in capsys.readouterr().err

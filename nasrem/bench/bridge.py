@@ -106,6 +106,8 @@ def _one_run(cfg: dict[str, Any], duration_s: float, bridge: bool, commands: int
 
     c = copy.deepcopy(cfg)
     c["clock"] = "realtime"
+    # Side by side on whatever the host is now: a start-up budget refusing a busy hour gives no figures.
+    c["servo"] = {**c["servo"], "startup_budget": False}
     port = 7447 + 13
     c["bridge"] = {**c["bridge"], "listen": [f"tcp/127.0.0.1:{port}"], "commands": True}
     if rate_s > 0:
