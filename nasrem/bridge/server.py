@@ -73,11 +73,7 @@ class Bridge:
         self.clients: dict[str, Arm] = {}
         self.commands: dict[tuple[str, int], Command] = {}
         self.published = 0
-        self._pubs = []
-        for record, rate in bridge["records"].items():
-            reader = self.gds.reader(record)
-            pub = self.session.declare_publisher(f"{self.prefix}/rec/{record}", encoding=encoding(RECORD_SCHEMA))
-            self._pubs.append([record, reader, reader.new_value(), pub, 1.0 / float(rate), 0.0, 0])
+        self._feeds = [_Feed(self, record, float(rate)) for record, rate in bridge["records"].items()]
         s = self.session
         self._queryables = [
             s.declare_queryable(f"{self.prefix}/query/info", self._on_info),
@@ -100,21 +96,10 @@ class Bridge:
     def step(self, now: float | None = None) -> None:
         """Publish every record that is due and changed; keep the nodes' tokens current."""
         now = time.monotonic() if now is None else now
-        for entry in self._pubs:
-            record, reader, value, pub, period, due, last_seq = entry
-            if now < due:
-                continue
-            entry[5] = max(due + period, now)
-            seq = reader.seq()
-            if seq == last_seq or seq & 1:
-                continue
-            meta = reader.read(value)
-            if not meta.consistent:
-                continue
-            entry[6] = meta.seq
-            doc = record_document(self.run, record, value, meta.seq, meta.cycle, meta.t_ns, meta.status)
-            pub.put(dumps(doc))
-            self.published += 1
+        for feed in self._feeds:
+            if feed.listened and now >= feed.due:
+                feed.due = max(feed.due + feed.period, now)
+                self.published += feed.publish_if_changed()
         n, _ = self._events.read_new(self._events_buf)
         for e in self._events_buf[:n]:
             doc = record_document(self.run, "hist.l2", e, 0, int(e["tick"]), 0, 0)
@@ -271,6 +256,41 @@ class Bridge:
         with contextlib.suppress(Exception):
             self.session.close()
         self.gds.close()
+
+
+class _Feed:
+    """One record published under ``nasrem/<run>/rec/<record>`` at most ``rate`` [Hz], when it changed,
+    and only while a subscriber listens (Zenoh's matching status): nobody listening costs nothing."""
+
+    def __init__(self, bridge: Bridge, record: str, rate: float) -> None:
+        self.bridge = bridge
+        self.record = record
+        self.reader = bridge.gds.reader(record)
+        self.value = self.reader.new_value()
+        self.period = 1.0 / rate
+        self.due = 0.0
+        self.last_seq = 0
+        self.pub = bridge.session.declare_publisher(f"{bridge.prefix}/rec/{record}", encoding=encoding(RECORD_SCHEMA))
+        status: Any = self.pub.matching_status  # (typed as bool in zenoh's stubs; a MatchingStatus at run time)
+        self.listened = bool(getattr(status, "matching", status))
+        self._listener = self.pub.declare_matching_listener(zenoh.handlers.Callback(self._on_matching, indirect=False))
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        self.listened = bool(status.matching)
+
+    def publish_if_changed(self) -> int:
+        seq = self.reader.seq()
+        if seq == self.last_seq or seq & 1:
+            return 0
+        meta = self.reader.read(self.value)
+        if not meta.consistent:
+            return 0
+        self.last_seq = meta.seq
+        b = self.bridge
+        self.pub.put(
+            dumps(record_document(b.run, self.record, self.value, meta.seq, meta.cycle, meta.t_ns, meta.status))
+        )
+        return 1
 
 
 _FINAL_NAMES = {STATUS_NAMES[CommandStatus(s)] for s in FINAL_STATUSES}
