@@ -105,9 +105,23 @@ def test_clean_answers() -> None:
 
 
 def test_the_python_api_block_runs_as_written() -> None:
-    (code,) = [body for lang, body in BLOCKS if lang == "python"]
+    (code,) = [body for lang, body in BLOCKS if lang == "python" and "load_robot" in body]
     scope: dict[str, object] = {"q": np.zeros(6), "qd": np.full(6, 0.1), "qdd": np.full(6, 0.2)}
     exec(compile(code, "README.md", "exec"), scope)
     robot = scope["robot"]
     assert robot.forward_kinematics(np.zeros(6)).shape == (4, 4)  # type: ignore[attr-defined]
     assert robot.jacobian(np.zeros(6), frame="world").shape == (6, 6)  # type: ignore[attr-defined]
+
+
+def test_the_client_block_runs_as_written_against_an_idle_run(capsys: pytest.CaptureFixture[str]) -> None:
+    """README "Commanding the arm from a program": every line against the idle PUMA (stepped in this process)."""
+    from test_l2_commands import Q0, idle_config, stepped
+
+    (code,) = [body for lang, body in BLOCKS if lang == "python" and "nasrem.connect()" in body]
+    q1, q2 = Q0 + 0.1, Q0 - 0.05
+    scope: dict[str, object] = {"np": np, "q1": q1, "q2": q2}
+    with stepped(idle_config()):
+        exec(compile(code, "README.md", "exec"), scope)
+    assert scope["s"].q.shape == (6,)  # type: ignore[attr-defined]
+    assert capsys.readouterr().out.strip() == "done"  # print(cmd.wait(timeout=10))
+    assert scope["rec"]["q"].shape == (6,)  # type: ignore[index]
