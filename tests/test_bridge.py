@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_l2_commands import stop_run
 
 from nasrem.bridge.payload import RECORD_SCHEMA, SchemaMismatch, check_schema, record_document
 from nasrem.bridge.settings import check_bridge, endpoint_host
@@ -101,12 +102,7 @@ def bridged_run(port: int, *sets: str, summary: Path | None = None) -> Iterator[
     try:
         yield run
     finally:
-        run.send_signal(signal.SIGINT)
-        try:
-            run.wait(60)
-        except subprocess.TimeoutExpired:
-            run.kill()
-            run.wait()
+        stop_run(run)
         assert _segments() - before == set()  # nothing left in /dev/shm: no segment, no Zenoh memory
         assert not [n for n in os.listdir("/dev/shm") if n.endswith(".zenoh")]
 
@@ -119,6 +115,17 @@ def remote(code: str, port: int, *args: str, timeout: float = 120) -> subprocess
         capture_output=True,
         text=True,
         timeout=timeout,
+    )
+
+
+def remote_process(code: str, port: int) -> subprocess.Popen[str]:
+    """``code`` started in a process of its own (see :func:`remote`), its output piped."""
+    return subprocess.Popen(
+        [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + code],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 
@@ -242,22 +249,11 @@ print("moved", arm.move_joints(arm.state().q - 0.1, duration=1.0).wait(120), flu
 def test_a_second_remote_client_is_busy_and_a_killed_ones_lease_is_freed() -> None:
     port = free_port()
     with bridged_run(port, "bridge.commands=true"):
-        doomed = subprocess.Popen(
-            [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + DOOMED],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
+        doomed = remote_process(DOOMED, port)
         assert doomed.stdout is not None
         _, status = doomed.stdout.readline().split()
         assert status in ("accepted", "active")
-        second = subprocess.Popen(
-            [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + SECOND],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        second = remote_process(SECOND, port)
         assert second.stdout is not None
         assert second.stdout.readline().strip() == "busy rejected: busy (held by doomed (zenoh))"
         doomed.send_signal(signal.SIGKILL)
@@ -364,12 +360,7 @@ def test_a_bridge_killed_with_sigkill_frees_its_leases_and_is_started_again(tmp_
     port = free_port()
     summary = tmp_path / "summary.json"
     with bridged_run(port, "bridge.commands=true", summary=summary) as run:
-        holder = subprocess.Popen(
-            [sys.executable, "-c", f"ENDPOINT = 'zenoh:tcp/127.0.0.1:{port}'\n" + HOLD_LEASE],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
+        holder = remote_process(HOLD_LEASE, port)
         try:
             assert holder.stdout is not None and holder.stdout.readline().strip() == "ok"
             (pid,) = _bridge_pids()

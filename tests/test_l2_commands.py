@@ -352,6 +352,16 @@ time.sleep(120)
 """
 
 
+def stop_run(run: subprocess.Popen) -> None:
+    """Ctrl-C to a ``nasrem run`` process; killed if it has not ended within a minute."""
+    run.send_signal(signal.SIGINT)
+    try:
+        run.wait(60)
+    except subprocess.TimeoutExpired:
+        run.kill()
+        run.wait()
+
+
 def _segments() -> set[str]:
     return {n for n in os.listdir("/dev/shm") if n.startswith("nasrem_")}
 
@@ -453,11 +463,7 @@ def test_the_examples_run_against_a_lockstep_run(tmp_path: Path) -> None:
         ticks = [int(r.split(",")[0]) for r in rows[1:]]
         assert ticks == sorted(ticks) and len(set(ticks)) == 50
     finally:
-        run.send_signal(signal.SIGINT)
-        try:
-            run.wait(60)
-        except subprocess.TimeoutExpired:
-            run.kill()
+        stop_run(run)
 
 
 def test_run_idle_holds_the_start_and_waits_for_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
