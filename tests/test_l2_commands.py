@@ -483,3 +483,41 @@ def test_run_idle_holds_the_start_and_waits_for_commands(tmp_path: Path, capsys:
     capsys.readouterr()
     assert main(["run", str(ROOT / "configs" / "puma_force.yaml"), "--idle", "--lockstep", "--duration", "1"]) == 2
     assert "hybrid_force runs a force task" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_restarted_executor_rests_where_the_arm_is_and_reports_its_commands_aborted() -> None:
+    """SIGKILL to the executor mid-move: the supervisor restarts it; the plan rests at the last set point
+    (not back at the configured start), the move is reported aborted, and the next command goes on."""
+    before = _segments()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", "300", "--rerun", "off",
+         "--quiet"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        with connect_when_running(before) as arm:
+            start = arm.state().q
+            d = np.array([0.4, 0.3, -0.4, 0.4, 0.4, 0.4])
+            cmd = arm.move_joints(start + d, duration=4.0)
+            assert until(lambda: cmd.status == "active")
+            time.sleep(1.0)
+            pid = int(arm.read("stats.executor")["pid"])
+            at_kill = arm.state().q
+            os.kill(pid, signal.SIGKILL)
+            assert cmd.wait(60) == "aborted"
+            assert until(lambda: int(arm.read("stats.executor")["pid"]) != pid and arm.state().mode == "running", 60)
+            time.sleep(1.0)
+            here = arm.state()
+            moved = np.abs(at_kill - start).max()
+            assert moved > 0.02
+            # It rests about where it was (the drives braked while no executor ran), not back at the start.
+            assert np.abs(here.q - start).max() > 0.5 * moved
+            assert np.abs(here.q - at_kill).max() < 0.5 * moved
+            assert np.abs(here.qd).max() < 0.05
+            assert arm.move_joints(start, duration=2.0).wait(60) == "done"
+    finally:
+        stop_run(run)
+    assert _segments() - before == set()

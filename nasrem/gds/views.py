@@ -33,11 +33,17 @@ class FieldViews:
 class LatestValue:
     """A record reader with its own value buffer and metadata; ``poll()`` is True when it changed."""
 
-    def __init__(self, reader: RecordReader) -> None:
+    def __init__(self, reader: RecordReader, skip_current: bool = False) -> None:
+        """``skip_current``: what the record holds now is not new (a taker of commands started late)."""
         self.reader = reader
         self.value = reader.new_value()
         self.meta = ReadMeta()
-        self._seen = 0
+        s = reader.seq() if skip_current else 0
+        self._seen = s - (s & 1)
+
+    def rewind(self) -> None:
+        """The next poll reads the current value again, as new."""
+        self._seen = -1
 
     def poll(self) -> bool:
         """Read when the sequence moved; True when a new consistent value was copied."""
@@ -51,4 +57,4 @@ class LatestValue:
 
     @property
     def published(self) -> bool:
-        return self._seen != 0
+        return self._seen > 0

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.gds.views import LatestValue
 from nasrem.interfaces.vocabulary import HELD_ABORTING, HELD_HOLD, HELD_NONE, CommandKind
 from nasrem.td.planner import JointTrajectory, _PiecewiseQuintic
 
@@ -120,9 +121,8 @@ class CommandFollower:
     def __init__(self, plan: CommandPlan, command: Any, progress: Any, period_s: float, stop_ticks: int) -> None:
         self.plan = plan
         self.dt = period_s
-        self._reader = command
-        self._value = command.new_value()
-        self._seq = command.seq()  # what was there before this process started is not taken again
+        # What the record held before this process started is not taken again (see restore).
+        self._command = LatestValue(command, skip_current=True)
         self._progress = progress
         self._p = progress.value
         self._next = 0  # the next command (append order) not yet done
@@ -148,9 +148,10 @@ class CommandFollower:
             self._ramps = [0]
             self._p["plan_end_q"][:] = self.plan.end
             self._p["plan_end_s"] = self.plan.end_time
-        self._reader.read(self._value)
-        if int(self._value["command_id"]) > int(previous["seen_id"]):
-            self._seq = -1
+        current = self._command.reader.new_value()
+        self._command.reader.read(current)
+        if int(current["command_id"]) > int(previous["seen_id"]):
+            self._command.rewind()
 
     def publish(self, tick: int) -> None:
         self._p["tick"] = tick
@@ -158,14 +159,9 @@ class CommandFollower:
 
     def take(self, src: int, pc: Any) -> None:
         """A new ``l2.command``, if any, into the plan (at sample ``src``, plan clock ``pc``)."""
-        seq = self._reader.seq()
-        if seq == self._seq or seq & 1:
+        if not self._command.poll():
             return
-        meta = self._reader.read(self._value)
-        if not meta.consistent:
-            return
-        self._seq = meta.seq
-        v, p, plan = self._value, self._p, self.plan
+        v, p, plan = self._command.value, self._p, self.plan
         cid, kind = int(v["command_id"]), int(v["kind"])
         if kind in (CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS):
             m = int(v["n_points"])
