@@ -417,3 +417,58 @@ def test_nasrem_bridge_attaches_to_a_live_run(tmp_path: Path) -> None:
                 p.kill()
                 p.wait()
     assert _segments() - before == set()
+
+
+ACL = {
+    "enabled": True,
+    "default_permission": "deny",
+    "rules": [
+        {"id": "all", "permission": "allow", "flows": ["ingress", "egress"], "key_exprs": ["nasrem/**"],
+         "messages": ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+                      "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]},
+        {"id": "no-commands", "permission": "deny", "flows": ["ingress"], "messages": ["query"],
+         "key_exprs": ["nasrem/*/query/command"]},
+    ],
+    "subjects": [{"id": "users", "usernames": ["alice", "bob"]}, {"id": "viewers", "usernames": ["bob"]}],
+    "policies": [{"rules": ["all"], "subjects": ["users"]}, {"rules": ["no-commands"], "subjects": ["viewers"]}],
+}  # fmt: skip
+
+ACL_CLIENTS = """
+import json, time, numpy as np, nasrem
+from nasrem.bridge.payload import command_request, dumps
+from nasrem.client.local import ClientError
+for _ in range(600):
+    try:
+        alice = nasrem.connect(ENDPOINT, name="alice", user="alice", password="a")
+        if alice.state().mode == "running":
+            break
+    except ClientError:
+        time.sleep(0.1)
+q = alice.state().q
+print("alice", alice.move_joints(q + 0.1, duration=1.0).wait(60), flush=True)
+bob = nasrem.connect(ENDPOINT, name="bob", user="bob", password="b")
+print("bob reads", bob.state().mode, flush=True)
+ask = dumps(command_request("bob", "move_joints", q=(q - 0.1).tolist(), duration=1.0))
+replies = list(bob.session.get(bob.prefix + "/query/command", payload=ask, timeout=2.0))
+time.sleep(0.5)
+stayed = float(np.abs(bob.state().q - (q + 0.1)).max()) < 2e-3
+print("bob commands", len([r for r in replies if r.ok is not None]), stayed)
+alice.close()
+bob.close()
+"""
+
+
+@pytest.mark.slow
+def test_access_control_lets_one_user_command_and_another_only_read(tmp_path: Path) -> None:
+    users = tmp_path / "users.txt"
+    users.write_text("alice:a\nbob:b\n")
+    port = free_port()
+    with bridged_run(
+        port,
+        "bridge.commands=true",
+        f"bridge.auth.dictionary_file={users}",
+        f"bridge.access_control={json.dumps(ACL)}",
+    ):
+        out = remote(ACL_CLIENTS, port)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split("\n")[:3] == ["alice done", "bob reads running", "bob commands 0 True"]
