@@ -352,6 +352,17 @@ time.sleep(120)
 """
 
 
+def start_idle_run(duration_s: float = 300.0) -> subprocess.Popen:
+    """``nasrem run configs/puma_idle.yaml --lockstep`` in a process of its own, its output discarded."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", str(duration_s),
+         "--rerun", "off", "--quiet"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+
+
 def stop_run(run: subprocess.Popen) -> None:
     """Ctrl-C to a ``nasrem run`` process; killed if it has not ended within a minute."""
     run.send_signal(signal.SIGINT)
@@ -432,13 +443,7 @@ def test_a_client_killed_mid_move_leaves_the_run_healthy_and_frees_its_lease(tmp
 @pytest.mark.slow
 def test_the_examples_run_against_a_lockstep_run(tmp_path: Path) -> None:
     before = _segments()
-    run = subprocess.Popen(
-        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", "300", "--rerun", "off",
-         "--quiet"],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+    run = start_idle_run()
     try:
         with connect_when_running(before) as probe:
             segment = probe.segment
@@ -490,13 +495,7 @@ def test_a_restarted_executor_rests_where_the_arm_is_and_reports_its_commands_ab
     """SIGKILL to the executor mid-move: the supervisor restarts it; the plan rests at the last set point
     (not back at the configured start), the move is reported aborted, and the next command goes on."""
     before = _segments()
-    run = subprocess.Popen(
-        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", "300", "--rerun", "off",
-         "--quiet"],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+    run = start_idle_run()
     try:
         with connect_when_running(before) as arm:
             start = arm.state().q
