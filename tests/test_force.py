@@ -283,10 +283,7 @@ def test_force_metrics_on_a_made_up_press() -> None:
 @pytest.mark.parametrize(
     ("overrides", "key"),
     [
-        (
-            ["operator.algorithm=teleoperation", "operator.C_o.T_ee={xyz: [0, 0, 0.1], rpy: [0, 0, 0]}"],
-            "operator.algorithm",
-        ),
+        (["operator.algorithm=teleoperation"], "operator.C_o"),  # C_o must be C_z (its tool point) there
         (["td.servo_algorithm=operational_space"], "td.force"),
         (["td.force.set_point_n=70"], "td.force.set_point_n"),
         (["td.force.direction=[0, 0, 0]"], "td.force.direction"),

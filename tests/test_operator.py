@@ -274,7 +274,8 @@ def test_an_obstacle_moved_at_a_given_tick_stops_the_avoidance_torque_within_one
 
 
 def test_keyboard_input_device_publishes_key_displacements() -> None:
-    """`nasrem teleop`: key presses move the commanded pose in C_o by the step, on op.device."""
+    """`nasrem teleop`: key presses move the commanded pose in C_o by the step and set the press force
+    (hybrid_force's f_0), on op.device."""
     from nasrem.gds.global_data_system import GlobalDataSystem
     from nasrem.nodeset import build_node_layout
     from nasrem.operator.teleop import KeyboardDevice
@@ -283,17 +284,24 @@ def test_keyboard_input_device_publishes_key_displacements() -> None:
     owner = GlobalDataSystem.create(layout)
     try:
         dev_gds = GlobalDataSystem.attach(owner.name, layout, process="teleop")
-        device = KeyboardDevice(dev_gds, step=0.01)
-        for key in "wwdrx":  # x is not a key: ignored
+        device = KeyboardDevice(dev_gds, step=0.01, force_step=5.0)
+        for key in "wwdr+=-x":  # x stops the run (the caller's): nothing published
             assert device.press(key)
         r = owner.reader("op.device")
         v = r.new_value()
         r.read(v)
         np.testing.assert_allclose(v["offset"], [0.02, -0.01, 0.01, 0, 0, 0])
-        assert int(v["seq"]) == 4 and bool(v["engaged"])
+        assert float(v["press_n"]) == 5.0  # + and = press harder, - lighter
+        assert int(v["seq"]) == 7 and bool(v["engaged"])
+        for _ in range(3):
+            device.press("-")
+        r.read(v)
+        assert float(v["press_n"]) == 0.0  # never a pull
+        device.press("+")
         device.press(" ")
         r.read(v)
         np.testing.assert_allclose(v["offset"], 0.0)
+        assert float(v["press_n"]) == 0.0
         assert not device.press("q")
         dev_gds.close()
     finally:

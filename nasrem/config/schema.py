@@ -411,6 +411,13 @@ SCHEMA: dict[str, Any] = {
                 "vector", [0.2, 0.3, 0.0, 0.0, 0.0, 0.0], "scripted master motion: frequency per direction [Hz]"
             ),
             "ramp_s": _f(1.0, "the scripted motion fades in over this time [s]", 0.0, 60.0),
+            "press_n": _f(
+                0.0,
+                "hybrid_force in teleoperation or shared control: the scripted master's press force along "
+                "td.force.direction [N], faded in with the motion (the operator's f_0)",
+                0.0,
+                1000.0,
+            ),
         },
         "keyboard_step": _f(0.01, "keyboard: displacement per key press [m or rad]", 1e-5, 1.0),
     },

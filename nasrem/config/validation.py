@@ -312,9 +312,9 @@ def _refusal(key: str, message: str, *also: str) -> ConfigError:
 
 
 def _check_force(cfg: dict[str, Any], data: dict[str, Any], initial: bool) -> None:
-    """The force task of hybrid_force (nasrem.td.force_task): a force law needs a Cartesian C_z and plan
-    (checked with the Cartesian laws), runs in autonomous operation only (the operator's f_0 is not
-    mapped onto it), and its thresholds must be ordered; force segments under another law are refused."""
+    """The force task of hybrid_force (nasrem.td.force_task; in teleoperation the operator's press force,
+    nasrem.td.operator_force): a force law needs a Cartesian C_z and plan (checked with the Cartesian
+    laws) and its thresholds must be ordered; force segments under another law are refused."""
     td = cfg["td"]
     force, law = td["force"], td["servo_algorithm"]
     raw = data["td"].get("force") if isinstance(data.get("td"), dict) else None
@@ -328,13 +328,6 @@ def _check_force(cfg: dict[str, Any], data: dict[str, Any], initial: bool) -> No
                 "td.servo_algorithm",
             )
         return
-    if cfg["operator"]["algorithm"] != "autonomous":
-        raise _refusal(
-            "operator.algorithm",
-            f"hybrid_force's force task runs in autonomous operation; with {cfg['operator']['algorithm']} the "
-            "operator's set point (and f_0) would have to be mapped onto it, which job assignment does not do",
-            "td.servo_algorithm",
-        )
     if not any(force["direction"]):
         raise ConfigError("td.force.direction", "must not be zero: the force-controlled direction in C_z axes")
     if not force["contact_n"] < force["set_point_n"] < force["limit_n"]:

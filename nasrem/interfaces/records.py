@@ -283,6 +283,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
             [
                 ("seq", "i8"),
                 ("offset", "f8", (6,)),  # key displacements from the initial pose in C_o [m, rad]
+                ("press_n", "f8"),  # the press force asked for along td.force.direction (hybrid_force) [N]
                 ("engaged", "u1"),
             ]
         ),

@@ -16,6 +16,11 @@ z_0, ż_0, z̈_0 (and f_0) in C_o on ``op.setpoint``:
   of the robot's joint limits), with a consistent rate and acceleration
   (:class:`~nasrem.operator.input_shaping.InputShaper`): a key press is a move, not a jump.
 
+f_0, the operator's force (for ``hybrid_force``, :mod:`nasrem.td.operator_force`), is a press force
+along ``td.force.direction`` (C_z axes, which are C_o's: validation makes a Cartesian C_o equal to C_z in
+teleoperation and shared control): the keyboard's ``press_n`` on ``op.device`` (``+``/``-`` in ``nasrem
+teleop``), or ``operator.script.press_n`` faded in with the scripted motion. The executor ramps it.
+
 Run-time changes of ``operator.*`` (``nasrem set operator.algorithm=shared``) are answered on ``op.ack``.
 """
 
@@ -50,6 +55,7 @@ class ScriptedMotion:
     """z_0(t) = z_c + r(t) A sin(2π f t) per direction, r a smooth fade-in over ``ramp_s``."""
 
     def __init__(self, amplitude: np.ndarray, frequency_hz: np.ndarray, ramp_s: float) -> None:
+        self.fade = 0.0  # r(t) of the last sample
         self.a = amplitude
         self.w = 2 * math.pi * frequency_hz
         self.ramp_s = ramp_s
@@ -64,6 +70,7 @@ class ScriptedMotion:
             r, rd, rdd = 3 * x * x - 2 * x**3, (6 * x - 6 * x * x) / self.ramp_s, (6 - 12 * x) / self.ramp_s**2
         else:
             r, rd, rdd = 1.0, 0.0, 0.0
+        self.fade = r
         s, c = np.sin(self.w * t), np.cos(self.w * t)
         base, base_d, base_dd = self.a * s, self.a * self.w * c, -self.a * self.w**2 * s
         self.pos[:] = r * base
@@ -88,6 +95,7 @@ class OperatorNode(Node):
         self.inbox = RequestInbox(ctx, "op.ack")
         self.device = LatestValue(ctx.reader("op.device"))
         self.q0 = initial_configuration(self.cfg, self.robot)
+        self.fixed_algorithm = self.cfg["td"]["servo_algorithm"] == "hybrid_force"
         self._apply(self.cfg)
         self.params_out.publish(-1, Status.OK)
         self._sample(0.0)
@@ -110,6 +118,9 @@ class OperatorNode(Node):
             np.broadcast_to(amp, (n,)).copy(), np.broadcast_to(freq, (n,)).copy(), op["script"]["ramp_s"]
         )
         self.keyboard = op["input"] == "keyboard"
+        self._press_script = float(op["script"]["press_n"])
+        direction = np.asarray(cfg["td"]["force"]["direction"], dtype=float)
+        self._press_direction = direction / np.linalg.norm(direction) if direction.any() else direction
         if self.co.kind == "joint":
             desc = self.robot.description
             assert desc is not None
@@ -139,14 +150,17 @@ class OperatorNode(Node):
         sp["kind"] = CZ_KINDS[self.co.kind]
         if self.keyboard:
             self.device.poll()
+            press = 0.0
             if self.device.published:
                 k = min(6, self._device_target.size)
                 self._device_target[:k] = self.device.value["offset"][:k]
+                press = float(self.device.value["press_n"])
             self.shaper.step(self._device_target)
             offset, vel, acc = self.shaper.pos, self.shaper.vel, self.shaper.acc
         else:
             self.script.sample(t)
             offset, vel, acc = self.script.pos, self.script.vel, self.script.acc
+            press = self.script.fade * self._press_script
         if self.co.kind == "joint":
             sp["q_0"][:] = self.q0 + offset
             sp["qd_0"][:] = vel
@@ -158,11 +172,18 @@ class OperatorNode(Node):
             T[:3, :3] = so3_exp(offset[3:]) @ self.T_centre[:3, :3]
             sp["xd_0"][:] = vel  # (the rotation vector's rate: ω for the small offsets of a device)
             sp["xdd_0"][:] = acc
-        sp["f_0"][:] = 0.0
+        sp["f_0"][:3] = press * self._press_direction if press else 0.0
+        sp["f_0"][3:] = 0.0
         sp["active"] = self.cfg["operator"]["algorithm"] != "autonomous"
 
     def cycle(self, tick: int, t_ns: int) -> None:
         def apply(new: dict[str, Any], key: str, value: Any) -> str:
+            if self.fixed_algorithm and new["operator"]["algorithm"] != self.cfg["operator"]["algorithm"]:
+                raise ConfigError(
+                    "operator.algorithm",
+                    "fixed in a run that started under hybrid_force (the executor's force machine is "
+                    "the autonomous task's or the operator's from the start); restart the run",
+                )
             self._apply(new)
             self.params_out.publish(tick, Status.OK)
             return f"{key} = {value!r} applied"

@@ -10,7 +10,11 @@ figures against the sensor (``hist.servo.wrench``, the world model's wrench in C
 - ``overshoot_ratio``: the peak force from the first contact to the release over the set point;
 - ``motion_rms_error_m``: RMS of the position error along the slide while sliding;
 - ``surface``: the mean penetration [m] and the surface's stiffness [N/m] (force over penetration)
-  over the settled part, as measured.
+  over the settled part, as measured;
+- ``steady_rms_error_n``: RMS of (force - the force set point of the tick) over the pressing samples whose
+  set point has stood for ``STEADY_S``. In teleoperation (``set_by: operator``) and shared control
+  (``shared``: the task's set point blended with the operator's) the only force figure: the three
+  above, which compare with ``td.force.set_point_n``, are null there.
 
 :class:`ForceRecorder` collects the samples of the force task's phases from the history rings (joined by
 tick); :func:`force_metrics` computes the figures from them.
@@ -28,6 +32,8 @@ from nasrem.td.force_task import ForceTaskParams
 
 #: The band around the set point the force settles into (a share of the set point).
 SETTLE_BAND = 0.05
+#: A set point that has stood this long [s] is steady (``steady_rms_error_n``).
+STEADY_S = 0.3
 _CAP = 1 << 17  # samples of the force task kept (131 s at 1 kHz; a longer task keeps its first 131 s)
 
 
@@ -53,6 +59,8 @@ class ForceRecorder:
         self.depth = np.full(_CAP, np.nan)
         self.f_sensor = np.full(_CAP, np.nan)
         self.slide_error = np.full(_CAP, np.nan)
+        self.f_set = np.full(_CAP, np.nan)
+        self.set_by = {"autonomous": "task", "teleoperation": "operator"}.get(cfg["operator"]["algorithm"], "shared")
         self.final_phase = int(ForcePhase.NONE)
 
     def _slots(self, ticks: np.ndarray) -> np.ndarray:
@@ -74,6 +82,7 @@ class ForceRecorder:
         k = k[ok]
         self.phase[k] = phases[active][ok]
         self.f_sensor[k] = s["wrench"][active][ok][:, :3] @ self.n
+        self.f_set[k] = s["f_d"][active][ok][:, :3] @ self.n
         err = s["x_d"][active][ok] - s["x"][active][ok]
         self.slide_error[k] = err @ self.slide_dir
 
@@ -91,7 +100,7 @@ class ForceRecorder:
         """The ``force`` section (module docstring)."""
         return force_metrics(
             self.phase, self.f_true, self.f_sensor, self.slide_error, self.depth, self.params, self.rate_hz,
-            self.final_phase,
+            self.final_phase, f_set=self.f_set, set_by=self.set_by,
         )  # fmt: skip
 
 
@@ -126,8 +135,44 @@ def force_metrics(
     params: ForceTaskParams,
     rate_hz: float,
     final_phase: int,
+    *,
+    f_set: np.ndarray | None = None,
+    set_by: str = "task",
 ) -> dict[str, Any]:
-    """The figures of the module docstring from per-tick arrays that start at the task's first sample."""
+    """The figures of the module docstring from per-tick arrays that start at the task's first sample
+    (``f_set``: the force set point along n of each tick [N])."""
+    out = _task_metrics(phase, f_true, f_sensor, slide_error, depth, params, rate_hz, final_phase)
+    out["set_by"] = set_by
+    out["steady_rms_error_n"] = None if f_set is None else _steady_rms(phase, f_true, f_set, rate_hz)
+    if set_by != "task":  # the set point is not td.force.set_point_n
+        out.update(settle_s=None, rms_error_n=None, overshoot_ratio=None)
+        out["sensor"] = dict.fromkeys(out.get("sensor", {}))
+    return out
+
+
+def _steady_rms(phase: np.ndarray, f_true: np.ndarray, f_set: np.ndarray, rate_hz: float) -> float | None:
+    """RMS of f_true - f_set over the pressing ticks whose set point has stood for ``STEADY_S``."""
+    i = np.arange(f_set.size)
+    changed = np.ones(f_set.size, dtype=bool)
+    changed[1:] = ~(np.abs(np.diff(f_set)) <= 1e-9)  # (NaN, a tick without a sample, counts as a change)
+    since = i - np.maximum.accumulate(np.where(changed, i, 0))
+    pressing = (phase == ForcePhase.PRESS) | (phase == ForcePhase.SLIDE)
+    steady = pressing & (since >= STEADY_S * rate_hz) & np.isfinite(f_true)
+    if not steady.any():
+        return None
+    return _r(float(np.sqrt(np.mean((f_true[steady] - f_set[steady]) ** 2))))
+
+
+def _task_metrics(
+    phase: np.ndarray,
+    f_true: np.ndarray,
+    f_sensor: np.ndarray,
+    slide_error: np.ndarray,
+    depth: np.ndarray,
+    params: ForceTaskParams,
+    rate_hz: float,
+    final_phase: int,
+) -> dict[str, Any]:
     f_set = params.set_point_n
     out: dict[str, Any] = {
         "set_point_n": f_set,

@@ -106,12 +106,10 @@ def force_task_length_s(cfg: dict[str, Any]) -> float:
     return ForceTaskParams.from_config(cfg["td"]["force"]).nominal_length_s()
 
 
-class ForceTask:
-    """The phase machine of the module docstring, preallocated; :meth:`step` once per servo cycle.
-
-    Outputs after each step: ``phase``, ``force_controlled`` (n is force-controlled this cycle), ``f_d``
-    (6,) [N, N m] in C_z axes, and the position set point written into the caller's arrays.
-    """
+class ForceSafety:
+    """What both force machines share (the autonomous :class:`ForceTask` and the operator's
+    :class:`~nasrem.td.operator_force.OperatorForce`): the latched abort with its position hold, the pause
+    rule for holds of other causes, and the checks of every cycle (a valid wrench, the force limit)."""
 
     def __init__(self, params: ForceTaskParams, period_s: float) -> None:
         self.p = params
@@ -120,26 +118,14 @@ class ForceTask:
         self.hold_reason = HoldReason.NONE
         self.force_controlled = False
         self.f_d = np.zeros(6)
-        self.t_phase = 0.0  # time in the current phase [s] (of running cycles)
-        self._p0 = np.zeros(3)  # where the phase's position motion starts [m]
-        self._R0 = np.eye(3)
-        self._f0 = 0.0  # the force along n where the phase's force ramp starts [N]
-        self._contact_p = np.zeros(3)
-        self._above = 0
-        self._low_s = 0.0
-        self._travel = 0.0
         self._hold_T = np.eye(4)
         self._held_s = 0.0  # how long the executor has held for another reason, without a running cycle
+        self._low_s = 0.0  # how long the force has been below its share of the set point [s]
 
     @property
     def active(self) -> bool:
-        """The task has started (the plan reached its end) and is not finished or aborted."""
+        """Under way: started and not finished or aborted (a switch of law is refused meanwhile)."""
         return self.phase not in (ForcePhase.NONE, ForcePhase.DONE, ForcePhase.ABORTED)
-
-    def _enter(self, phase: ForcePhase, p0: np.ndarray) -> None:
-        self.phase = phase
-        self.t_phase = 0.0
-        self._p0[:] = p0
 
     def held(self, reason: HoldReason) -> None:
         """The executor held this cycle for another reason (stale inputs, overload): the task pauses (its
@@ -160,6 +146,60 @@ class ForceTask:
         if T_meas is not None:
             self._hold_T[:] = T_meas
 
+    def _latched(self, T_d: np.ndarray, xd_d: np.ndarray, xdd_d: np.ndarray) -> HoldReason:
+        """An aborted task's cycle: a position hold rests at the pose where it stopped."""
+        if self.hold_reason in POSITION_HOLDS:
+            T_d[:] = self._hold_T
+            xd_d[:] = 0.0
+            xdd_d[:] = 0.0
+        return self.hold_reason
+
+    def _unsafe(self, wrench: np.ndarray, wrench_valid: bool) -> bool:
+        """No valid wrench, or a force beyond ``limit_n``: the task is aborted (True)."""
+        if not wrench_valid:
+            self.abort(HoldReason.WRIST_FAULT)
+        elif float(np.linalg.norm(wrench[:3])) > self.p.limit_n:
+            self.abort(HoldReason.FORCE_LIMIT)
+        return self.phase == ForcePhase.ABORTED
+
+    def _contact_lost(self, f_n: float, T_meas: np.ndarray, contact_p: np.ndarray) -> None:
+        """While pressing: the force fell away from its set point for ``contact_lost_s``, or the tool went
+        ``max_penetration_m`` on past the contact point ``contact_p``: abort with a position hold there."""
+        p = self.p
+        f_set = float(p.direction @ self.f_d[:3])
+        self._low_s = self._low_s + self.dt if f_n < p.contact_lost_fraction * f_set else 0.0
+        past = float(p.direction @ (T_meas[:3, 3] - contact_p)) > p.max_penetration_m
+        if self._low_s >= p.contact_lost_s or past:
+            self.abort(HoldReason.CONTACT_LOST, T_meas)
+
+
+class ForceTask(ForceSafety):
+    """The phase machine of the module docstring, preallocated; :meth:`step` once per servo cycle.
+
+    Outputs after each step: ``phase``, ``force_controlled`` (n is force-controlled this cycle), ``f_d``
+    (6,) [N, N m] in C_z axes, and the position set point written into the caller's arrays.
+
+    In shared control the operator's press force (``f_operator`` of :meth:`step`, along n) is blended
+    into the task's force set point by ``weight`` while n is force-controlled, as job assignment blends
+    the positions: f_d = f_task + w (f_operator - f_task).
+    """
+
+    def __init__(self, params: ForceTaskParams, period_s: float) -> None:
+        super().__init__(params, period_s)
+        self.t_phase = 0.0  # time in the current phase [s] (of running cycles)
+        self._p0 = np.zeros(3)  # where the phase's position motion starts [m]
+        self._R0 = np.eye(3)
+        self._f0 = 0.0  # the force along n where the phase's force ramp starts [N]
+        self._f_release = 0.0  # the force along n where the release's ramp starts [N]
+        self._contact_p = np.zeros(3)
+        self._above = 0
+        self._travel = 0.0
+
+    def _enter(self, phase: ForcePhase, p0: np.ndarray) -> None:
+        self.phase = phase
+        self.t_phase = 0.0
+        self._p0[:] = p0
+
     def step(
         self,
         plan_done: bool,
@@ -169,20 +209,19 @@ class ForceTask:
         T_d: np.ndarray,
         xd_d: np.ndarray,
         xdd_d: np.ndarray,
+        f_operator: float | None = None,
+        weight: float = 0.0,
     ) -> HoldReason:
         """One cycle: the phase, the set points (into ``T_d``, ``xd_d``, ``xdd_d`` and ``f_d``), and the
         safety event if one happened (else NONE; ``hold_reason`` stays set once the task is aborted).
 
         ``plan_done``: the position plan has reached its end; ``T_meas``: the tool's pose in C_z;
-        ``wrench``: the tool's wrench on the environment in C_z axes, valid if ``wrench_valid``."""
+        ``wrench``: the tool's wrench on the environment in C_z axes, valid if ``wrench_valid``;
+        ``f_operator``: shared control's press force along n [N] (None: autonomous), blended by ``weight``."""
         p = self.p
         self._held_s = 0.0
         if self.phase == ForcePhase.ABORTED:
-            if self.hold_reason in POSITION_HOLDS:  # the pose where it stopped, at rest
-                T_d[:] = self._hold_T
-                xd_d[:] = 0.0
-                xdd_d[:] = 0.0
-            return self.hold_reason
+            return self._latched(T_d, xd_d, xdd_d)
         if self.phase == ForcePhase.NONE:
             if not plan_done:
                 return HoldReason.NONE
@@ -191,14 +230,10 @@ class ForceTask:
             self._travel = 0.0
             self._above = 0
         n = p.direction
-        if self.phase != ForcePhase.DONE:
-            if not wrench_valid:
-                self.abort(HoldReason.WRIST_FAULT)
-                return self.hold_reason
-            if float(np.linalg.norm(wrench[:3])) > p.limit_n:
-                self.abort(HoldReason.FORCE_LIMIT)
-                return self.hold_reason
+        if self.phase != ForcePhase.DONE and self._unsafe(wrench, wrench_valid):
+            return self.hold_reason
         f_n = float(n @ wrench[:3])
+        target = p.set_point_n if f_operator is None else p.set_point_n + weight * (f_operator - p.set_point_n)
         self.t_phase += self.dt
         t = self.t_phase
         T_d[:3, :3] = self._R0
@@ -237,22 +272,24 @@ class ForceTask:
             T_d[:3, 3] = self._p0
             u = t / p.ramp_s if p.ramp_s > 0 else 1.0
             s, _, _ = _quintic(u)
-            self.f_d[:3] = n * (self._f0 + (p.set_point_n - self._f0) * s)
+            self.f_d[:3] = n * (self._f0 + (target - self._f0) * s)
             if t >= p.ramp_s + p.press_s:
+                self._f_release = target
                 self._enter(ForcePhase.SLIDE if p.slide_m.any() else ForcePhase.RELEASE, self._p0)
         elif self.phase == ForcePhase.SLIDE:
             s, sd, sdd = _quintic(t / p.slide_s)
             T_d[:3, 3] = self._p0 + p.slide_m * s
             xd_d[:3] = p.slide_m * (sd / p.slide_s)
             xdd_d[:3] = p.slide_m * (sdd / p.slide_s**2)
-            self.f_d[:3] = n * p.set_point_n
+            self.f_d[:3] = n * target
             if t >= p.slide_s:
+                self._f_release = target
                 self._enter(ForcePhase.RELEASE, T_d[:3, 3].copy())
         elif self.phase == ForcePhase.RELEASE:
             T_d[:3, 3] = self._p0
             u = t / p.release_s if p.release_s > 0 else 1.0
             s, _, _ = _quintic(u)
-            self.f_d[:3] = n * p.set_point_n * (1.0 - s)
+            self.f_d[:3] = n * self._f_release * (1.0 - s)
             if u >= 1.0:
                 # position control again from where the tool is along n (no step in the position error)
                 p_meas = T_meas[:3, 3]
@@ -272,13 +309,7 @@ class ForceTask:
             T_d[:3, 3] = self._p0
             return HoldReason.NONE
         if self.phase in (ForcePhase.PRESS, ForcePhase.SLIDE):
-            # contact lost: the force fell away from its set point, or the tool went on past the surface
-            f_set = float(n @ self.f_d[:3])
-            low = f_n < p.contact_lost_fraction * f_set
-            self._low_s = self._low_s + self.dt if low else 0.0
-            past = float(n @ (T_meas[:3, 3] - self._contact_p)) > p.max_penetration_m
-            if self._low_s >= p.contact_lost_s or past:
-                self.abort(HoldReason.CONTACT_LOST, T_meas)
+            self._contact_lost(f_n, T_meas, self._contact_p)
         return self.hold_reason
 
 

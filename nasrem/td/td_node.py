@@ -56,6 +56,7 @@ from nasrem.runtime.schedule import Input
 from nasrem.td.command_plan import CommandFollower, CommandPlan
 from nasrem.td.executor import ServoExecutor, ServoInputs
 from nasrem.td.force_task import FRICTION_SMOOTHING_RAD_S, ForceTask, ForceTaskParams
+from nasrem.td.operator_force import OperatorForce
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
 from nasrem.td.plan_clock import PlanClock, controlled_stop_ticks
 from nasrem.td.plan_resume import PlanResume
@@ -147,11 +148,15 @@ class ServoTaskDecompositionNode(Node):
         self.resume = PlanResume(self.trajectory, n, self.dt)
         self.inputs = ServoInputs(n)
         self.inputs.q_d[:] = q0
-        # The force task (hybrid_force): approach, press, slide, release, retract after the plan's end.
-        force = td["servo_algorithm"] == "hybrid_force"
-        self.force_task = ForceTask(ForceTaskParams.from_config(td["force"]), self.dt) if force else None
-        if self.force_task is not None:
-            self.inputs.force_direction[:] = self.force_task.p.direction
+        # hybrid_force: the force task (approach, press, slide, release, retract after the plan's end) in
+        # autonomous operation and shared control; in teleoperation the operator's press force decides
+        # (nasrem.td.operator_force). operator.algorithm is fixed in such a run (the operator node says so).
+        self.force_task: ForceTask | OperatorForce | None = None
+        if td["servo_algorithm"] == "hybrid_force":
+            params = ForceTaskParams.from_config(td["force"])
+            teleop = cfg["operator"]["algorithm"] == "teleoperation"
+            self.force_task = OperatorForce(params, self.dt) if teleop else ForceTask(params, self.dt)
+            self.inputs.force_direction[:] = params.direction
         self._wrench_valid = False
         self._cycles = 0  # cycles computed so far (the start-up rule of _current_at_start)
         # Freshness limits [ticks].
@@ -302,9 +307,10 @@ class ServoTaskDecompositionNode(Node):
         p["task_rows"][:] = self.task_rows
 
     # ---- job assignment (§2.4.1) ----------------------------------------------------------------
-    def _job_assignment(self) -> None:
+    def _job_assignment(self, blend: bool = True) -> None:
         """Teleoperation: the operator's set point replaces the planner's; shared: a blend of both by
-        ``operator.shared_weight`` in the C_o directions R_o selects. Autonomous: the planner's."""
+        ``operator.shared_weight`` in the C_o directions R_o selects. Autonomous: the planner's.
+        ``blend`` False: only take the operator's parameters."""
         if self.op_params.poll():
             op = self.op_params.value
             self.op_algorithm = int(op["op_algorithm"])
@@ -318,7 +324,7 @@ class ServoTaskDecompositionNode(Node):
                 self.params_out.value["task_rows"][:] = rows_now
                 self.params_out.publish(self.last_src, Status.OK)
             self.op_rows = rows
-        if self.op_algorithm == OP_ALGORITHMS["autonomous"]:
+        if self.op_algorithm == OP_ALGORITHMS["autonomous"] or not blend:
             return
         self.op_setpoint.poll()
         if not self.op_setpoint.published or not bool(self.op_setpoint.value["active"]):
@@ -331,9 +337,21 @@ class ServoTaskDecompositionNode(Node):
             x.qdd_d += w * (o["qdd_0"] - x.qdd_d)
             return
         sel = self.op_rows.astype(float) * w
-        x.T_d[:3, 3] += sel[:3] * (o["T_0"][:3, 3] - x.T_d[:3, 3])
-        x.xd_d += sel * (o["xd_0"] - x.xd_d)
-        x.xdd_d += sel * (o["xdd_0"] - x.xdd_d)
+        task = self.force_task
+        if isinstance(task, ForceTask) and task.phase != ForcePhase.NONE:
+            # shared control during the force task: the task owns the force direction, the operator's
+            # share moves the tool across it (its press force is blended in the task, see _force_task)
+            n = task.p.direction
+            pairs = ((x.T_d[:3, 3], o["T_0"][:3, 3]), (x.xd_d[:3], o["xd_0"][:3]), (x.xdd_d[:3], o["xdd_0"][:3]))
+            for mine, theirs in pairs:
+                delta = sel[:3] * (theirs - mine)
+                mine += delta - n * float(n @ delta)
+            x.xd_d[3:] += sel[3:] * (o["xd_0"][3:] - x.xd_d[3:])
+            x.xdd_d[3:] += sel[3:] * (o["xdd_0"][3:] - x.xdd_d[3:])
+        else:
+            x.T_d[:3, 3] += sel[:3] * (o["T_0"][:3, 3] - x.T_d[:3, 3])
+            x.xd_d += sel * (o["xd_0"] - x.xd_d)
+            x.xdd_d += sel * (o["xdd_0"] - x.xdd_d)
         if sel[3:].any():  # orientation: the fraction of the rotation from the planner's to the operator's
             w_rot = float(sel[3:].max())
             R_plan, R_op = x.T_d[:3, :3], o["T_0"][:3, :3]
@@ -463,6 +481,16 @@ class ServoTaskDecompositionNode(Node):
             return HoldReason.STALE_DYNAMICS
         return HoldReason.NONE
 
+    def _operator_press(self, n: np.ndarray) -> float | None:
+        """The operator's press force along n [N] from f_0 (C_o axes, which are C_z's here), or None in
+        autonomous operation or while the operator's set point is not active."""
+        if self.op_algorithm == OP_ALGORITHMS["autonomous"]:
+            return None
+        self.op_setpoint.poll()
+        if not self.op_setpoint.published or not bool(self.op_setpoint.value["active"]):
+            return None
+        return float(n @ self.op_setpoint.value["f_0"][:3])
+
     def _force_task(self, reason: HoldReason) -> HoldReason:
         """The force task's set points for this cycle, and the hold reason with its safety events: a hold
         for another reason pauses it (and ends it when it lasts longer than ``td.force.max_pause_s``)."""
@@ -474,8 +502,14 @@ class ServoTaskDecompositionNode(Node):
             return reason
         if task.phase == ForcePhase.NONE and self.executor.algorithm != "hybrid_force":
             return reason  # switched away from hybrid_force before the task began: it does not begin
-        plan_done = self.plan_clock.s >= self.trajectory.duration_s
-        reason = task.step(plan_done, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d)
+        f_operator = self._operator_press(task.p.direction)
+        if isinstance(task, OperatorForce):
+            reason = task.step(f_operator or 0.0, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d)
+        else:
+            plan_done = self.plan_clock.s >= self.trajectory.duration_s
+            reason = task.step(
+                plan_done, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d, f_operator, self.shared_weight
+            )
         x.force_controlled = task.force_controlled and reason == HoldReason.NONE
         x.f_d[:] = task.f_d
         return reason
@@ -523,9 +557,13 @@ class ServoTaskDecompositionNode(Node):
         self._plan(src, running=reason == HoldReason.NONE)
         if self.commands is not None:
             self.commands.follow(src, self.plan_clock, x.q)
-        self._job_assignment()
-        if self.force_task is not None:
+        if isinstance(self.force_task, ForceTask):  # the task's set point first, the operator's share on it
             reason = self._force_task(reason)
+            self._job_assignment(blend=reason == HoldReason.NONE)  # (not over a hold's pose)
+        else:  # the operator's pose first, then (teleoperation under hybrid_force) the force direction
+            self._job_assignment()
+            if self.force_task is not None:
+                reason = self._force_task(reason)
         if self.joint_space:
             self.friction_model.compute(x.qd_d, x.friction)
         else:
