@@ -49,6 +49,11 @@ CONTACT_SAMPLES = 2
 #: moves some joints at a few hundredths of a rad/s, and the full PUMA base friction (25 N m) for such a
 #: joint pushed the tool sideways by tens of newtons and set it rattling on the surface.
 FRICTION_SMOOTHING_RAD_S = 0.05
+#: ... and outside force control (the plan, the approach, the retract) over this one: faded over 0.05 rad/s
+#: the plan's slow joints kept most of their friction (tool RMS 1.1 mm on puma_cartesian's plan, 0.61 mm
+#: on puma_force's first 2 s), unfaded a joint whose planned rate is a tiny ±ε flips the full Coulomb
+#: torque each cycle and is kicked (0.009 rad/s on the PUMA's base); over 0.005 rad/s: 0.073 and 0.025 mm.
+POSITION_FRICTION_SMOOTHING_RAD_S = 0.005
 
 
 def _quintic(u: float) -> tuple[float, float, float]:

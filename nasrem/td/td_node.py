@@ -55,7 +55,12 @@ from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
 from nasrem.td.command_plan import CommandFollower, CommandPlan
 from nasrem.td.executor import ServoExecutor, ServoInputs
-from nasrem.td.force_task import FRICTION_SMOOTHING_RAD_S, ForceTask, ForceTaskParams
+from nasrem.td.force_task import (
+    FRICTION_SMOOTHING_RAD_S,
+    POSITION_FRICTION_SMOOTHING_RAD_S,
+    ForceTask,
+    ForceTaskParams,
+)
 from nasrem.td.operator_force import OperatorForce
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
 from nasrem.td.plan_clock import PlanClock, controlled_stop_ticks
@@ -129,10 +134,12 @@ class ServoTaskDecompositionNode(Node):
         self.clock = ctx.clock
         self.supervisor = OverloadSupervisor(self._overload_limits(cfg))
         # Friction is compensated at the *planned* velocity (J_inv ẋ_d for Cartesian set points): with
-        # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal.
-        self.friction_model = FrictionModel.of(
-            robot, FRICTION_SMOOTHING_RAD_S if td["servo_algorithm"] == "hybrid_force" else 0.0
-        )
+        # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal. While
+        # hybrid_force presses, its Coulomb term fades in through zero speed over FRICTION_SMOOTHING_RAD_S,
+        # in position control over the tenth of it (nasrem.td.force_task says why).
+        smoothing = POSITION_FRICTION_SMOOTHING_RAD_S if td["servo_algorithm"] == "hybrid_force" else 0.0
+        self.friction_model = FrictionModel.of(robot, smoothing)
+        self.friction_pressing = FrictionModel.of(robot, FRICTION_SMOOTHING_RAD_S)
         self._qd_friction = np.zeros(n)
         # A joint plan takes Level-2 commands after its configured part (nasrem.td.command_plan).
         traj = td["trajectory"]
@@ -568,7 +575,8 @@ class ServoTaskDecompositionNode(Node):
             self.friction_model.compute(x.qd_d, x.friction)
         else:
             np.matmul(x.J_inv, x.xd_d, out=self._qd_friction)
-            self.friction_model.compute(self._qd_friction, x.friction)
+            friction = self.friction_pressing if x.force_controlled else self.friction_model
+            friction.compute(self._qd_friction, x.friction)
         e = self.executor
         tau = e.compute(x, reason)
         self._cycles += 1
