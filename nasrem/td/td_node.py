@@ -225,6 +225,7 @@ class ServoTaskDecompositionNode(Node):
                 self.commands.restore(self._previous_progress, self._previous_q_d, self.plan_clock.s)
             self.commands.publish(restored_tick)
         self._plan(restored_tick, running=None)
+        self._publishable_setpoint()
         self.setpoint_out.publish(restored_tick, Status.OK)
         self.last_src = -2
         self.op_rows = np.ones(6, dtype=bool)
@@ -440,10 +441,16 @@ class ServoTaskDecompositionNode(Node):
             x.T_d[:] = traj.T
             x.xd_d[:] = traj.twist
             x.xdd_d[:] = traj.accel
-            sp.T_d[:] = traj.T
-            sp.xd_d[:] = traj.twist
-            sp.xdd_d[:] = traj.accel
             sp.xjerk_d[:] = traj.jerk
+
+    def _publishable_setpoint(self) -> None:
+        """``td.setpoint``'s z_d, ż_d, z̈_d: the set point the executor tracks, after job assignment and
+        the force task (so the dynamics support's τ_model is the operator's in teleoperation, §2.4.2)."""
+        sp, x = self._sp, self.inputs
+        if not self.joint_space:
+            sp.T_d[:] = x.T_d
+            sp.xd_d[:] = x.xd_d
+            sp.xdd_d[:] = x.xdd_d
         sp.q_d[:] = x.q_d
         sp.qd_d[:] = x.qd_d
         sp.qdd_d[:] = x.qdd_d
@@ -571,6 +578,7 @@ class ServoTaskDecompositionNode(Node):
             self._job_assignment()
             if self.force_task is not None:
                 reason = self._force_task(reason)
+        self._publishable_setpoint()
         if self.joint_space:
             self.friction_model.compute(x.qd_d, x.friction)
         else:
