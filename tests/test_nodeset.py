@@ -144,7 +144,15 @@ def test_realtime_run_writes_the_summary(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_the_summary_names_the_robot_and_records_the_overrides() -> None:
-    s = lockstep("puma.yaml", 0.2, ["td.servo_algorithm=pd_gravity", "robot=robots/puma560/puma560.yaml"])
+    s = lockstep(
+        "puma.yaml",
+        0.2,
+        ["td.servo_algorithm=pd_gravity", "robot=robots/puma560/puma560.yaml", "goals.max_joint_error_rad=0.02"],
+    )
     assert s["robot"] == "puma560" and s["robot_source"].endswith("robots/puma560/puma560.yaml")
-    assert s["overrides"] == ["td.servo_algorithm=pd_gravity", "robot=robots/puma560/puma560.yaml"]
+    assert s["overrides"] == [
+        "td.servo_algorithm=pd_gravity",
+        "robot=robots/puma560/puma560.yaml",
+        "goals.max_joint_error_rad=0.02",
+    ]
     assert s["config"].endswith("configs/puma.yaml")

@@ -99,6 +99,11 @@ def test_teleoperation_tracks_the_scripted_master() -> None:
     assert s["safety"]["hold_cycles"] == 0
 
 
+#: pd_gravity's static error under the PUMA's friction (7.1 mrad) is above puma.yaml's 5 mrad goal: a switch
+#: to it is refused there (nasrem.td.torque_gains), so these runs relax the goal.
+PD_GRAVITY_GOAL = "goals.max_joint_error_rad=0.02"
+
+
 @pytest.mark.slow
 def test_switching_the_servo_algorithm_at_run_time_is_bumpless() -> None:
     """nasrem set td.servo_algorithm=pd_gravity mid-motion on a running system: acknowledged OK, a bad
@@ -124,7 +129,7 @@ def test_switching_the_servo_algorithm_at_run_time_is_bumpless() -> None:
     def on_end(sup: Supervisor, mon: RunMonitor, summary: dict) -> None:
         seen["servo"] = read_history(sup, "hist.servo")
 
-    cfg = lockstep_cfg("puma.yaml")
+    cfg = lockstep_cfg("puma.yaml", [PD_GRAVITY_GOAL])
     s = run(cfg, 3.0, quiet=True, on_poll=on_poll, on_end=on_end)
     assert s["exit_code"] == 0
     (ok_status, ok_msg), (bad_status, bad_msg) = answers
@@ -155,11 +160,13 @@ def test_switching_the_servo_algorithm_at_a_given_tick_adds_no_torque_step() -> 
     the unswitched run's at the same ticks) is under a tenth of an unblended switch's (td.switch_blend_s=0),
     and the torque step itself stays under 5 N m. (Measured: 0.89 and 1.95 N m against 31.9 and 26.9.)"""
     last = max(SWITCH_TICKS) + 10
-    ref, _ = stepped_with_request(lockstep_cfg("puma.yaml"), last, "td.servo_algorithm", "pd_gravity", None)
+    ref, _ = stepped_with_request(
+        lockstep_cfg("puma.yaml", [PD_GRAVITY_GOAL]), last, "td.servo_algorithm", "pd_gravity", None
+    )
     for at in SWITCH_TICKS:
         own = {}
         for blend in ("0.05", "0"):
-            cfg = lockstep_cfg("puma.yaml", [f"td.switch_blend_s={blend}"])
+            cfg = lockstep_cfg("puma.yaml", [f"td.switch_blend_s={blend}", PD_GRAVITY_GOAL])
             servo, answer = stepped_with_request(cfg, last, "td.servo_algorithm", "pd_gravity", at)
             assert answer is not None and answer[:2] == (at, Status.OK), answer
             assert "applied" in answer[2], answer

@@ -51,7 +51,9 @@ def test_dynamics_every_16_ms_is_within_10_percent_of_every_1_ms() -> None:
 
 @pytest.mark.slow
 def test_plain_pd_is_at_least_3x_worse_than_computed_torque(puma: dict[str, Any]) -> None:
-    pd = lockstep("puma.yaml", ["td.servo_algorithm=pd"])["tracking"]["rms_joint_error_rad"]
+    pd = lockstep("puma.yaml", ["td.servo_algorithm=pd", "goals.max_joint_error_rad=0.02"])["tracking"][
+        "rms_joint_error_rad"
+    ]
     assert pd >= 3.0 * puma["tracking"]["rms_joint_error_rad"], (pd, puma["tracking"])
 
 

@@ -158,7 +158,7 @@ def test_a_nasrem_set_during_the_run_is_replayed_at_its_tick(tmp_path: Path) -> 
             sent.append(send_request(cli, "td.servo_algorithm", "pd_gravity"))
             cli.close()
 
-    cfg = load_config(ROOT / "configs" / "puma.yaml")
+    cfg = load_config(ROOT / "configs" / "puma.yaml", ["goals.max_joint_error_rad=0.02"])  # (pd_gravity's friction sag)
     cfg["clock"] = "lockstep"
     path = tmp_path / "run.arrow"
     recorded = run(cfg, 1.0, quiet=True, record=path, on_poll=send_once)

@@ -11,6 +11,7 @@ from typing import Any
 from nasrem.bridge.process import BridgeProcess
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
+from nasrem.initial import initial_configuration
 from nasrem.nodeset import build_node_layout, build_node_specs, servo_period_ns
 from nasrem.run.monitor import RunMonitor
 from nasrem.run.preflight import refuse_shared_cores, startup_budget
@@ -23,6 +24,7 @@ from nasrem.runtime.rt import CpuLatencyRequest
 from nasrem.runtime.supervisor import Health, Supervisor
 from nasrem.td.force_task import force_task_length_s
 from nasrem.td.planner import make_trajectory
+from nasrem.td.torque_gains import check_static_error
 from nasrem.viewer.rerun_mode import RerunMode
 from nasrem.wm.robot import Robot
 
@@ -62,6 +64,8 @@ def run(
     for note in desc.notes:
         log(f"robot {desc.name}: {note}")
     check_before_the_first_torque(cfg, desc)
+    robot = Robot.from_description(desc)
+    check_static_error(robot, cfg, initial_configuration(cfg, robot))
     # A real-time run: is the host fast enough and are the cores free? (may set servo.rate_hz: auto)
     budget = startup_budget(cfg)
     if budget["checked"]:
@@ -69,7 +73,6 @@ def run(
             f"start-up budget: servo chain {budget['chain_p50_us']:.0f} us per cycle (median, in one process), "
             f"at most {budget['highest_rate_hz']:.0f} Hz fits; running at {budget['rate_hz']:g} Hz"
         )
-    robot = Robot.from_description(desc)
     layout = build_node_layout(cfg)
     specs = build_node_specs(cfg)
     lockstep = cfg["clock"] == "lockstep"

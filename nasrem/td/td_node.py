@@ -67,6 +67,7 @@ from nasrem.td.plan_clock import PlanClock, controlled_stop_ticks
 from nasrem.td.plan_resume import PlanResume
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory, make_trajectory
 from nasrem.td.resume_blend import CartesianResumeBlend, JointResumeBlend
+from nasrem.td.torque_gains import check_static_error, start_inertia, torque_gains
 from nasrem.wm.dynamics import FrictionModel
 from nasrem.wm.representations import so3_exp, so3_log
 from nasrem.wm.robot import Robot
@@ -114,11 +115,9 @@ class ServoTaskDecompositionNode(Node):
         td = cfg["td"]
         q0 = initial_configuration(cfg, robot)
         posture = np.array(td["posture"], dtype=float) if td["posture"] is not None else q0
-        # The joints' inertia at the start: the torque-gain laws' gains when td.gains.pd_omega is given,
-        # and their delay margin (a kinematics-only description has none: 1 kg m² stands in, where only
-        # the model-free pd may run anyway).
-        inertia = np.diag(robot.inertia(q0)).copy()
-        self._inertia_q0 = np.where(inertia > 0.0, inertia, 1.0)
+        # The joints' inertia at the start: the torque-gain laws' default gains and their delay margin.
+        self._inertia_q0 = start_inertia(robot, q0)
+        self._q0 = q0
         self.executor = ServoExecutor(
             n,
             td["servo_algorithm"],
@@ -231,15 +230,7 @@ class ServoTaskDecompositionNode(Node):
         self.op_rows = np.ones(6, dtype=bool)
 
     def _gains(self, td: dict[str, Any]) -> dict[str, Any]:
-        """td.gains, with pd_kp and pd_kv made from the start configuration's inertia where they are not
-        given: diag(A) ω² [N m/rad] and 2 diag(A) ω [N m s/rad] at ω = pd_omega, critically damped."""
-        gains = dict(td["gains"])
-        w = float(gains["pd_omega"])
-        if gains.get("pd_kp") is None:
-            gains["pd_kp"] = (self._inertia_q0 * w * w).tolist()
-        if gains.get("pd_kv") is None:
-            gains["pd_kv"] = (2.0 * self._inertia_q0 * w).tolist()
-        return gains
+        return torque_gains(td, self._inertia_q0)
 
     def _overload_limits(self, cfg: dict[str, Any]) -> OverloadLimits:
         td = cfg["td"]
@@ -385,6 +376,7 @@ class ServoTaskDecompositionNode(Node):
             if task is not None and task.active and new["td"]["servo_algorithm"] != self.executor.algorithm:
                 raise ConfigError(key, f"the force task is under way ({task.phase.name.lower()}): no switch of law now")
             td = new["td"]
+            check_static_error(self.robot, new, self._q0)
             self.executor.set_algorithm(td["servo_algorithm"], self._gains(td))
             self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
             if self.kin.published:  # this cycle's control may need the terms the last copy skipped
