@@ -16,6 +16,7 @@ with zero error by the constant-velocity model, whatever the sample period.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -32,7 +33,7 @@ from nasrem.interfaces.records import record_dtypes
 from nasrem.requests import send_request
 from nasrem.sp.joint_processing import REJECT_JUMP
 from nasrem.sp.sp_node import filter_parameters_from_request
-from nasrem.wm.nodes.coordinator_node import sp_request_from_config
+from nasrem.wm.nodes.coordinator_node import SP_ACK_TIMEOUT_S, sp_request_from_config
 from nasrem.wm.wrist_sensor import wrist_sensor
 
 PUMA = Path(__file__).resolve().parents[1] / "configs" / "puma.yaml"
@@ -113,7 +114,7 @@ class SpBench:
         """Publish a request as the coordinator does at the current tick (SP applies it at the next)."""
         self.request_id += 1
         v = self.req.value
-        sp_request_from_config(v, self.cfg["sp"], self.request_id)
+        sp_request_from_config(v, self.cfg, self.request_id)
         for name, value in fields.items():
             v[name] = value
         self.req.publish(self.tick, Status.OK)
@@ -291,14 +292,17 @@ def test_new_filter_parameters_take_effect_at_the_tick_after_the_request(bench: 
     assert bench.step(q + 0.01, np.zeros(6)) and bench.joint_value["valid"].all()
 
 
-def test_the_real_coordinator_sends_nasrem_set_to_sp_for_the_next_tick() -> None:
+def test_nasrem_set_sp_is_answered_once_sp_applied_it() -> None:
     """``nasrem set sp.filter.kind=none`` and ``sp.wrist.window=3`` through ``cmd.request``: the
-    coordinator (every 10 ticks) validates and answers on wm.ack at its tick k, SP (which ran before it
-    at k) applies the request from k + 1; a value outside the configured range is refused and changes
+    coordinator (every 10 ticks) validates and sends the request at its tick k, SP (which ran before it
+    at k) applies it at k + 1 and says so on sp.ack, and the coordinator answers on wm.ack at its next
+    tick with SP's status (§2); a value outside the configured range is refused at once and changes
     nothing."""
     b = SpBench(with_coordinator=True)
     try:
         ack = b.ack.new_value()
+        sp_ack = b.ns.gds.reader("sp.ack")
+        sp_ack_value = sp_ack.new_value()
         rng = np.random.default_rng(2)
         v = np.array([0.5, -0.3, 0.2, 0.4, -0.2, 0.1])
 
@@ -306,29 +310,28 @@ def test_the_real_coordinator_sends_nasrem_set_to_sp_for_the_next_tick() -> None
             q, qd = ramp(b, v)
             assert b.step(q, qd + 0.004 * rng.standard_normal(6), quantise=True)
 
-        def until_answered(rid: int) -> Status:
-            for _ in range(20):
+        def until_answered(rid: int) -> tuple[Status, str]:
+            for _ in range(30):
                 step()
                 meta = b.ack.read(ack)
                 if meta.seq and int(ack["request_id"]) == rid:
                     assert int(ack["tick"]) == b.tick and b.ns.last_order == ["sp", "coordinator"]
-                    return Status(meta.status)
+                    return Status(meta.status), ack["message"].item().decode()
             raise AssertionError(f"request {rid} not answered")
 
         for _ in range(25):
             step()
-        assert until_answered(send_request(b.cli, "sp.filter.kind", "none")) == Status.OK
-        assert b.node.joints.params.kind == "kalman"
-        assert np.abs(b.joint_value["q"] - b.node.joints.q_raw).max() > 1e-9  # still filtered at tick k
-        step()
-        assert b.node.joints.params.kind == "none"
+        status, message = until_answered(send_request(b.cli, "sp.filter.kind", "none"))
+        sp_ack.read(sp_ack_value)
+        applied_at = int(sp_ack_value["tick"])
+        assert status == Status.OK and f"applied by SP at tick {applied_at}" in message, message
+        assert int(sp_ack_value["status"]) == Status.OK and b.tick - 10 < applied_at < b.tick  # k + 1 < k + 10
+        assert b.node.joints.params.kind == "none"  # applied before the answer
         np.testing.assert_allclose(b.joint_value["q"], b.node.joints.q_raw, rtol=0, atol=2e-15)
-        assert until_answered(send_request(b.cli, "sp.wrist.window", "3")) == Status.OK
-        assert int(b.wrist_value["window"]) == 8
-        step()
-        assert int(b.wrist_value["window"]) == 3
-        assert until_answered(send_request(b.cli, "sp.wrist.window", "0")) == Status.ERROR
-        assert b"out of range" in ack["message"].item()
+        status, _ = until_answered(send_request(b.cli, "sp.wrist.window", "3"))
+        assert status == Status.OK and int(b.wrist_value["window"]) == 3
+        status, message = until_answered(send_request(b.cli, "sp.wrist.window", "0"))
+        assert status == Status.ERROR and "sp.wrist.window" in message
         for _ in range(12):
             step()
             assert int(b.wrist_value["window"]) == 3
@@ -336,10 +339,54 @@ def test_the_real_coordinator_sends_nasrem_set_to_sp_for_the_next_tick() -> None
         b.close()
 
 
+def test_sp_refuses_a_request_it_cannot_apply_and_says_why_on_sp_ack(bench: SpBench) -> None:
+    bench.still(3)
+    bench.request(accel_std_rad_s2=np.nan)
+    bench.still(1)
+    ack = bench.ns.gds.reader("sp.ack")
+    v = ack.new_value()
+    meta = ack.read(v)
+    assert meta.status == Status.ERROR and int(v["request_id"]) == bench.request_id
+    assert b"out of range" in v["message"].item() and int(v["tick"]) == bench.tick
+    assert math.isfinite(bench.node.joints.params.accel_std_rad_s2)  # the request in force stays
+    bench.request(rate_divider=2)
+    bench.still(1)
+    assert ack.read(v).status == Status.OK and b"every 2" in v["message"].item()
+
+
+def test_a_set_sp_never_acknowledges_is_refused_after_the_timeout() -> None:
+    """The coordinator alone (no SP on the segment): the set is answered ERROR after SP_ACK_TIMEOUT_S."""
+    cfg = load_config(PUMA)
+    with InProcessNodeSet(cfg, "lockstep", names=("coordinator",)) as ns:
+        cli = GlobalDataSystem.attach(ns.gds.name, ns.layout, "l2")
+        try:
+            ack = ns.gds.reader("wm.ack")
+            v = ack.new_value()
+            rid = send_request(cli, "sp.filter.kind", "none")
+            for k in range(1200):
+                ns.step(k)
+                if ack.read(v).seq and int(v["request_id"]) == rid:
+                    break
+            assert int(v["request_id"]) == rid and int(v["status"]) == Status.ERROR
+            assert b"did not acknowledge" in v["message"].item()
+            assert SP_ACK_TIMEOUT_S * 1000 <= int(v["tick"]) <= SP_ACK_TIMEOUT_S * 1000 + 10
+        finally:
+            cli.close()
+
+
+def test_start_end_and_update_rate_come_from_the_config() -> None:
+    req = np.zeros((), dtype=record_dtypes(6)["wm.sp_request"])
+    cfg = load_config(PUMA, ["sp.request.start_s=0.5", "sp.request.end_s=2", "sp.request.rate_divider=4"])
+    sp_request_from_config(req, cfg, 2)
+    assert (int(req["start_tick"]), int(req["end_tick"]), int(req["rate_divider"])) == (500, 2000, 4)
+    sp_request_from_config(req, load_config(PUMA), 2)
+    assert (int(req["start_tick"]), int(req["end_tick"]), int(req["rate_divider"])) == (0, -1, 1)
+
+
 @pytest.mark.parametrize("field", ["position_std_rad", "velocity_std_rad_s", "accel_std_rad_s2", "max_jump_rad"])
 def test_a_request_with_a_non_finite_number_is_refused(field: str) -> None:
     req = np.zeros((), dtype=record_dtypes(6)["wm.sp_request"])
-    sp_request_from_config(req, load_config(PUMA)["sp"], 2)
+    sp_request_from_config(req, load_config(PUMA), 2)
     req[field] = np.nan
     refused = False
     try:

@@ -166,6 +166,19 @@ SCHEMA: dict[str, Any] = {
         ),
     },
     "sp": {
+        # World Modeling's request to SP (wm.sp_request, §2.1): when to process readings and how often.
+        "request": {
+            "start_s": _f(0.0, "start criterion: SP processes the arm's readings from this run time on [s]", 0.0),
+            "end_s": _f(
+                None,
+                "end criterion: ... up to this run time [s] (null: continuous, the default mode)",
+                0.0,
+                nullable=True,
+            ),
+            "rate_divider": Field(
+                "int", 1, "update rate: SP processes every k-th reading (the servo rate / k)", 1, 1000
+            ),
+        },
         "filter": {
             "kind": Field(
                 "choice", "kalman", "joint filter: kalman (steady-state, filterpy) or none", choices=("kalman", "none")

@@ -39,6 +39,7 @@ record                 writer          content (§ of the note)
 ``hist.l2``            ``l2``          ring: every status of every command
 ``td.ack`` …           the applier     the status returned for each request (§2): ``td.ack`` (executor),
                                        ``wm.ack`` (coordinator), ``op.ack`` (operator), ``l2.ack`` (prim)
+``sp.ack``             ``sp``          SP's status for each of World Modeling's requests (``wm.sp_request``, §2.1)
 ``fault.sensor``       ``supervisor``  sensor faults to inject at the arm's readings (soak tests)
 ``run.stop``           ``supervisor``  stop the arm on purpose: Ctrl-C, ``nasrem stop [--now]``, teleop's key
 ``hist.hw``            ``arm``         ring: every servo sample of the plant (true state, applied torque, latency)
@@ -299,7 +300,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
             f"{who}.ack": _dt(
                 [("request_id", "i8"), ("status", "i4"), ("message", f"S{MESSAGE_BYTES}"), ("tick", "i8")]
             )
-            for who in ("td", "wm", "op", "l2")
+            for who in ("td", "wm", "op", "l2", "sp")
         },
         "l2.obstacles": _dt(
             [

@@ -22,6 +22,7 @@ from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews
+from nasrem.interfaces.records import MESSAGE_BYTES
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
@@ -73,7 +74,7 @@ class SensoryProcessingNode(Node):
         """The arm's sample of the tick, and World Modeling's requests as of the tick before."""
         return Ports(
             inputs=[Input("hw.sensors", 0), Input("wm.sp_request", 1)],
-            outputs=["sp.joint_state", "sp.wrist", "hist.sp"],
+            outputs=["sp.joint_state", "sp.wrist", "hist.sp", "sp.ack"],
             wake_on=["hw.sensors"],
         )
 
@@ -106,6 +107,7 @@ class SensoryProcessingNode(Node):
         self.req_meta = ReadMeta()
         self.req_seq = 0
         self.start_tick, self.end_tick, self.rate_divider = 0, -1, 1
+        self.ack = ctx.writer("sp.ack")
         self.joint_out = ctx.writer("sp.joint_state")
         self.wrist_out = ctx.writer("sp.wrist")
         self.hist = ctx.ring_writer("hist.sp")
@@ -121,7 +123,9 @@ class SensoryProcessingNode(Node):
         self._ids_copied = False
         self._wrist.window[...] = self.wrist.window  # changes only with a WM request
 
-    def _apply_request(self) -> None:
+    def _apply_request(self, tick: int) -> None:
+        """A new ``wm.sp_request``: applied, or refused with the request in force kept; either way SP's
+        status for it on ``sp.ack`` (§2)."""
         if self.req_reader.seq() == self.req_seq:
             return
         meta = self.req_reader.read(self.req, self.req_meta)
@@ -131,8 +135,9 @@ class SensoryProcessingNode(Node):
         r = self.req
         try:
             params = filter_parameters_from_request(r)
-        except ValueError:
-            return  # the request in force stays (the coordinator validates what it sends)
+        except ValueError as exc:
+            self._acknowledge(int(r["request_id"]), Status.ERROR, str(exc), tick)
+            return
         self.start_tick, self.end_tick = int(r["start_tick"]), int(r["end_tick"])
         self.rate_divider = max(1, int(r["rate_divider"]))
         if params != self.joints.params:
@@ -142,9 +147,20 @@ class SensoryProcessingNode(Node):
             old = self.wrist
             self.wrist = WristSensoryProcessing(old.wrist, window, old.max_residual, old.residual_floor)
             self._wrist.window[...] = window
+        end = "continuous" if self.end_tick < 0 else f"to tick {self.end_tick}"
+        said = f"readings from tick {self.start_tick} {end}, every {self.rate_divider}; filter and comparators set"
+        self._acknowledge(int(r["request_id"]), Status.OK, said, tick)
+
+    def _acknowledge(self, request_id: int, status: int, message: str, tick: int) -> None:
+        v = self.ack.value
+        v["request_id"] = request_id
+        v["status"] = status
+        v["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
+        v["tick"] = tick
+        self.ack.publish(tick, status)
 
     def cycle(self, tick: int, t_ns: int) -> None:
-        self._apply_request()
+        self._apply_request(tick)
         meta = self.hw.read(self.raw, self.raw_meta)
         src = int(self._raw.tick)
         if meta.seq == 0 or src == self.last_src_tick or not meta.consistent:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.interfaces.vocabulary import (
@@ -41,19 +42,25 @@ from nasrem.interfaces.vocabulary import (
     supports_for,
     uses_kinematics,
 )
-from nasrem.requests import RequestInbox
+from nasrem.requests import RequestInbox, revalidate
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
 
+#: SP answers a request within a servo cycle or two; without an answer in this long the set is refused.
+SP_ACK_TIMEOUT_S = 1.0
 
-def sp_request_from_config(req: Any, sp: dict[str, Any], request_id: int) -> None:
-    """Fill a ``wm.sp_request`` value with SP's default (continuous) mode and the configured filter."""
-    f, c = sp["filter"], sp["comparator"]
+
+def sp_request_from_config(req: Any, cfg: dict[str, Any], request_id: int) -> None:
+    """Fill a ``wm.sp_request`` value from ``sp.*``: start and end criteria (run time [s] in servo ticks;
+    no end: continuous), the update rate, the filter and the comparators."""
+    sp = cfg["sp"]
+    f, c, when = sp["filter"], sp["comparator"], sp["request"]
+    rate_hz = cfg["servo"]["rate_hz"]
     req["request_id"] = request_id
-    req["start_tick"] = 0
-    req["end_tick"] = -1
-    req["rate_divider"] = 1
+    req["start_tick"] = round(when["start_s"] * rate_hz)
+    req["end_tick"] = -1 if when["end_s"] is None else round(when["end_s"] * rate_hz)
+    req["rate_divider"] = when["rate_divider"]
     req["filter_kind"] = 1 if f["kind"] == "kalman" else 0
     req["position_std_rad"] = f["position_std_rad"] or 0.0
     req["velocity_std_rad_s"] = f["velocity_std_rad_s"]
@@ -79,6 +86,7 @@ class CoordinatorNode(Node):
                 Input("wm.avoidance", 0),
                 Input("td.params", 0),
                 Input("l2.obstacles", 0),
+                Input("sp.ack", 1, holds_back=False),  # (SP never waits for the coordinator)
             ],
             watches=["cmd.request"],
             outputs=["wm.activation", "wm.sp_request", "wm.ack"],
@@ -90,8 +98,13 @@ class CoordinatorNode(Node):
         self.obstacles = LatestValue(ctx.reader("l2.obstacles"))
         self.out = ctx.writer("wm.activation")
         self.request = ctx.writer("wm.sp_request")
-        sp_request_from_config(self.request.value, cfg["sp"], 1)
+        sp_request_from_config(self.request.value, cfg, 1)
         self.request.publish(-1, Status.OK)
+        self.sp_ack = LatestValue(ctx.reader("sp.ack"))
+        # A nasrem set sp.* waiting for SP's acknowledgement: (request id, key, value, config, SP request
+        # id, the tick by which SP must have answered).
+        self.pending: tuple[int, str, Any, dict[str, Any], int, int] | None = None
+        self.ack_within_ticks = round(SP_ACK_TIMEOUT_S * cfg["servo"]["rate_hz"])
         stale = cfg["wm"]["stale_after_periods"]
         # Ages in base ticks (every record carries its producer's tick): the same test in real time and
         # in lockstep, where wall-clock ages mean nothing.
@@ -135,15 +148,42 @@ class CoordinatorNode(Node):
 
     def _serve_request(self, tick: int) -> None:
         """A run-time change of SP's parameters (``nasrem set sp.filter.accel_std_rad_s2=100``): validate
-        it, send SP the new request, answer on ``wm.ack``."""
-
-        def apply(new: dict[str, Any], key: str, value: Any) -> str:
-            self.request_id += 1
-            sp_request_from_config(self.request.value, new["sp"], self.request_id)
-            self.request.publish(tick, Status.OK)
-            return f"{key} = {value!r} sent to SP (request {self.request_id})"
-
-        self.cfg = self.inbox.serve(self.cfg, tick, apply)
+        it, send SP the new request, and answer on ``wm.ack`` once SP has acknowledged it on ``sp.ack``
+        (§2: each request receives a status report; its status is SP's), or after ``SP_ACK_TIMEOUT_S``
+        without one. One at a time: the next is read once this one is answered."""
+        if self.pending is not None:
+            rid, key, value, new, sp_id, by_tick = self.pending
+            self.sp_ack.poll()
+            ack = self.sp_ack.value
+            if self.sp_ack.published and int(ack["request_id"]) == sp_id:
+                self.pending = None
+                status = int(ack["status"])
+                said = bytes(ack["message"]).decode("utf-8", "replace")
+                if status == Status.OK:
+                    self.cfg = new
+                    message = f"{key} = {value!r} applied by SP at tick {int(ack['tick'])} (request {sp_id})"
+                else:
+                    message = f"{key} = {value!r} refused by SP: {said}"
+                self.inbox.answer(rid, status, message, tick)
+            elif tick > by_tick:
+                self.pending = None
+                self.inbox.answer(
+                    rid, Status.ERROR, f"SP did not acknowledge request {sp_id} in {SP_ACK_TIMEOUT_S} s", tick
+                )
+            return
+        req = self.inbox.poll()
+        if req is None:
+            return
+        rid, key, value = req
+        try:
+            new = revalidate(self.cfg, key, value)
+        except ConfigError as exc:
+            self.inbox.answer(rid, Status.ERROR, str(exc), tick)
+            return
+        self.request_id += 1
+        sp_request_from_config(self.request.value, new, self.request_id)
+        self.request.publish(tick, Status.OK)
+        self.pending = (rid, key, value, new, self.request_id, tick + self.ack_within_ticks)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self._serve_request(tick)
