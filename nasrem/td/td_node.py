@@ -62,6 +62,7 @@ from nasrem.td.force_task import (
     ForceTaskParams,
 )
 from nasrem.td.operator_force import OperatorForce
+from nasrem.td.operator_mapping import OperatorMapping
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
 from nasrem.td.plan_clock import PlanClock, controlled_stop_ticks
 from nasrem.td.plan_resume import PlanResume
@@ -212,6 +213,8 @@ class ServoTaskDecompositionNode(Node):
         self._stop_value = self._stop_requests.new_value()
         self.stop_kind = STOP_NONE
         self._stop_ramp_ticks = controlled_stop_ticks(self.trajectory, self.dt)
+        self.co_to_cz = OperatorMapping()  # C_o → C_z (identity until op.params says otherwise)
+        self._co_frames: tuple[np.ndarray, np.ndarray] | None = None
         self._fill_params(cfg)
         self.params_out.publish(-1, Status.OK)
         self.plan_clock, restored_tick = self._restore_plan_clock(g, n if self.joint_space else 6)
@@ -297,6 +300,8 @@ class ServoTaskDecompositionNode(Node):
         """``td.params`` (Servo_algorithm, C_z, the task rows the operator leaves to TD) from a config."""
         cz = coordinate_system(self.robot, cfg)
         self.cz = cz
+        if self._co_frames is not None:  # a run-time C_z: the operator's set point maps anew
+            self.co_to_cz.set_frames(*self._co_frames, cz.T_w, cz.T_ee)
         p = self.params_out.value
         p["algorithm"] = ALGORITHM_IDS[cfg["td"]["servo_algorithm"]]
         p["cz_kind"] = CZ_KINDS[cz.kind]
@@ -323,6 +328,8 @@ class ServoTaskDecompositionNode(Node):
                 self.params_out.value["task_rows"][:] = rows_now
                 self.params_out.publish(self.last_src, Status.OK)
             self.op_rows = rows
+            self._co_frames = (op["T_w"].copy(), op["T_ee"].copy())
+            self.co_to_cz.set_frames(*self._co_frames, self.cz.T_w, self.cz.T_ee)
         if self.op_algorithm == OP_ALGORITHMS["autonomous"] or not blend:
             return
         self.op_setpoint.poll()
@@ -337,7 +344,17 @@ class ServoTaskDecompositionNode(Node):
             return
         sel = self.op_rows.astype(float) * w
         task = self.force_task
-        if isinstance(task, ForceTask) and task.phase != ForcePhase.NONE:
+        m = self.co_to_cz
+        if not m.identity:  # C_o's frames differ from C_z's: composed (nasrem.td.operator_mapping)
+            m.map(o["T_0"], o["xd_0"], o["xdd_0"])
+            x.T_d[:3, 3] += m.selection(sel[:3]) @ (m.T[:3, 3] - x.T_d[:3, 3])
+            x.xd_d[:3] += m.P @ (m.xd[:3] - x.xd_d[:3])
+            x.xdd_d[:3] += m.P @ (m.xdd[:3] - x.xdd_d[:3])
+            rot = m.selection(sel[3:])
+            x.xd_d[3:] += rot @ (m.xd[3:] - x.xd_d[3:])
+            x.xdd_d[3:] += rot @ (m.xdd[3:] - x.xdd_d[3:])
+            self._blend_orientation(float(sel[3:].max()), m.T[:3, :3])
+        elif isinstance(task, ForceTask) and task.phase != ForcePhase.NONE:
             # shared control during the force task: the task owns the force direction, the operator's
             # share moves the tool across it (its press force is blended in the task, see _force_task)
             n = task.p.direction
@@ -351,11 +368,17 @@ class ServoTaskDecompositionNode(Node):
             x.T_d[:3, 3] += sel[:3] * (o["T_0"][:3, 3] - x.T_d[:3, 3])
             x.xd_d += sel * (o["xd_0"] - x.xd_d)
             x.xdd_d += sel * (o["xdd_0"] - x.xdd_d)
-        if sel[3:].any():  # orientation: the fraction of the rotation from the planner's to the operator's
-            w_rot = float(sel[3:].max())
-            R_plan, R_op = x.T_d[:3, :3], o["T_0"][:3, :3]
-            self._blend_R[:] = so3_exp(w_rot * so3_log(R_op @ R_plan.T)) @ R_plan
-            x.T_d[:3, :3] = self._blend_R
+        if m.identity:
+            self._blend_orientation(float(sel[3:].max()), o["T_0"][:3, :3])
+
+    def _blend_orientation(self, w_rot: float, R_op: np.ndarray) -> None:
+        """The fraction ``w_rot`` of the rotation from the planner's orientation to the operator's."""
+        if w_rot == 0.0:
+            return
+        x = self.inputs
+        R_plan = x.T_d[:3, :3]
+        self._blend_R[:] = so3_exp(w_rot * so3_log(R_op @ R_plan.T)) @ R_plan
+        x.T_d[:3, :3] = self._blend_R
 
     # ---- run-time changes -------------------------------------------------------------------------
     def _serve_request(self, tick: int) -> None:
