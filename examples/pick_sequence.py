@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 import nasrem
+from nasrem.errors import NasremError
 
 
 def along_tool_z(d: float) -> np.ndarray:
@@ -58,4 +59,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except NasremError as exc:  # no live run, several, a run that ended: what to do, not a traceback
+        print(f"pick_sequence.py: {exc}", file=sys.stderr)
+        sys.exit(2)

@@ -10,6 +10,7 @@ import csv
 import sys
 
 import nasrem
+from nasrem.errors import NasremError
 
 
 def main() -> int:
@@ -40,4 +41,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except NasremError as exc:  # no live run, several, a run that ended: what to do, not a traceback
+        print(f"state_logger.py: {exc}", file=sys.stderr)
+        sys.exit(2)

@@ -22,7 +22,10 @@ from nasrem.errors import NasremError
 
 def _cmd_robot_export(args: argparse.Namespace) -> int:
     import nasrem
+    from nasrem.run.summary import check_output_folder
 
+    check_output_folder("--mjcf", args.mjcf)
+    check_output_folder("--urdf", args.urdf)
     robot = nasrem.load_robot(args.name)
     if not (args.mjcf or args.urdf):
         print(robot.to_mjcf(), end="")

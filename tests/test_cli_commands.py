@@ -115,7 +115,7 @@ def test_inspect_without_a_name_shows_the_records_of_the_only_live_run(monkeypat
 
 def test_inspect_without_a_name_and_no_single_live_run_lists_and_says_why(idle_run, monkeypatch, capsys) -> None:
     only_segments_of(monkeypatch, set())
-    assert main(["inspect", "--once"]) == 0
+    assert main(["inspect", "--once"]) == 1  # nothing to inspect, as set and stop say
     assert capsys.readouterr().out.strip().splitlines()[-1] == (
         "nasrem inspect: no live run (start one with 'nasrem run CONFIG')"
     )

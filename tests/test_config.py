@@ -107,7 +107,7 @@ def test_unknown_robot_lists_the_shipped_ones():
         ("plant.friction_scale", float("nan"), "expected a finite number"),
         ("td.servo_algorithm", "magic", "one of pd, pd_gravity, computed_torque"),
         ("sp.filter.kind", 3, "one of kalman, none"),
-        ("td.gains.kp", "high", "expected a list of numbers"),
+        ("td.gains.kp", "high", "expected a number or a list of numbers"),
         ("td.C_z.T_w", {"xyz": [0, 0, 0], "rot": [0, 0, 0]}, "expected {xyz"),
         ("td", 5, "expected a mapping"),
     ],
@@ -438,8 +438,7 @@ def test_a_key_that_does_not_fit_a_robot_set_on_the_command_line_blames_the_comm
         ("puma.yaml", ["operator.algorithm=shared", "operator.C_o.kind=world"], "operator.C_o.kind"),
         # ... a joint C_o on a Cartesian plan (3001 of 3001 cycles saturated) ...
         ("puma_teleop.yaml", ["operator.C_o.kind=joint"], "operator.C_o.kind"),
-        # ... a C_o whose T_w differs from C_z's (used in C_z unconverted) ...
-        ("puma_teleop.yaml", ["operator.C_o.T_w={xyz: [0.1, 0, 0], rpy: [0, 0, 0]}"], "operator.C_o"),
+        # ... a C_o of another kind than C_z's (a world C_o with other frames is mapped: test_operator_mapping) ...
         ("puma_teleop.yaml", ["operator.C_o.kind=end_effector"], "operator.C_o"),
         # ... and a joint-space law on a Cartesian plan (θ_d left at the start)
         ("puma_cartesian.yaml", ["td.servo_algorithm=computed_torque"], "td.servo_algorithm"),

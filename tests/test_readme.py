@@ -125,3 +125,16 @@ def test_the_client_block_runs_as_written_against_an_idle_run(capsys: pytest.Cap
     assert scope["s"].q.shape == (6,)  # type: ignore[attr-defined]
     assert capsys.readouterr().out.strip() == "done"  # print(cmd.wait(timeout=10))
     assert scope["rec"]["q"].shape == (6,)  # type: ignore[index]
+
+
+def test_the_readme_counts_the_demos_node_processes() -> None:
+    """The README's "starts nine node processes (ten with obstacles, ...)": the node set of puma.yaml."""
+    from nasrem.config import load_config
+    from nasrem.nodeset import build_node_specs
+
+    words = {"eight": 8, "nine": 9, "ten": 10, "eleven": 11}
+    said, with_obstacles = re.search(r"starts (\w+) node processes \((\w+) with obstacles", README).groups()
+    cfg = load_config(ROOT / "configs" / "puma.yaml")
+    assert words[said] == len(build_node_specs(cfg))
+    cfg["obstacles"] = [{"center": [0.5, 0.0, 0.5], "radius": 0.1, "eta": 1.0, "rho0": 0.2}]
+    assert words[with_obstacles] == len(build_node_specs(cfg))

@@ -12,6 +12,7 @@ from nasrem.bench.report import format_report
 from nasrem.bench.runner import run_bench
 from nasrem.config import load_config
 from nasrem.errors import ConfigError
+from nasrem.run.summary import check_output_folder
 
 
 # -- command line ----------------------------------------------------------------------------------
@@ -39,6 +40,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """``nasrem bench``: measure, print the tables, optionally write the JSON report."""
     if args.repeats < 1:
         raise ConfigError("--repeats", f"must be >= 1, got {args.repeats}")
+    check_output_folder("--summary", args.summary)
     config = Path(args.config)
     if args.config == DEFAULT_CONFIG and not config.exists():  # run from elsewhere: the checkout's demo
         config = Path(__file__).resolve().parents[1] / DEFAULT_CONFIG

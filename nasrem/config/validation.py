@@ -31,11 +31,15 @@ def _schema_at(key: str) -> Field | dict[str, Any]:
         if rest.split(".")[0] not in ROBOT_MAPPING_KEYS:
             raise ConfigError(key, f"unknown key; allowed under robot: {', '.join(ROBOT_MAPPING_KEYS)}")
         return Field("any")
-    for part in key.split("."):
+    parts = key.split(".")
+    for i, part in enumerate(parts):
         if not isinstance(node, dict) or part not in node:
-            parent = key.rsplit(".", 1)[0] if "." in key else ""
+            parent = ".".join(parts[:i])  # the section that holds the unknown part
             allowed = sorted(node) if isinstance(node, dict) else []
-            raise ConfigError(key, f"unknown key; allowed{' under ' + parent if parent else ''}: {', '.join(allowed)}")
+            if not allowed:
+                raise ConfigError(key, f"unknown key: {parent} is a value, not a section")
+            where = f"under {parent}" if parent else "at the top level"
+            raise ConfigError(key, f"unknown key {part!r}; allowed {where}: {', '.join(allowed)}")
         node = node[part]
     return node
 
@@ -81,7 +85,8 @@ def _check(key: str, field: Field, value: Any) -> Any:
         if isinstance(value, int | float) and not isinstance(value, bool):
             value = [value]
         if not isinstance(value, list | tuple) or not value:
-            raise ConfigError(key, f"expected a list of numbers, got {value!r}")
+            what = f"a list of {field.size} numbers" if field.size is not None else "a number or a list of numbers"
+            raise ConfigError(key, f"expected {what}, got {value!r}")
         out = [_check(f"{key}[{i}]", Field("float"), x) for i, x in enumerate(value)]
         if field.size is not None and len(out) != field.size:
             raise ConfigError(key, f"expected {field.size} values, got {len(out)}")
@@ -140,8 +145,8 @@ def validate_section(section: str, data: Any) -> dict[str, Any]:
 
 def parse_override(item: str) -> tuple[str, Any]:
     """``KEY=VALUE`` → (dotted key, YAML-parsed value); the key must exist in the schema."""
-    if "=" not in item:
-        raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
+    if "=" not in item or not item.split("=", 1)[0].strip():
+        raise ConfigError("", f"expected KEY=VALUE, got {item!r}")
     key, raw = item.split("=", 1)
     key = key.strip()
     _schema_at(key)
@@ -154,6 +159,11 @@ def parse_override(item: str) -> tuple[str, Any]:
 
 def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
     parts = key.split(".")
+    robot = data.get("robot")
+    if parts[0] == "robot" and len(parts) > 1 and isinstance(robot, str):
+        # --set robot.KEY=... on a robot given by name or file: the mapping form of the same robot
+        # (a URDF or MJCF file is its file:, a shipped name or robot YAML its description:)
+        data["robot"] = {"file" if Path(robot).suffix.lower() in (".urdf", ".xml", ".mjcf") else "description": robot}
     node = data
     for p in parts[:-1]:
         nxt = node.get(p)
@@ -342,8 +352,9 @@ def _check_force(cfg: dict[str, Any], data: dict[str, Any], initial: bool) -> No
 
 def _check_task_space(cfg: dict[str, Any]) -> None:
     """Refuse what job assignment cannot map (the task-space contract): a joint-space law has no θ_d
-    for a Cartesian plan; the operator's set point is used in C_z as it comes, so in teleoperation and
-    shared control C_o must be the plan's space and, for a Cartesian one, C_z itself (kind, T_w, T_ee).
+    for a Cartesian plan; in teleoperation and shared control C_o must be the plan's space and, for a
+    Cartesian one, of C_z's kind; world C_o and C_z may differ in T_w and T_ee (job assignment composes
+    them, nasrem.td.operator_mapping), except under hybrid_force, whose f_0 is along C_z's axes.
     """
     try:
         _check_task_space_keys(cfg)
@@ -372,11 +383,21 @@ def _check_task_space_keys(cfg: dict[str, Any]) -> None:
             f"with {who} the operator's set point replaces the plan's, so C_o must be the plan's space: C_o "
             f"{co['kind']} on a {space} plan (td.trajectory.space) cannot be mapped",
         )
-    if space == "cartesian" and (co["kind"] != cz["kind"] or co["T_w"] != cz["T_w"] or co["T_ee"] != cz["T_ee"]):
+    if space != "cartesian":
+        return
+    frames_differ = co["T_w"] != cz["T_w"] or co["T_ee"] != cz["T_ee"]
+    if co["kind"] != cz["kind"] or (frames_differ and co["kind"] != "world"):
         raise ConfigError(
             "operator.C_o",
-            f"with {who} the operator's Cartesian set point is used in C_z as it is: C_o (kind {co['kind']}, "
-            f"T_w, T_ee) must equal td.C_z (kind {cz['kind']}, T_w, T_ee)",
+            f"with {who} the operator's Cartesian set point is mapped into C_z by composing the frames of two "
+            f"world systems only: C_o (kind {co['kind']}, T_w, T_ee) must be of td.C_z's kind ({cz['kind']}), "
+            "and equal to it unless both are world",
+        )
+    if frames_differ and td["servo_algorithm"] == "hybrid_force":
+        raise ConfigError(
+            "operator.C_o",
+            f"with {who} under hybrid_force the operator's f_0 is along td.C_z's axes: C_o's T_w and T_ee must "
+            "equal td.C_z's",
         )
 
 
@@ -433,7 +454,7 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[st
     """
     p = Path(path)
     if not p.is_file():
-        raise ConfigError("", f"no such config file: {p}")
+        raise ConfigError("", f"{p} is a directory, not a config file" if p.is_dir() else f"no such config file: {p}")
     data = read_yaml(p)
     if data is None:
         data = {}
@@ -446,11 +467,13 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[st
     elif isinstance(data.get("robot"), dict) and isinstance(data["robot"].get("file"), str):
         data["robot"]["file"] = str(Path(robot_relative_to(p.parent, data["robot"]["file"])).resolve())
     set_keys: list[str] = []
+    bad_sets: list[ConfigError] = []  # (an unknown key or a bad KEY=VALUE: reported with the rest)
     for item in overrides or []:
         try:
             key, value = parse_override(item)
         except ConfigError as exc:
-            raise exc.with_source("--set") from None
+            bad_sets.append(exc.with_source("--set"))
+            continue
         apply_override(data, key, value)
         set_keys.append(key)
 
@@ -461,9 +484,11 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> dict[st
     try:
         cfg = validate(data)
     except ConfigErrors as exc:
-        raise exc.attributed(source_of) from None
+        raise ConfigErrors(bad_sets + exc.attributed(source_of).errors) from None
     except ConfigError as exc:
-        raise exc.with_source(source_of(exc)) from None
+        raise_all([*bad_sets, exc.with_source(source_of(exc))])
+        raise
+    raise_all(bad_sets)
     cfg["source"] = str(p)
     cfg["overrides"] = list(overrides or [])  # the --set items as given, for the run summary
     return cfg

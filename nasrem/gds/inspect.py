@@ -85,6 +85,8 @@ def snapshot_text(gds: GlobalDataSystem, now_ns: int | None = None, fields: bool
             r = gds.reader(name)
             out = r.new_value()
             meta = r.read(out)
+            if now_ns is None:  # read after the record: a record published meanwhile is not younger than now
+                now = time.monotonic_ns()
             age = AGE_NEVER_NS if meta.seq == 0 else now - meta.t_ns
             flag = "" if meta.consistent else "  (busy: snapshot unavailable)"
             lines.append(
@@ -149,8 +151,8 @@ def inspect_main(name: str | None, once: bool = False, interval_s: float = 0.5, 
     """Print the records of segment ``name`` (default: the only live run's) once or every ``interval_s``
     [s]; without a name and without exactly one live run, the segment list and how to choose.
 
-    Returns an exit code: 0 on Ctrl-C or when the run ends (or for the list), 1 if the segment cannot be
-    attached.
+    Returns an exit code: 0 on Ctrl-C or when the run ends (or for the list of several runs), 1 if the
+    segment cannot be attached or no run is live (as ``nasrem set`` and ``nasrem stop``).
     """
     stream = sys.stdout if out is None else out
     if name is None:
@@ -158,7 +160,7 @@ def inspect_main(name: str | None, once: bool = False, interval_s: float = 0.5, 
         if name is None:
             print(segments_text(), file=stream)
             print(f"nasrem inspect: {why}", file=stream)
-            return 0
+            return 1 if why.startswith("no live run") else 0
     try:
         gds = GlobalDataSystem.attach_any(name)
     except GdsError as exc:

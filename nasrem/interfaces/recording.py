@@ -207,7 +207,7 @@ def read_recording(path: str | Path) -> Recording:
     foreign file, or one of a newer format version."""
     p = Path(path)
     if not p.is_file():
-        raise RecordingError(p, "no such recording")
+        raise RecordingError(p, "a directory, not a recording" if p.is_dir() else "no such recording")
     try:
         with pa.memory_map(str(p), "r") as source:
             reader = ipc.open_file(source)

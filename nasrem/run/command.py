@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from nasrem.config import load_config
@@ -11,7 +10,7 @@ from nasrem.errors import ConfigError
 from nasrem.initial import initial_configuration
 from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
 from nasrem.run.runner import run, run_duration_s
-from nasrem.run.summary import print_summary_table, report_summary
+from nasrem.run.summary import check_output_folder, print_summary_table, report_summary
 from nasrem.viewer.rerun_mode import parse_rerun_option
 
 
@@ -84,8 +83,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         check_bridge(cfg["bridge"])  # before any process starts
     record = getattr(args, "record", None)
-    if record is not None and not Path(record).resolve().parent.is_dir():
-        raise ConfigError("--record", f"no such folder for the recording: {Path(record).resolve().parent}")
+    check_output_folder("--record", record)
+    check_output_folder("--summary", args.summary)
     summary = run(cfg, duration, quiet=args.quiet, rerun=mode, record=record, bridge=bridge is not None)
     print_summary_table(summary)
     if "viewer" in summary:

@@ -25,7 +25,7 @@ from nasrem.errors import ConfigError
 from nasrem.interfaces.recording import Recording, RecordingError, read_recording
 from nasrem.replay.compare import ReplayComparison
 from nasrem.requests import revalidate
-from nasrem.run.summary import report_summary
+from nasrem.run.summary import check_output_folder, report_summary
 
 
 def replay_config(rec: Recording, config: str | None, sets: list[str]) -> dict[str, Any]:
@@ -188,6 +188,7 @@ def print_replay(r: dict[str, Any]) -> None:
 def cmd_replay(args: argparse.Namespace) -> int:
     if args.rate is not None and args.rate < 0:
         raise ConfigError("--rate", f"must be >= 0, got {args.rate}")
+    check_output_folder("--summary", args.summary)
     from nasrem.viewer.rerun_mode import parse_rerun_option
 
     summary = run_replay(

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -210,6 +211,9 @@ def check_before_the_first_torque(cfg: dict[str, Any], desc: RobotDescription | 
 def cmd_robot_check(args: argparse.Namespace) -> int:
     robot: Any = args.robot
     if args.base_link or args.tip_link:
+        if Path(args.robot).suffix.lower() not in (".urdf", ".xml", ".mjcf"):
+            option = "--tip-link" if args.tip_link else "--base-link"
+            raise ConfigError(option, f"chooses the chain of a URDF or MJCF file; {args.robot} is not one")
         robot = {"file": args.robot, "base_link": args.base_link, "tip_link": args.tip_link}
     desc = RobotDescription.load(robot)
     print(f"{desc.name}: {desc.dof} joints ({', '.join(desc.joint_names())})")

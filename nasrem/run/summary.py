@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.errors import ConfigError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.run.goals import EXIT_DIVERGED, judge_goals
 from nasrem.run.monitor import RunMonitor
@@ -69,6 +70,13 @@ def _payload_summary(gds: GlobalDataSystem, cfg: dict[str, Any]) -> dict[str, An
         "filter_hz": p["filter_hz"],
         "forgetting": p["forgetting"],
     }
+
+
+def check_output_folder(option: str, path: str | None) -> None:
+    """ConfigError (exit 2, before anything runs) when the folder ``path`` would be written into is
+    missing: a run's figures must not be lost at its end."""
+    if path is not None and not Path(path).resolve().parent.is_dir():
+        raise ConfigError(option, f"no such folder: {Path(path).resolve().parent}")
 
 
 def report_summary(summary: dict[str, Any], path: str | None, what: str = "nasrem: run") -> int:

@@ -8,7 +8,7 @@ import sys
 
 from nasrem.config import load_config
 from nasrem.errors import ConfigError
-from nasrem.run.summary import report_summary
+from nasrem.run.summary import check_output_folder, report_summary
 from nasrem.soak.faults import FAULT_SYNTAX, SoakOptions, parse_cores, parse_fault
 from nasrem.soak.report import print_soak_report
 from nasrem.soak.runner import run_soak
@@ -66,6 +66,7 @@ def options_from_args(args: argparse.Namespace) -> SoakOptions:
 def cmd_soak(args: argparse.Namespace) -> int:
     """``nasrem soak``: returns 0 when every safety check passed, 1 otherwise."""
     options = options_from_args(args)
+    check_output_folder("--summary", args.summary)
     cfg = load_config(args.config, args.set)
     summary = run_soak(cfg, options, quiet=args.quiet)
     print_soak_report(summary)
