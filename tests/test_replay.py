@@ -172,6 +172,70 @@ def test_a_nasrem_set_during_the_run_is_replayed_at_its_tick(tmp_path: Path) -> 
     assert r["identical"], r["first_difference"]
 
 
+def test_a_keyboard_teleoperation_run_replays_input_by_input(tmp_path: Path) -> None:
+    """Key presses written on op.device while a lockstep run goes on (the supervisor's polls land them at
+    ticks nobody chose): the operator logs each value it took with its tick, the recording keeps them,
+    and the replay publishes them again for the same ticks, so the run replays bit for bit."""
+    from nasrem.gds.global_data_system import GlobalDataSystem
+    from nasrem.gds.status import Status
+
+    presses: list[int] = []
+
+    def press(sup: Any, mon: Any, health: Any) -> None:
+        if len(presses) < 3 and mon.last_tick > 200 * (len(presses) + 1):
+            dev = GlobalDataSystem.attach(sup.gds.name, sup.gds.layout, "teleop")
+            w = dev.writer("op.device")
+            w.value["seq"], w.value["engaged"] = len(presses) + 1, True
+            w.value["offset"][:] = 0.0
+            w.value["offset"][len(presses)] = 0.01
+            w.publish(len(presses) + 1, Status.OK)
+            dev.close()
+            presses.append(mon.last_tick)
+
+    cfg = load_config(ROOT / "configs" / "puma_teleop.yaml", ["operator.input=keyboard"])
+    cfg["clock"] = "lockstep"
+    path = tmp_path / "teleop.arrow"
+    recorded = run(cfg, 1.5, quiet=True, record=path, on_poll=press)
+    assert len(presses) == 3 and recorded["recording"]["lossless"], recorded["recording"]
+    rec = read_recording(path)
+    taken = [e for events in rec.inputs.values() for e in events]
+    assert [e["record"] for e in taken] == ["op.device"] * 3
+    plain = run(cfg, 1.5, quiet=True)
+    assert recorded["servo_digest"] != plain["servo_digest"]  # the presses moved the arm
+    r = run_replay(str(path))["replay"]
+    assert r["identical"], r["first_difference"]
+
+
+def test_a_level_2_commanded_run_replays_command_by_command(tmp_path: Path) -> None:
+    """A client's move on the idle PUMA mid-run: the executor logs the command it took with its tick,
+    and the replay (no Level-2 process in it) publishes it again for that tick: bit for bit."""
+    from nasrem.client.local import Arm
+
+    clients: list[Arm] = []
+
+    def command(sup: Any, mon: Any, health: Any) -> None:
+        if not clients and mon.last_tick > 300:
+            arm = Arm(sup.gds.name, name="replay-test")
+            arm.move_joints(arm.state().q + 0.1, duration=0.5)
+            clients.append(arm)
+
+    cfg = load_config(ROOT / "configs" / "puma_idle.yaml")
+    cfg["clock"] = "lockstep"
+    path = tmp_path / "commanded.arrow"
+    try:
+        recorded = run(cfg, 2.0, quiet=True, record=path, on_poll=command)
+    finally:
+        for arm in clients:
+            arm.close()
+    rec = read_recording(path)
+    taken = [e["record"] for events in rec.inputs.values() for e in events]
+    assert taken == ["l2.command"], taken
+    plain = run(cfg, 2.0, quiet=True)
+    assert recorded["servo_digest"] != plain["servo_digest"]  # the command moved the arm
+    r = run_replay(str(path))["replay"]
+    assert r["identical"], r["first_difference"]
+
+
 def test_a_real_time_recording_replays_and_its_first_difference_is_attributed(tmp_path: Path) -> None:
     """A real-time run (no timing is asserted: whatever the host does, the report says why the lockstep
     replay differs where it first does in a deciding field, and the timing fields are set apart)."""
@@ -211,7 +275,7 @@ def test_samples_the_recording_has_no_row_for_are_counted_not_compared() -> None
         for s, ring in (("sensors", "hist.sensors"), ("hw", "hist.hw"), ("sp", "hist.sp"), ("servo", "hist.servo"))
     }
     present = {s: np.zeros(rows, dtype=bool) for s in streams}
-    rec = Recording("x", {"rate_hz": "1000"}, {}, np.arange(-1, rows - 1), streams, present, {})
+    rec = Recording("x", {"rate_hz": "1000"}, {}, np.arange(-1, rows - 1), streams, present, {}, {})
     cmp = ReplayComparison(rec)
     got = np.zeros(3, dtype=dts["hist.servo"])
     got["src_tick"] = [0, 1, 2]

@@ -12,7 +12,11 @@ of its record, named ``<stream>.<field>`` (``docs/recording.md`` lists them):
 
 and ``requests`` (utf8, null on most rows): the ``nasrem set`` requests answered at that tick, a JSON
 list of ``{id, key, value, owner, status, message}`` (``owner``: td, wm, op or l2, whose cycle of that
-tick applied or refused it), which a replay sends again at the same tick.
+tick applied or refused it), which a replay sends again at the same tick; and ``inputs`` (utf8, null on
+most rows): the inputs from outside the node set its consumer took at that tick (``op.device`` by the
+operator, ``l2.command`` by the executor, from their change logs ``hist.op_device`` and
+``hist.l2_command``), a JSON list of ``{record, bytes}`` (the value's bytes, base64), which a replay
+publishes again for the same tick.
 
 Scalars are Arrow columns of their numpy type; an array field is a fixed-size list of its flattened
 values, its shape in the field's metadata (``shape``, JSON). A tick a stream has no sample for (a late
@@ -79,7 +83,11 @@ def _arrow_type(base: np.dtype) -> pa.DataType:
 
 def schema_for(dtypes: dict[str, np.dtype], metadata: dict[str, str]) -> pa.Schema:
     """The table's schema: ``tick``, the requests, and every stream's fields (module docstring)."""
-    fields = [pa.field("tick", pa.int64(), nullable=False), pa.field("requests", pa.utf8())]
+    fields = [
+        pa.field("tick", pa.int64(), nullable=False),
+        pa.field("requests", pa.utf8()),
+        pa.field("inputs", pa.utf8()),
+    ]
     for stream, dtype in dtypes.items():
         for name, base, shape in _descr(dtype):
             t = _arrow_type(np.dtype(base))
@@ -119,6 +127,7 @@ class RecordingWriter:
         self._latest = {s: -1 for s in dtypes}
         self._next = -1  # the first tick not yet written (-1: the arm's sample before the first tick)
         self._requests: dict[int, list[dict[str, Any]]] = {}
+        self._inputs: dict[int, list[dict[str, Any]]] = {}
         self.rows = 0
         self.samples = {s: 0 for s in dtypes}
 
@@ -136,6 +145,10 @@ class RecordingWriter:
             tick = self._next
         self._requests.setdefault(int(tick), []).append(request)
 
+    def add_input(self, tick: int, event: dict[str, Any]) -> None:
+        """An input taken at ``tick`` (``{record, bytes}``, written with that tick's row)."""
+        self._inputs.setdefault(max(int(tick), self._next), []).append(event)
+
     def flush(self, final: bool = False) -> None:
         """Write the rows every stream has passed (all of them when ``final``)."""
         latest = self._latest.values()
@@ -144,7 +157,12 @@ class RecordingWriter:
             return
         ticks = np.arange(self._next, upto, dtype=np.int64)
         requests = [json.dumps(self._requests.pop(int(t))) if int(t) in self._requests else None for t in ticks]
-        columns: list[pa.Array] = [pa.array(ticks), pa.array(requests, type=pa.utf8())]
+        inputs = [json.dumps(self._inputs.pop(int(t))) if int(t) in self._inputs else None for t in ticks]
+        columns: list[pa.Array] = [
+            pa.array(ticks),
+            pa.array(requests, type=pa.utf8()),
+            pa.array(inputs, type=pa.utf8()),
+        ]
         for stream, dtype in self.dtypes.items():
             key = STREAMS[stream][1]
             chunks = self._pending[stream]
@@ -196,6 +214,7 @@ class Recording:
     streams: dict[str, np.ndarray]  # stream -> structured array (rows,), zeros where absent
     present: dict[str, np.ndarray]  # stream -> (rows,) bool
     requests: dict[int, list[dict[str, Any]]]  # tick -> the nasrem set requests answered at it
+    inputs: dict[int, list[dict[str, Any]]]  # tick -> the inputs taken at it ({record, bytes})
 
     @property
     def rows(self) -> int:
@@ -232,6 +251,11 @@ def read_recording(path: str | Path) -> Recording:
         for t, text in zip(ticks, table.column("requests").to_pylist(), strict=True):
             if text:
                 requests[int(t)] = json.loads(text)
+    inputs: dict[int, list[dict[str, Any]]] = {}
+    if "inputs" in table.column_names:  # (a recording of before the input logs has none)
+        for t, text in zip(ticks, table.column("inputs").to_pylist(), strict=True):
+            if text:
+                inputs[int(t)] = json.loads(text)
     streams, present = {}, {}
     for stream, fields in descr.items():
         dtype = _dtype_of(fields)
@@ -252,4 +276,4 @@ def read_recording(path: str | Path) -> Recording:
                 rows[name][mask] = col.drop_null().to_numpy(zero_copy_only=False)
         streams[stream] = rows
         present[stream] = mask if mask is not None else np.zeros(len(ticks), dtype=bool)
-    return Recording(str(p), meta, config, ticks, streams, present, requests)
+    return Recording(str(p), meta, config, ticks, streams, present, requests, inputs)

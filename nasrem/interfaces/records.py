@@ -37,6 +37,8 @@ record                 writer          content (§ of the note)
 ``td.progress``        ``executor``    which command the plan is in, which are done or aborted
 ``l2.state``           ``l2``          who holds the command lease, the queue, whether commands are taken
 ``hist.l2``            ``l2``          ring: every status of every command
+``hist.op_device``     ``operator``    ring: each ``op.device`` value the operator took, with its tick
+``hist.l2_command``    ``executor``    ring: each ``l2.command`` the executor took, with its tick
 ``td.ack`` …           the applier     the status returned for each request (§2): ``td.ack`` (executor),
                                        ``wm.ack`` (coordinator), ``op.ack`` (operator), ``l2.ack`` (prim)
 ``sp.ack``             ``sp``          SP's status for each of World Modeling's requests (``wm.sp_request``, §2.1)
@@ -64,7 +66,10 @@ from nasrem.interfaces.vocabulary import MAX_CLIENTS, MAX_COMMAND_POINTS, MAX_OB
 
 HISTORY_CAPACITY = 1 << 16  # samples: 65 s at 1 kHz
 #: Rings of events rather than samples, and their capacity.
-EVENT_RING_CAPACITY = {"hist.l2": 4096}
+#: Input change logs (ring -> the record its consumer logs each new value of): the operator's device
+#: (``nasrem teleop``) and Level 2's commands.
+INPUT_LOGS = {"hist.op_device": "op.device", "hist.l2_command": "l2.command"}
+EVENT_RING_CAPACITY = {"hist.l2": 4096, "hist.op_device": 4096, "hist.l2_command": 4096}
 KEY_BYTES = 96
 VALUE_BYTES = 256
 MESSAGE_BYTES = 200
@@ -458,6 +463,10 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
         ),
     }
     dts["hist.sensors"] = dts["hw.sensors"]
+    # The inputs from outside the node set as their consumer took them, at the tick it did (a change log:
+    # latest-value records lose what comes between two samples; a recording replays these).
+    for ring, record in INPUT_LOGS.items():
+        dts[ring] = _dt([("tick", "i8"), ("value", dts[record])])
     return dts
 
 

@@ -84,7 +84,9 @@ class OperatorNode(Node):
     @classmethod
     def declare(cls, config: dict[str, Any]) -> Ports:
         """Requests and the live input device (``nasrem teleop``) come from outside the node set."""
-        return Ports(watches=["cmd.request", "op.device"], outputs=["op.params", "op.setpoint", "op.ack"])
+        return Ports(
+            watches=["cmd.request", "op.device"], outputs=["op.params", "op.setpoint", "op.ack", "hist.op_device"]
+        )
 
     def configure(self, ctx: NodeContext) -> None:
         self.cfg = ctx.config
@@ -94,6 +96,9 @@ class OperatorNode(Node):
         self.setpoint_out = ctx.writer("op.setpoint")
         self.inbox = RequestInbox(ctx, "op.ack")
         self.device = LatestValue(ctx.reader("op.device"))
+        self.device_log = ctx.ring_writer("hist.op_device")  # each device value taken, with its tick
+        self._device_entry = self.device_log.new_sample()
+        self._device_taken = False
         self.q0 = initial_configuration(self.cfg, self.robot)
         self.fixed_algorithm = self.cfg["td"]["servo_algorithm"] == "hybrid_force"
         self._apply(self.cfg)
@@ -149,8 +154,8 @@ class OperatorNode(Node):
         sp = self.setpoint_out.value
         sp["kind"] = CZ_KINDS[self.co.kind]
         if self.keyboard:
-            self.device.poll()
             press = 0.0
+            self._device_taken = self.device.poll() or self._device_taken
             if self.device.published:
                 k = min(6, self._device_target.size)
                 self._device_target[:k] = self.device.value["offset"][:k]
@@ -190,6 +195,12 @@ class OperatorNode(Node):
 
         self.cfg = self.inbox.serve(self.cfg, tick, apply)
         self._sample(tick * self.base_ns * 1e-9)
+        if self._device_taken:  # logged for a recording's replay (nasrem.interfaces.records INPUT_LOGS)
+            self._device_taken = False
+            e = self._device_entry
+            e["tick"] = tick
+            e["value"] = self.device.value
+            self.device_log.append(e)
         sp = self.setpoint_out.value
         sp["tick"] = tick
         self.setpoint_out.publish(tick, Status.OK)

@@ -11,7 +11,10 @@ plant instead). ``replay.rate`` paces it: 0 as fast as the node set goes, R: R t
 from __future__ import annotations
 
 import time
+from base64 import b64decode
 from typing import Any
+
+import numpy as np
 
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
@@ -56,8 +59,18 @@ class ReplaySourceNode(Node):
             for r in reqs:
                 self.requests.setdefault(tick if r["owner"] == "td" else tick - 1, []).append(r)
         self._cli: GlobalDataSystem | None = None
-        if self.requests:
+        if self.requests or rec.inputs:
             self._cli = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="l2")
+        # The recorded inputs (op.device, l2.command), published again so that their consumer takes each
+        # at the recorded tick: the executor's in the same tick, the operator's (every 2+ ticks) one earlier.
+        self.inputs: dict[int, list[tuple[str, bytes]]] = {}
+        for tick, events in rec.inputs.items():
+            for e in events:
+                at = tick if e["record"] == "l2.command" else tick - 1
+                self.inputs.setdefault(at, []).append((e["record"], b64decode(e["bytes"])))
+        self._teleop: GlobalDataSystem | None = None
+        if any(r == "op.device" for events in self.inputs.values() for r, _ in events):
+            self._teleop = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="teleop")
         # --step: ticks are published up to replay.control's allowed_tick, the supervisor moving it on.
         self.stepped = bool(cfg["replay"].get("step", False))
         self.control = ctx.reader("replay.control")
@@ -68,7 +81,16 @@ class ReplaySourceNode(Node):
         self.t0_ns = time.monotonic_ns()
         self._publish_row(-1)
 
+    def _publish_inputs(self, tick: int) -> None:
+        for record, raw in self.inputs.get(tick, ()):
+            handle = self._teleop if record == "op.device" else self._cli
+            assert handle is not None
+            w = handle.writer(record)
+            w.value[...] = np.frombuffer(raw, dtype=w.value.dtype).reshape(w.value.shape)
+            w.publish(tick, Status.OK)
+
     def _publish_row(self, tick: int) -> None:
+        self._publish_inputs(tick)
         if self._cli is not None and tick in self.requests:
             w = self._cli.writer("cmd.request")
             for r in self.requests[tick]:
@@ -87,9 +109,10 @@ class ReplaySourceNode(Node):
             self.hist.append(self.hw_rows[i : i + 1])
 
     def shutdown(self) -> None:
-        if self._cli is not None:
-            self._cli.close()
-            self._cli = None
+        for handle in (self._cli, self._teleop):
+            if handle is not None:
+                handle.close()
+        self._cli = self._teleop = None
 
     def _wait_for_step(self, tick: int) -> None:
         """Wait (beating the heartbeat) until the supervisor allows ``tick`` (``--step``)."""

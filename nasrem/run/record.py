@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import platform
+from base64 import b64encode
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.initial import with_start_configuration
 from nasrem.interfaces.recording import STREAMS, RecordingWriter
+from nasrem.interfaces.records import INPUT_LOGS
 
 READ_CHUNK = 4096
 #: The processes that answer nasrem set requests, each on its own ack record.
@@ -43,6 +45,7 @@ class RunRecorder:
         self.writer: RecordingWriter | None = None
         self.readers: dict[str, RingReader] = {}
         self.lost = {s: 0 for s in STREAMS}
+        self.lost_inputs = 0
 
     def attach(self, gds: GlobalDataSystem) -> None:
         # The nasrem set requests (cmd.request) and their answers (the owners' acks, with the tick).
@@ -66,6 +69,7 @@ class RunRecorder:
             "python": platform.python_version(),
         }
         self.writer = RecordingWriter(self.path, dtypes, meta)
+        self._input_logs = {record: gds.ring_reader(ring, start="oldest") for ring, record in INPUT_LOGS.items()}
         self._bufs = {s: r.new_buffer(READ_CHUNK) for s, r in self.readers.items()}
 
     def _poll_requests(self) -> None:
@@ -90,11 +94,26 @@ class RunRecorder:
                  "message": _text(a["message"])},
             )  # fmt: skip
 
+    def _poll_inputs(self) -> None:
+        """Each input a node took (its change log) with the tick it took it at, its value's bytes."""
+        assert self.writer is not None
+        for record, reader in self._input_logs.items():
+            buf = reader.new_buffer(READ_CHUNK)
+            while True:
+                n, lost = reader.read_new(buf)
+                self.lost_inputs += lost
+                for e in buf[:n]:
+                    event = {"record": record, "bytes": b64encode(e["value"].tobytes()).decode()}
+                    self.writer.add_input(int(e["tick"]), event)
+                if n < len(buf):
+                    break
+
     def drain(self) -> None:
         """Everything new in the rings into the file (the rows every stream has passed)."""
         if self.writer is None:
             return
         self._poll_requests()
+        self._poll_inputs()
         for stream, reader in self.readers.items():
             buf = self._bufs[stream]
             while True:
@@ -120,6 +139,7 @@ class RunRecorder:
             "samples": dict(w.samples),
             "servo_cycles": servo_cycles,
             "lost": dict(self.lost),
-            "lossless": not any(self.lost.values()) and w.samples["servo"] == servo_cycles,
+            "lost_inputs": self.lost_inputs,
+            "lossless": not any(self.lost.values()) and not self.lost_inputs and w.samples["servo"] == servo_cycles,
             "bytes": self.path.stat().st_size,
         }

@@ -115,11 +115,15 @@ class CommandFollower:
     Args:
         plan: the run's joint plan.
         command: the ``l2.command`` reader; progress: the ``td.progress`` writer.
-        period_s: the servo period [s].
+        period_s: the servo period [s]; log: the ``hist.l2_command`` ring writer (None: not logged).
     """
 
-    def __init__(self, plan: CommandPlan, command: Any, progress: Any, period_s: float, stop_ticks: int) -> None:
+    def __init__(
+        self, plan: CommandPlan, command: Any, progress: Any, period_s: float, stop_ticks: int, log: Any = None
+    ) -> None:
         self.plan = plan
+        self._log = log  # a ring of each command taken, with its tick (a recording replays them)
+        self._log_entry: Any = log.new_sample() if log is not None else None
         self.dt = period_s
         # What the record held before this process started is not taken again (see restore).
         self._command = LatestValue(command, skip_current=True)
@@ -162,6 +166,11 @@ class CommandFollower:
         if not self._command.poll():
             return
         v, p, plan = self._command.value, self._p, self.plan
+        if self._log is not None:
+            e = self._log_entry
+            e["tick"] = src
+            e["value"] = v
+            self._log.append(e)
         cid, kind = int(v["command_id"]), int(v["kind"])
         if kind in (CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS):
             m = int(v["n_points"])

@@ -103,7 +103,15 @@ class ServoTaskDecompositionNode(Node):
                 Input("op.setpoint", operator_lag),
             ],
             watches=["cmd.request", "run.stop", "l2.command"],
-            outputs=["td.params", "td.setpoint", "td.command", "td.ack", "td.progress", "hist.servo"],
+            outputs=[
+                "td.params",
+                "td.setpoint",
+                "td.command",
+                "td.ack",
+                "td.progress",
+                "hist.servo",
+                "hist.l2_command",
+            ],
             wake_on=["wm.kinematics" if kin_first else "sp.joint_state"],
         )
 
@@ -221,7 +229,12 @@ class ServoTaskDecompositionNode(Node):
         self.commands: CommandFollower | None = None
         if isinstance(self.trajectory, CommandPlan):
             self.commands = CommandFollower(
-                self.trajectory, g.reader("l2.command"), g.writer("td.progress"), self.dt, self._stop_ramp_ticks
+                self.trajectory,
+                g.reader("l2.command"),
+                g.writer("td.progress"),
+                self.dt,
+                self._stop_ramp_ticks,
+                log=g.ring_writer("hist.l2_command"),
             )
             if self._previous_progress is not None:
                 self.commands.restore(self._previous_progress, self._previous_q_d, self.plan_clock.s)
