@@ -300,7 +300,10 @@ def test_errors_name_the_file_or_set_whichever_holds_the_value(tmp_path):
     with pytest.raises(ConfigError, match=r"^--set: td.gains.kp\[1\]: expected a number"):
         load_config(p, ["servo.rate_hz=1e3", "td.gains={kp: [1, x]}"])  # a section set whole
     with pytest.raises(ConfigError, match=r"^--set: wm.dynamics.periods: unknown key"):
+        load_config(p, ["wm.dynamics.periods=0.01", "servo.rate_hz=1e3"])
+    with pytest.raises(ConfigErrors) as several:  # an unknown --set key and the file's own problem, at once
         load_config(p, ["wm.dynamics.periods=0.01"])
+    assert [e.source for e in several.value.errors] == ["--set", str(p)]
     with pytest.raises(RobotNotFound, match=r"^--set: robot: unknown robot 'r2d2'"):
         load_config(p, ["servo.rate_hz=1e3", "robot=r2d2"])
 

@@ -93,3 +93,18 @@ def test_set_robot_key_works_on_a_robot_given_by_name() -> None:
 
 def test_robot_check_chain_options_on_a_robot_yaml_name_the_option() -> None:
     refused(nasrem("robot", "check", "puma560", "--tip-link", "foo"), "--tip-link", "URDF or MJCF")
+
+
+def test_every_problem_of_one_link_is_reported_at_once(tmp_path: Path) -> None:
+    """A new robot's first link with four mistakes: four lines (before, only the first)."""
+    from nasrem.description.robot_description import RobotDescription
+
+    path = tmp_path / "arm.yaml"
+    path.write_text(
+        "name: arm\nconvention: standard\nlinks:\n"
+        "  - {joint: rotational, a: 40cm, alfa: 0, d: 0, theta: 0, limits: [1, -1]}\n"
+    )
+    with pytest.raises(ConfigErrors) as exc:
+        RobotDescription.load(path)
+    keys = [e.key for e in exc.value.errors]
+    assert keys == ["links[0].alfa", "links[0].alpha", "links[0].joint", "links[0].a", "links[0].limits"], keys

@@ -146,7 +146,7 @@ def validate_section(section: str, data: Any) -> dict[str, Any]:
 def parse_override(item: str) -> tuple[str, Any]:
     """``KEY=VALUE`` → (dotted key, YAML-parsed value); the key must exist in the schema."""
     if "=" not in item or not item.split("=", 1)[0].strip():
-        raise ConfigError("", f"expected KEY=VALUE, got {item!r}")
+        raise ConfigError("", f"expected KEY=VALUE, got {item!r}", "--set")
     key, raw = item.split("=", 1)
     key = key.strip()
     _schema_at(key)
@@ -161,9 +161,11 @@ def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
     parts = key.split(".")
     robot = data.get("robot")
     if parts[0] == "robot" and len(parts) > 1 and isinstance(robot, str):
-        # --set robot.KEY=... on a robot given by name or file: the mapping form of the same robot
-        # (a URDF or MJCF file is its file:, a shipped name or robot YAML its description:)
-        data["robot"] = {"file" if Path(robot).suffix.lower() in (".urdf", ".xml", ".mjcf") else "description": robot}
+        # --set robot.KEY=... on a robot given by name or file: robot.file or robot.description gives
+        # another robot (a mapping of its own); any other key is the same robot's mapping form (a URDF or
+        # MJCF file is its file:, a shipped name or robot YAML its description:)
+        kind = "file" if Path(robot).suffix.lower() in (".urdf", ".xml", ".mjcf") else "description"
+        data["robot"] = {} if parts[1] in ("file", "description") else {kind: robot}
     node = data
     for p in parts[:-1]:
         nxt = node.get(p)

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from nasrem.description.sensors import WRIST_GAUGES, EncoderSheet, SensorSheet, WristSensorSheet
-from nasrem.errors import ConfigError, RobotNotFound, raise_all
+from nasrem.errors import ConfigError, ConfigErrors, RobotNotFound, raise_all
 from nasrem.yaml_file import read_yaml
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
@@ -225,6 +225,9 @@ class RobotDescription:
         def checked(f: Any, *args: Any) -> Any:
             try:
                 return f(*args)
+            except ConfigErrors as exc:  # (a link's several problems: each its own line)
+                errors.extend(exc.errors)
+                return None
             except ConfigError as exc:
                 errors.append(exc)
                 return None
@@ -500,43 +503,59 @@ class _Validator:
         return SensorSheet(WristSensorSheet.manufactured(WRIST_GAUGES, radius, seed, pose), EncoderSheet(int(cpr)))
 
     def link(self, key: str, row: Any) -> Link:
+        """One link row; every problem of the row at once (a ConfigErrors for several)."""
         if not isinstance(row, dict):
             raise self.fail(key, "expected a mapping")
+        errors: list[ConfigError] = []
+
+        def checked(f: Any, *args: Any, default: Any = None) -> Any:
+            try:
+                return f(*args)
+            except ConfigError as exc:
+                errors.append(exc)
+                return default
+
         allowed = {
             "joint", "a", "alpha", "d", "theta", "limits", "mass", "com", "inertia", "motor",
             "velocity_limit", "acceleration_limit",
         }  # fmt: skip
-        self.allowed_keys(key, row, allowed)
-        for required in ("joint", "a", "alpha", "d", "theta"):
-            if required not in row:
-                raise self.fail(f"{key}.{required}", "missing (required)")
-        joint = self.choice(f"{key}.joint", row["joint"], JOINT_TYPES)
+        checked(self.allowed_keys, key, row, allowed)
+        errors += [
+            self.fail(f"{key}.{k}", "missing (required)") for k in ("joint", "a", "alpha", "d", "theta") if k not in row
+        ]
+        joint = checked(self.choice, f"{key}.joint", row["joint"], JOINT_TYPES) if "joint" in row else None
+        dh = {
+            k: checked(self.number, f"{key}.{k}", row[k], default=0.0) for k in ("a", "alpha", "d", "theta") if k in row
+        }
         limits = None
         if row.get("limits") is not None:
-            lo, hi = self.vector(f"{key}.limits", row["limits"], 2)
-            if not lo < hi:
-                raise self.fail(f"{key}.limits", f"lower limit {lo} must be below upper limit {hi}")
-            limits = (lo, hi)
-        mass = self.number(f"{key}.mass", row.get("mass", 0.0))
+            pair = checked(self.vector, f"{key}.limits", row["limits"], 2)
+            if pair is not None and not pair[0] < pair[1]:
+                errors.append(self.fail(f"{key}.limits", f"lower limit {pair[0]} must be below upper limit {pair[1]}"))
+            elif pair is not None:
+                limits = (pair[0], pair[1])
+        mass = checked(self.number, f"{key}.mass", row.get("mass", 0.0), default=0.0)
         if mass < 0:
-            raise self.fail(f"{key}.mass", f"must be >= 0, got {mass}")
-        com = self.vector(f"{key}.com", row.get("com", [0, 0, 0]), 3)
-        inertia = self.vector(f"{key}.inertia", row.get("inertia", [0, 0, 0, 0, 0, 0]), 6)
+            errors.append(self.fail(f"{key}.mass", f"must be >= 0, got {mass}"))
+        com = checked(self.vector, f"{key}.com", row.get("com", [0, 0, 0]), 3, default=[0.0, 0.0, 0.0])
+        inertia = checked(self.vector, f"{key}.inertia", row.get("inertia", [0] * 6), 6, default=[0.0] * 6)
         if np.linalg.eigvalsh(_inertia_matrix(tuple(inertia))).min() < -1e-12:
-            raise self.fail(f"{key}.inertia", f"inertia tensor {inertia} is not positive semi-definite")
-        motor = self.motor(f"{key}.motor", row.get("motor"))
+            errors.append(self.fail(f"{key}.inertia", f"inertia tensor {inertia} is not positive semi-definite"))
+        motor = checked(self.motor, f"{key}.motor", row.get("motor"), default=Motor())
         rate_limits: list[float | None] = []
         for k in ("velocity_limit", "acceleration_limit"):
-            x = self.number(f"{key}.{k}", row[k]) if row.get(k) is not None else None
+            x = checked(self.number, f"{key}.{k}", row[k]) if row.get(k) is not None else None
             if x is not None and not x > 0:
-                raise self.fail(f"{key}.{k}", f"must be > 0, got {x:g}")
+                errors.append(self.fail(f"{key}.{k}", f"must be > 0, got {x:g}"))
             rate_limits.append(x)
+        raise_all(errors)
+        assert joint is not None  # (a missing or bad joint is one of the errors)
         return Link(
             joint=joint,
-            a=self.number(f"{key}.a", row["a"]),
-            alpha=self.number(f"{key}.alpha", row["alpha"]),
-            d=self.number(f"{key}.d", row["d"]),
-            theta=self.number(f"{key}.theta", row["theta"]),
+            a=dh["a"],
+            alpha=dh["alpha"],
+            d=dh["d"],
+            theta=dh["theta"],
             limits=limits,
             mass=mass,
             com=(com[0], com[1], com[2]),
