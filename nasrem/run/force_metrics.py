@@ -141,44 +141,14 @@ def force_metrics(
 ) -> dict[str, Any]:
     """The figures of the module docstring from per-tick arrays that start at the task's first sample
     (``f_set``: the force set point along n of each tick [N])."""
-    out = _task_metrics(phase, f_true, f_sensor, slide_error, depth, params, rate_hz, final_phase)
-    out["set_by"] = set_by
-    out["steady_rms_error_n"] = None if f_set is None else _steady_rms(phase, f_true, f_set, rate_hz)
-    if set_by != "task":  # the set point is not td.force.set_point_n
-        out.update(settle_s=None, rms_error_n=None, overshoot_ratio=None)
-        out["sensor"] = dict.fromkeys(out.get("sensor", {}))
-    return out
-
-
-def _steady_rms(phase: np.ndarray, f_true: np.ndarray, f_set: np.ndarray, rate_hz: float) -> float | None:
-    """RMS of f_true - f_set over the pressing ticks whose set point has stood for ``STEADY_S``."""
-    i = np.arange(f_set.size)
-    changed = np.ones(f_set.size, dtype=bool)
-    changed[1:] = ~(np.abs(np.diff(f_set)) <= 1e-9)  # (NaN, a tick without a sample, counts as a change)
-    since = i - np.maximum.accumulate(np.where(changed, i, 0))
-    pressing = (phase == ForcePhase.PRESS) | (phase == ForcePhase.SLIDE)
-    steady = pressing & (since >= STEADY_S * rate_hz) & np.isfinite(f_true)
-    if not steady.any():
-        return None
-    return _r(float(np.sqrt(np.mean((f_true[steady] - f_set[steady]) ** 2))))
-
-
-def _task_metrics(
-    phase: np.ndarray,
-    f_true: np.ndarray,
-    f_sensor: np.ndarray,
-    slide_error: np.ndarray,
-    depth: np.ndarray,
-    params: ForceTaskParams,
-    rate_hz: float,
-    final_phase: int,
-) -> dict[str, Any]:
-    f_set = params.set_point_n
+    f_goal = params.set_point_n
     out: dict[str, Any] = {
-        "set_point_n": f_set,
+        "set_point_n": f_goal,
         "completed": final_phase == ForcePhase.DONE,
         "final_phase": ForcePhase(final_phase).name.lower(),
         "reference": "MuJoCo contact force at the tool tip (mj_contactForce), along the force direction",
+        "set_by": set_by,
+        "steady_rms_error_n": None if f_set is None else _steady_rms(phase, f_true, f_set, rate_hz),
     }
     touching = np.flatnonzero(np.nan_to_num(f_true) > 0.0)
     if touching.size == 0:
@@ -188,9 +158,9 @@ def _task_metrics(
     released = np.flatnonzero(phase == ForcePhase.RELEASE)
     pressed = np.flatnonzero((phase == ForcePhase.PRESS) | (phase == ForcePhase.SLIDE))
     release = int(released[0]) if released.size else (int(pressed[-1]) + 1 if pressed.size else contact)
-    true = _against(f_true, contact, release, f_set, rate_hz)
+    true = _against(f_true, contact, release, f_goal, rate_hz)
     settle_at = contact + true.pop("settled_from_tick_offset", 0)
-    sensor = _against(f_sensor, contact, release, f_set, rate_hz)
+    sensor = _against(f_sensor, contact, release, f_goal, rate_hz)
     sensor.pop("settled_from_tick_offset", None)
     sliding = np.flatnonzero(phase == ForcePhase.SLIDE)
     motion = slide_error[sliding]
@@ -211,4 +181,20 @@ def _task_metrics(
             "stiffness_n_m": _r(float(np.nanmean(f)) / mean_depth) if mean_depth > 0 else None,
         },
     )
+    if set_by != "task":  # the set point is not td.force.set_point_n
+        out.update(settle_s=None, rms_error_n=None, overshoot_ratio=None)
+        out["sensor"] = dict.fromkeys(out.get("sensor", {}))
     return out
+
+
+def _steady_rms(phase: np.ndarray, f_true: np.ndarray, f_set: np.ndarray, rate_hz: float) -> float | None:
+    """RMS of f_true - f_set over the pressing ticks whose set point has stood for ``STEADY_S``."""
+    i = np.arange(f_set.size)
+    changed = np.ones(f_set.size, dtype=bool)
+    changed[1:] = ~(np.abs(np.diff(f_set)) <= 1e-9)  # (NaN, a tick without a sample, counts as a change)
+    since = i - np.maximum.accumulate(np.where(changed, i, 0))
+    pressing = (phase == ForcePhase.PRESS) | (phase == ForcePhase.SLIDE)
+    steady = pressing & (since >= STEADY_S * rate_hz) & np.isfinite(f_true)
+    if not steady.any():
+        return None
+    return _r(float(np.sqrt(np.mean((f_true[steady] - f_set[steady]) ** 2))))
