@@ -125,12 +125,17 @@ class RequestInbox:
         return new
 
     def answer(self, request_id: int, status: int, message: str, tick: int) -> None:
-        v = self.ack.value
-        v["request_id"] = request_id
-        v["status"] = status
-        v["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
-        v["tick"] = tick
-        self.ack.publish(max(tick, -1), status)
+        publish_ack(self.ack, request_id, status, message, tick)
+
+
+def publish_ack(ack: RecordWriter, request_id: int, status: int, message: str, tick: int) -> None:
+    """An acknowledgement record's answer (``*.ack``: request id, status, one-line message, tick)."""
+    v = ack.value
+    v["request_id"] = request_id
+    v["status"] = status
+    v["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
+    v["tick"] = tick
+    ack.publish(max(tick, -1), status)
 
 
 def attach_as(segment: str, process: str) -> GlobalDataSystem:

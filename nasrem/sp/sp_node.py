@@ -22,7 +22,7 @@ from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews
-from nasrem.interfaces.records import MESSAGE_BYTES
+from nasrem.requests import publish_ack
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
@@ -152,12 +152,7 @@ class SensoryProcessingNode(Node):
         self._acknowledge(int(r["request_id"]), Status.OK, said, tick)
 
     def _acknowledge(self, request_id: int, status: int, message: str, tick: int) -> None:
-        v = self.ack.value
-        v["request_id"] = request_id
-        v["status"] = status
-        v["message"] = message.encode("utf-8", "replace")[: MESSAGE_BYTES - 1]
-        v["tick"] = tick
-        self.ack.publish(tick, status)
+        publish_ack(self.ack, request_id, status, message, tick)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self._apply_request(tick)
