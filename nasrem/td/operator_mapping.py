@@ -20,12 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _inverse(T: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
+from nasrem.wm.representations import invert_transform
 
 
 class OperatorMapping:
@@ -42,8 +37,8 @@ class OperatorMapping:
 
     def set_frames(self, T_w_o: np.ndarray, T_ee_o: np.ndarray, T_w_z: np.ndarray, T_ee_z: np.ndarray) -> None:
         """The frames of C_o and C_z (4x4: the base in each reference frame, each tool point in the flange)."""
-        self.A[:] = T_w_z @ _inverse(T_w_o)
-        self.B[:] = _inverse(T_ee_o) @ T_ee_z
+        self.A[:] = T_w_z @ invert_transform(T_w_o)
+        self.B[:] = invert_transform(T_ee_o) @ T_ee_z
         self.identity = bool(np.array_equal(self.A, np.eye(4)) and np.array_equal(self.B, np.eye(4)))
 
     def map(self, T_o: np.ndarray, xd_o: np.ndarray, xdd_o: np.ndarray) -> None:
