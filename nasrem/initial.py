@@ -11,22 +11,23 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.sections import CoordinatesConfig, Pose, section_of
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics, solve_ik
 from nasrem.wm.representations import transform_from_xyz_rpy
 from nasrem.wm.robot import Robot
 
 
-def pose_from_config(pose: dict[str, list[float]] | None) -> np.ndarray | None:
-    """4x4 from a config pose ``{xyz, rpy}`` (None stays None)."""
+def pose_from_config(pose: Pose | None) -> np.ndarray | None:
+    """4x4 from a config pose (None stays None)."""
     if pose is None:
         return None
-    return transform_from_xyz_rpy(pose["xyz"], pose["rpy"])
+    return transform_from_xyz_rpy(pose.xyz, pose.rpy)
 
 
-def coordinate_system(robot: Robot, cfg: dict[str, Any]) -> CoordinateSystem:
-    """C_z of the run (``td.C_z``), with the description's base and tool unless given."""
-    cz = cfg["td"]["C_z"]
-    return CoordinateSystem.for_robot(robot, cz["kind"], pose_from_config(cz["T_w"]), pose_from_config(cz["T_ee"]))
+def coordinate_system(robot: Robot, cz: CoordinatesConfig) -> CoordinateSystem:
+    """A coordinate system of the config (``td.C_z``, ``operator.C_o``), with the description's base and
+    tool where it gives none."""
+    return CoordinateSystem.for_robot(robot, cz.kind, pose_from_config(cz.T_w), pose_from_config(cz.T_ee))
 
 
 def initial_configuration(cfg: dict[str, Any], robot: Robot | None = None) -> np.ndarray:
@@ -40,7 +41,7 @@ def initial_configuration(cfg: dict[str, Any], robot: Robot | None = None) -> np
     if traj["space"] == "joint":
         return np.array(given if given is not None else traj["waypoints"][0], dtype=float)
     robot = robot or Robot.load(cfg["robot"])
-    kin = CzKinematics(robot, coordinate_system(robot, cfg))
+    kin = CzKinematics(robot, coordinate_system(robot, section_of(CoordinatesConfig, cfg["td"]["C_z"])))
     seed = np.array(given, dtype=float) if given is not None else np.zeros(robot.dof)
     wp = traj["waypoints"][0]
     return solve_ik(kin, transform_from_xyz_rpy(wp[:3], wp[3:]), seed)

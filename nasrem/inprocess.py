@@ -66,7 +66,7 @@ class InProcessNodeSet:
                 g = GlobalDataSystem.attach(self.gds.name, layout, spec.name)
                 self.handles.append(g)
                 clock = _InProcessClock(clock_kind, spec.schedule.period_ns, self.base_ns)
-                ctx = NodeContext(spec.name, g, dict(spec.config), spec.schedule, clock, ports=spec.ports)
+                ctx = NodeContext(spec.name, g, spec.config, spec.schedule, clock, ports=spec.ports)
                 node = spec.resolve_factory()()
                 node.name = spec.name
                 node.configure(ctx)

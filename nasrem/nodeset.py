@@ -22,6 +22,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from nasrem.config.nodes import node_config
+from nasrem.config.sections import RunSections, run_sections
 from nasrem.errors import ConfigError
 from nasrem.gds.layout import Layout, RecordSpec
 from nasrem.initial import with_start_configuration
@@ -79,10 +81,20 @@ def node_class(name: str, cfg: dict[str, Any] | None = None) -> type[Node]:
     return cls
 
 
+def configuration_of(name: str, cfg: dict[str, Any], sections: RunSections | None = None) -> Any:
+    """Node ``name``'s own configuration under ``cfg`` (its class's ``Config``, from the run's typed
+    sections; ``cfg`` with its start configuration resolved)."""
+    cls = node_class(name, cfg)
+    assert cls.Config is not None, f"node {name!r} declares no configuration type"
+    return node_config(cls.Config, sections if sections is not None else run_sections(cfg))
+
+
 def declared_ports(cfg: dict[str, Any]) -> dict[str, Ports]:
     """What every node of the node set declares under ``cfg`` (also the nodes this run does not start,
     e.g. avoidance without obstacles: their records are in every layout)."""
-    return {name: node_class(name, cfg).declare(cfg) for name in FACTORIES}
+    cfg = with_start_configuration(cfg)
+    sections = run_sections(cfg)
+    return {name: node_class(name, cfg).declare(configuration_of(name, cfg, sections)) for name in FACTORIES}
 
 
 def layout_writers(cfg: dict[str, Any]) -> dict[str, str]:
@@ -136,6 +148,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     if not cfg.get("replay"):  # a replay's requests come from its recording (written as process l2)
         names.insert(0, "l2")
     slow = {"l2", "operator", "prim", "coordinator", "dynamics", "avoidance"}
+    sections = run_sections(cfg)
     ports = declared_ports(cfg)
     check_watches(ports, record_writers(ports, EXTERNAL_WRITERS), names, gateways=GATEWAYS)
     specs = []
@@ -146,7 +159,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
             NodeSpec(
                 name=n,
                 factory=factory_of(n, cfg),
-                config=cfg,
+                config=configuration_of(n, cfg, sections),
                 schedule=Schedule(period, phase, wake_on=declared.wake_on, inputs=declared.inputs),
                 restart_policy=policy,
                 rt=rt_slow if n in slow else rt_servo,

@@ -26,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from nasrem.config import SCHEMA, RobotFacts, apply_override, parse_override, validate
+from nasrem.config.sections import RunSections, run_sections
 from nasrem.errors import ConfigError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.record import RecordReader, RecordWriter
@@ -75,14 +76,17 @@ class RecordOpener(Protocol):
 class RequestInbox:
     """A node's view of ``cmd.request``: the new requests for the keys it owns, and its answers.
 
-    The node declares ``cmd.request`` as a watch and its ack record as an output.
+    The node declares ``cmd.request`` as a watch and its ack record as an output. ``document`` is the
+    validated run configuration in force (the node config's ``document``): each change is validated
+    against it as a whole, and the node is handed the typed sections of the result.
     """
 
-    def __init__(self, opener: RecordOpener, ack_record: str) -> None:
+    def __init__(self, opener: RecordOpener, ack_record: str, document: dict[str, Any] | None = None) -> None:
         self.requests = LatestValue(opener.reader("cmd.request"))
         self.ack = opener.writer(ack_record)
         self.ack_record = ack_record
         self.last_id = 0
+        self.document = document
 
     def poll(self) -> tuple[int, str, Any] | None:
         """(request id, key, parsed value) of a new request for this node, else None."""
@@ -107,22 +111,26 @@ class RequestInbox:
             return None
         return rid, key, value
 
-    def serve(self, cfg: dict[str, Any], tick: int, apply: Callable[[dict[str, Any], str, Any], str]) -> dict[str, Any]:
-        """Handle one new request, if any: validate it against ``cfg``, call ``apply(new_cfg, key, value)``
-        (which returns the success message, or raises ConfigError to refuse), answer, and return the
-        config now in force (``cfg`` itself when nothing changed)."""
+    def serve(self, tick: int, apply: Callable[[RunSections, str, Any], str]) -> RunSections | None:
+        """Handle one new request, if any: validate it against the document in force, call
+        ``apply(new_sections, key, value)`` (which returns the success message, or raises ConfigError
+        to refuse), answer, and return the sections now in force (None when nothing changed)."""
         req = self.poll()
         if req is None:
-            return cfg
+            return None
+        if self.document is None:
+            raise ValueError("RequestInbox.serve needs the run document (RequestInbox(..., document))")
         rid, key, value = req
         try:
-            new = revalidate(cfg, key, value)
-            message = apply(new, key, value)
+            new = revalidate(self.document, key, value)
+            sections = run_sections(new)
+            message = apply(sections, key, value)
         except ConfigError as exc:
             self.answer(rid, Status.ERROR, str(exc), tick)
-            return cfg
+            return None
         self.answer(rid, Status.OK, message, tick)
-        return new
+        self.document = new
+        return sections
 
     def answer(self, request_id: int, status: int, message: str, tick: int) -> None:
         publish_ack(self.ack, request_id, status, message, tick)

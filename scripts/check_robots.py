@@ -67,9 +67,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _plan_s(cfg: dict[str, Any]) -> float:
+    from nasrem.config.sections import run_sections
     from nasrem.td.planner import make_trajectory
 
-    return make_trajectory(cfg).duration_s
+    return make_trajectory(run_sections(cfg).td.trajectory).duration_s
 
 
 if __name__ == "__main__":

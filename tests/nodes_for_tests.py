@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
-
+from nasrem.config.nodes import KinematicsNodeConfig
 from nasrem.runtime.ports import Ports
 from nasrem.wm.nodes.kinematics_node import KinematicsNode
 
@@ -12,7 +11,7 @@ class KinematicsWithoutTheWrist(KinematicsNode):
     """The kinematics support with ``sp.wrist`` left out of its declaration (it still reads it)."""
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: KinematicsNodeConfig) -> Ports:
         ports = KinematicsNode.declare(config)
         return Ports(
             inputs=[i for i in ports.inputs if i.record != "sp.wrist"],

@@ -206,7 +206,7 @@ def test_a_restarted_arm_does_not_take_the_previous_arms_command(bench: ArmBench
     try:
         spec, _, clock = ns.nodes[0]
         node = ArmNode()
-        node.configure(NodeContext("arm", again, dict(spec.config), spec.schedule, clock, ports=spec.ports))
+        node.configure(NodeContext("arm", again, spec.config, spec.schedule, clock, ports=spec.ports))
         node.cycle(2, 2 * ns.base_ns)
         bench.hw.read(bench.h)
         assert int(bench.h["drive_state"]) == DRIVE_OFF and not bench.h["tau_applied"].any()

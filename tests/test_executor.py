@@ -6,6 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from nasrem.config.sections import GainsConfig, section_of
+from nasrem.config.validation import validate_section
 from nasrem.interfaces.vocabulary import ALGORITHM_IDS, ALGORITHM_NAMES, POSITION_HOLDS, HoldReason, Mode
 from nasrem.td.executor import ServoExecutor, ServoInputs
 
@@ -20,13 +22,14 @@ GAINS = {
     "pd_kp": [1000.0, 800.0, 600.0],
     "pd_kv": [50.0, 40.0, 30.0],
 }
+TYPED_GAINS: GainsConfig = section_of(GainsConfig, validate_section("td", {"gains": GAINS})["gains"])
 LIMITS = np.array([100.0, 80.0, 60.0])
 HOLD_KV = np.array([20.0, 15.0, 10.0])
 POSTURE = np.array([0.1, -0.2, 0.3])
 
 
 def executor(algorithm: str) -> ServoExecutor:
-    return ServoExecutor(N, algorithm, GAINS, LIMITS, HOLD_KV, POSTURE, DT)
+    return ServoExecutor(N, algorithm, TYPED_GAINS, LIMITS, HOLD_KV, POSTURE, DT)
 
 
 @pytest.fixture

@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from nasrem.config.validation import load_config
+from nasrem.config.sections import ForceConfig, GainsConfig, section_of
+from nasrem.config.validation import load_config, validate_section
 from nasrem.description.environment import parse_environment
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
@@ -40,8 +41,15 @@ GAINS = {
 }  # fmt: skip
 
 
+def _typed(gains: dict[str, Any]) -> GainsConfig:
+    """``td.gains`` with these values, the schema's defaults for the rest."""
+    return section_of(GainsConfig, validate_section("td", {"gains": gains})["gains"])
+
+
 def _executor(dof: int = 6, gains: dict[str, Any] | None = None) -> ServoExecutor:
-    return ServoExecutor(dof, "hybrid_force", gains or GAINS, np.full(dof, 1e6), np.ones(dof), np.zeros(dof), 1e-3)
+    return ServoExecutor(
+        dof, "hybrid_force", _typed(gains or GAINS), np.full(dof, 1e6), np.ones(dof), np.zeros(dof), 1e-3
+    )
 
 
 def _cartesian_inputs(rng: np.random.Generator, dof: int = 6) -> ServoInputs:
@@ -67,7 +75,7 @@ def test_without_force_direction_the_law_is_the_operational_space_one() -> None:
     rng = np.random.default_rng(1)
     x = _cartesian_inputs(rng)
     hybrid = _executor()
-    ops = ServoExecutor(6, "operational_space", GAINS, np.full(6, 1e6), np.ones(6), np.zeros(6), 1e-3)
+    ops = ServoExecutor(6, "operational_space", _typed(GAINS), np.full(6, 1e6), np.ones(6), np.zeros(6), 1e-3)
     np.testing.assert_allclose(hybrid.compute(x, HoldReason.NONE), ops.compute(x, HoldReason.NONE), atol=1e-9)
 
 
@@ -131,7 +139,7 @@ def test_after_a_lost_contact_the_hold_is_the_position_law_at_the_latched_pose()
     ex = _executor()
     tau = ex.compute(x, HoldReason.CONTACT_LOST).copy()
     assert ex.mode == Mode.HOLD and ex.hold_reason == HoldReason.CONTACT_LOST and not x.force_controlled
-    ops = ServoExecutor(6, "operational_space", GAINS, np.full(6, 1e6), np.ones(6), np.zeros(6), 1e-3)
+    ops = ServoExecutor(6, "operational_space", _typed(GAINS), np.full(6, 1e6), np.ones(6), np.zeros(6), 1e-3)
     np.testing.assert_allclose(tau, ops.compute(x, HoldReason.NONE), atol=1e-9)
 
 
@@ -188,7 +196,7 @@ def test_the_tool_body_is_in_the_model_and_the_plant_alike() -> None:
 def _task(**changes: Any) -> ForceTask:
     cfg = load_config(FORCE_CONFIG)
     force = {**cfg["td"]["force"], **changes}
-    return ForceTask(ForceTaskParams.from_config(force), 1e-3)
+    return ForceTask(ForceTaskParams.from_config(section_of(ForceConfig, force)), 1e-3)
 
 
 def _step(task: ForceTask, f_n: float, z: float = 0.26, valid: bool = True, done: bool = True) -> HoldReason:
@@ -259,7 +267,7 @@ def test_each_safety_event_aborts_the_task_and_latches(what: str, reason: HoldRe
 # ---- the summary's figures ---------------------------------------------------------------------------
 def test_force_metrics_on_a_made_up_press() -> None:
     """Contact at sample 10, a 30 N peak, in the band from sample 40, release at 200."""
-    params = ForceTaskParams.from_config(load_config(FORCE_CONFIG)["td"]["force"])
+    params = ForceTaskParams.from_config(section_of(ForceConfig, load_config(FORCE_CONFIG)["td"]["force"]))
     n = 300
     phase = np.full(n, ForcePhase.PRESS, dtype=np.uint8)
     phase[:10] = ForcePhase.APPROACH
@@ -452,7 +460,7 @@ def test_a_short_hold_pauses_the_task_and_a_long_one_ends_it() -> None:
 
 def test_force_metrics_skip_the_ticks_without_a_sample() -> None:
     """A real-time arm that was late skips tick numbers: those ticks carry no force (NaN), not zero."""
-    params = ForceTaskParams.from_config(load_config(FORCE_CONFIG)["td"]["force"])
+    params = ForceTaskParams.from_config(section_of(ForceConfig, load_config(FORCE_CONFIG)["td"]["force"]))
     phase = np.full(200, ForcePhase.PRESS, dtype=np.uint8)
     phase[150:] = ForcePhase.RELEASE
     f = np.full(200, 20.0)

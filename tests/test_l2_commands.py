@@ -23,6 +23,7 @@ import pytest
 
 from nasrem.client.local import Arm
 from nasrem.config import load_config
+from nasrem.config.sections import run_sections
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.inprocess import InProcessNodeSet
 from nasrem.interfaces.client_slots import ClientSlot, SlotWatch
@@ -132,9 +133,14 @@ def test_the_plan_clock_brakes_to_rest_with_the_law_running_and_releases_again()
 
 
 # ---- the checks before a command is accepted ---------------------------------------------------------------
+def _validator(*overrides: str) -> CommandValidator:
+    run = run_sections(idle_config(*overrides))
+    return CommandValidator(run.robot, run.l2, run.plant, Q0)
+
+
 @pytest.fixture(scope="module")
 def validator() -> CommandValidator:
-    return CommandValidator(idle_config(), Q0)
+    return _validator()
 
 
 def test_joint_limits_are_checked_at_the_goal_and_named(validator: CommandValidator) -> None:
@@ -153,7 +159,7 @@ def test_velocity_and_acceleration_limits_are_checked_along_the_path(validator: 
 
 
 def test_a_path_that_needs_more_torque_than_the_share_allowed_is_refused() -> None:
-    tight = CommandValidator(idle_config("l2.torque_fraction=0.05"), Q0)
+    tight = _validator("l2.torque_fraction=0.05")
     with pytest.raises(Rejected, match=r"joint \d needs [\d.]+ N m, over"):
         tight.move_joints(Q0, Q0 + 0.1, 2.0, 0.0)
 

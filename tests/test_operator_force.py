@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from nasrem.config.sections import ForceConfig, section_of
 from nasrem.config.validation import load_config
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
@@ -33,7 +34,7 @@ SURFACE_Z = 0.26  # the tool point's height when the tip sphere touches the tabl
 
 
 def _params(**changes: Any) -> ForceTaskParams:
-    return ForceTaskParams.from_config({**load_config(FORCE_CONFIG)["td"]["force"], **changes})
+    return ForceTaskParams.from_config(section_of(ForceConfig, {**load_config(FORCE_CONFIG)["td"]["force"], **changes}))
 
 
 class Surface:

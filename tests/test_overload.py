@@ -10,6 +10,7 @@ period over a gap of several (``tests/test_sp_reference.py`` has the filter's ow
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 from nasrem.config import load_config
+from nasrem.config.sections import run_sections
 from nasrem.gds.views import LatestValue
 from nasrem.inprocess import InProcessNodeSet
 from nasrem.interfaces.vocabulary import (
@@ -28,6 +30,7 @@ from nasrem.interfaces.vocabulary import (
 )
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s, state_age_limit_s
 from nasrem.td.td_node import ServoTaskDecompositionNode
+from nasrem.td.torque_gains import torque_gains
 from nasrem.wm.control import pd_delay_margin_s
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -96,13 +99,15 @@ def test_the_demo_laws_margins_and_the_state_age_limit_they_give() -> None:
     """computed torque at kp 400, kv 40 (the PUMA demo): 32 ms, so a state up to 8 ms old may be used; a
     torque-gain law's margin scales with the joint's inertia (a 4x heavier joint, half the gains' rate)."""
     cfg = _lockstep("puma.yaml")
-    gains = cfg["td"]["gains"]
+    run = run_sections(cfg)
+    gains = run.td.gains
     margin = law_delay_margin_s("computed_torque", gains, np.ones(6))
     assert margin == pytest.approx(0.0323, abs=5e-4)
-    assert state_age_limit_s(cfg["servo"]["overload"], margin, 0.001) == pytest.approx(margin / 4)
-    light, heavy = (law_delay_margin_s("pd", gains, np.full(6, m)) for m in (1.0, 4.0))
+    assert state_age_limit_s(run.servo.overload, margin, 0.001) == pytest.approx(margin / 4)
+    light, heavy = (law_delay_margin_s("pd", torque_gains(gains, np.full(6, m)), np.full(6, m)) for m in (1.0, 4.0))
     assert heavy > light
-    assert state_age_limit_s({"max_state_age_s": 0.0005}, margin, 0.001) == 0.002  # never below 2 periods
+    short = dataclasses.replace(run.servo.overload, max_state_age_s=0.0005)
+    assert state_age_limit_s(short, margin, 0.001) == 0.002  # never below 2 periods
 
 
 # ---- the supervisor on hand-made sample streams ----------------------------------------------------

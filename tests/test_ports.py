@@ -71,7 +71,7 @@ def test_a_real_node_reading_an_undeclared_record_fails_the_lockstep_run_at_star
     specs = build_node_specs(cfg)
     from nodes_for_tests import KinematicsWithoutTheWrist
 
-    ports = KinematicsWithoutTheWrist.declare(cfg)
+    ports = KinematicsWithoutTheWrist.declare(next(s.config for s in specs if s.name == "kinematics"))
     specs = [
         dataclasses.replace(
             s,

@@ -24,6 +24,7 @@ import pytest
 
 from nasrem.cli import main
 from nasrem.config import load_config
+from nasrem.config.sections import run_sections
 from nasrem.description.mjcf import load_plant
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
@@ -283,7 +284,15 @@ def test_the_recording_carries_the_mesh_and_its_links_motion(tmp_path: Path) -> 
     out = tmp_path / "mesh.rrd"
     rec = rr.RecordingStream("nasrem-test", recording_id="mesh-test")
     rec.save(str(out))
-    r = Recorder(rec, robot, coordinate_system(robot, cfg), True, False, ["arm"], RecorderSettings(1_000_000, False))
+    r = Recorder(
+        rec,
+        robot,
+        coordinate_system(robot, run_sections(cfg).td.C_z),
+        True,
+        False,
+        ["arm"],
+        RecorderSettings(1_000_000, False),
+    )
     r.log_static()
     b = np.zeros(200, dtype=record_dtypes(6)["hist.servo"])
     b["tick"] = b["src_tick"] = np.arange(200)

@@ -233,7 +233,7 @@ def test_the_cz_robot_model_keeps_gravity_physical_when_T_w_rotates() -> None:
     robot = nasrem.load_robot("puma560")
     T_w = transform_from_xyz_rpy([0.2, -0.1, 0.3], [0.4, -0.3, 0.9])
     cz = CoordinateSystem("world", T_w, np.eye(4))
-    moved = robot_for_cz({"robot": "puma560"}, cz)
+    moved = robot_for_cz("puma560", cz)
     q = np.array([0.3, -0.4, 0.5, 0.2, -0.6, 0.1])
     np.testing.assert_allclose(moved.gravity(q), robot.gravity(q), atol=1e-10)
     np.testing.assert_allclose(moved.forward_kinematics(q), T_w @ robot.forward_kinematics(q), atol=1e-12)

@@ -159,10 +159,12 @@ def test_friction_scale_scales_every_friction_term(desc, robot, scale):
 
 def test_options_from_a_config():
     from nasrem.config import load_config
+    from nasrem.config.sections import run_sections
 
     overrides = ["plant.payload_mass_kg=1.5", "plant.friction_scale=1.2", "servo.rate_hz=500"]
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "puma.yaml", overrides)
-    opts = PlantOptions.from_config(cfg)
+    sections = run_sections(cfg)
+    opts = PlantOptions.from_config(sections.servo, sections.plant)
     assert opts.timestep_s == pytest.approx(0.002)
     assert opts.payload_mass_kg == 1.5 and opts.friction_scale == 1.2
     assert opts.velocity_noise_std == cfg["plant"]["velocity_noise_std"]

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from nasrem.config import load_config
+from nasrem.config.sections import run_sections
 from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
@@ -114,7 +115,7 @@ class SpBench:
         """Publish a request as the coordinator does at the current tick (SP applies it at the next)."""
         self.request_id += 1
         v = self.req.value
-        sp_request_from_config(v, self.cfg, self.request_id)
+        sp_request_from_config(v, run_sections(self.cfg).sp, self.cfg["servo"]["rate_hz"], self.request_id)
         for name, value in fields.items():
             v[name] = value
         self.req.publish(self.tick, Status.OK)
@@ -377,16 +378,16 @@ def test_a_set_sp_never_acknowledges_is_refused_after_the_timeout() -> None:
 def test_start_end_and_update_rate_come_from_the_config() -> None:
     req = np.zeros((), dtype=record_dtypes(6)["wm.sp_request"])
     cfg = load_config(PUMA, ["sp.request.start_s=0.5", "sp.request.end_s=2", "sp.request.rate_divider=4"])
-    sp_request_from_config(req, cfg, 2)
+    sp_request_from_config(req, run_sections(cfg).sp, 1000.0, 2)
     assert (int(req["start_tick"]), int(req["end_tick"]), int(req["rate_divider"])) == (500, 2000, 4)
-    sp_request_from_config(req, load_config(PUMA), 2)
+    sp_request_from_config(req, run_sections(load_config(PUMA)).sp, 1000.0, 2)
     assert (int(req["start_tick"]), int(req["end_tick"]), int(req["rate_divider"])) == (0, -1, 1)
 
 
 @pytest.mark.parametrize("field", ["position_std_rad", "velocity_std_rad_s", "accel_std_rad_s2", "max_jump_rad"])
 def test_a_request_with_a_non_finite_number_is_refused(field: str) -> None:
     req = np.zeros((), dtype=record_dtypes(6)["wm.sp_request"])
-    sp_request_from_config(req, load_config(PUMA), 2)
+    sp_request_from_config(req, run_sections(load_config(PUMA)).sp, 1000.0, 2)
     req[field] = np.nan
     refused = False
     try:

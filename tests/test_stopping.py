@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from nasrem.config import load_config
+from nasrem.config.sections import run_sections
 from nasrem.errors import GdsError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
@@ -103,7 +104,7 @@ def test_a_controlled_stop_decelerates_along_the_plan_within_its_acceleration_th
     the stop's time, its acceleration within twice the plan's peak (the plan's own plus the ramp's, by
     construction), the error stays at the run's level; then HOLD (stopped) for good, the arm at rest."""
     cfg = load_config(CONFIGS / "puma.yaml")
-    plan = make_trajectory(cfg)
+    plan = make_trajectory(run_sections(cfg).td.trajectory)
     assert isinstance(plan, JointTrajectory)
     v_peak, a_peak = plan.peak_rates()
     ramp = controlled_stop_ticks(plan, DT)

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from nasrem.config.sections import run_sections
 from nasrem.config.validation import load_config
 from nasrem.errors import ConfigError
 from nasrem.initial import with_start_configuration
@@ -68,7 +69,10 @@ def outcome(op: str, c_o: str, c_z: str, law: str, plan: str) -> dict[str, Any]:
     try:
         cfg = with_start_configuration(load_config(PLANS[plan], _overrides(op, c_o, c_z, law, plan)))
         robot = Robot.load(cfg["robot"])
-        check_static_error(robot, cfg, np.asarray(cfg["start_q"], dtype=float))  # (as nasrem run does)
+        sections = run_sections(cfg)
+        check_static_error(
+            robot, sections.td, sections.goals, np.asarray(cfg["start_q"], dtype=float)
+        )  # (as nasrem run does)
     except ConfigError as exc:
         return {"refused": exc.key, "why": str(exc)}
     cfg["clock"] = "lockstep"

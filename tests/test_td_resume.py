@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from nasrem.config import load_config
+from nasrem.config.sections import run_sections
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.inprocess import InProcessNodeSet
 from nasrem.interfaces.vocabulary import DRIVE_BRAKING, OP_ALGORITHMS, Mode
@@ -254,7 +255,7 @@ def _hold_on_late_kinematics(ns: InProcessNodeSet) -> None:
 
 def test_after_a_hold_the_plan_continues_from_where_it_paused_at_the_plans_speed() -> None:
     cfg = _lockstep("puma.yaml")
-    plan = make_trajectory(cfg)
+    plan = make_trajectory(run_sections(cfg).td.trajectory)
     assert isinstance(plan, JointTrajectory)
     with InProcessNodeSet(cfg, "lockstep") as ns:
         _hold_on_late_kinematics(ns)
@@ -338,7 +339,7 @@ def test_a_restarted_executor_continues_the_plan_from_its_record() -> None:
         ns.handles.append(g)
         new = ServoTaskDecompositionNode()
         new.name = "executor"
-        new.configure(NodeContext(spec.name, g, dict(spec.config), spec.schedule, clock, restarts=1, ports=spec.ports))
+        new.configure(NodeContext(spec.name, g, spec.config, spec.schedule, clock, restarts=1, ports=spec.ports))
         assert new.plan_clock.paused and new.plan_clock.s == s_killed
         assert tr.sp.read(tr.s).seq and float(tr.s["plan_time_s"]) == s_killed  # published again as it was
         ns.nodes[i] = (spec, new, clock)
@@ -356,7 +357,7 @@ def test_a_restarted_executor_continues_the_plan_from_its_record() -> None:
     lag = tr.rows[-1]["sp_tick"] * DT - t_plan[-1]
     assert lag >= 0.5 * dead * DT
     # The commanded speed stays within the plan's (the arm, braked, was nearly at rest at the restart).
-    plan = make_trajectory(cfg)
+    plan = make_trajectory(run_sections(cfg).td.trajectory)
     assert isinstance(plan, JointTrajectory)
     assert np.all(np.abs(tr.col("qd_d", kill_at + dead + 1)).max(axis=0) <= plan.peak_rates()[0] + 1e-9)
     assert old is not new
@@ -378,7 +379,7 @@ def test_teleoperation_set_point_is_the_operators_after_a_hold() -> None:
             op.read(o)
             held += ex.executor.mode == Mode.HOLD
             if k >= 1800 and ex.executor.mode == Mode.RUNNING and bool(o["active"]):
-                assert ex.op_algorithm == OP_ALGORITHMS["teleoperation"]
+                assert ex.jobs.op_algorithm == OP_ALGORITHMS["teleoperation"]
                 assert np.allclose(ex.inputs.T_d, o["T_0"], atol=1e-12)
                 assert np.allclose(ex.inputs.xd_d, o["xd_0"], atol=1e-12)
     assert held >= 290
@@ -410,7 +411,7 @@ def test_after_the_arm_braked_for_a_stalled_executor_the_plan_goes_on_from_the_a
     then runs again: the plan goes on as after a hold, from the measured state within the plan's peak
     speed, instead of jumping 300 ms ahead and driving the braked arm back at the torque limit."""
     cfg = _lockstep("puma.yaml")
-    plan = make_trajectory(cfg)
+    plan = make_trajectory(run_sections(cfg).td.trajectory)
     assert isinstance(plan, JointTrajectory)
     stall = range(HOLD_AT, HOLD_AT + 300)
     with InProcessNodeSet(cfg, "lockstep") as ns:

@@ -97,7 +97,7 @@ def test_web_url_points_the_web_viewer_at_the_grpc_server() -> None:
 
 
 def test_viewer_settings_are_validated() -> None:
-    assert viewer_settings({"period_s": 0.05})["period_s"] == 0.05
+    assert viewer_settings({"period_s": 0.05}).period_s == 0.05
     with pytest.raises(ConfigError, match=r"viewer\.period"):
         viewer_settings({"period": 0.05})
     with pytest.raises(ConfigError, match=r"viewer\.rate_3d_hz.*out of range"):
@@ -105,7 +105,7 @@ def test_viewer_settings_are_validated() -> None:
     with pytest.raises(ConfigError, match="expected a number"):
         viewer_settings({"nice": "low"})
     cfg = load_config(ROOT / "configs" / "puma.yaml", ["viewer.period_s=0.5"])  # the run config's section
-    assert viewer_node_spec(cfg, RerunMode("save"), PERIOD_NS).config["viewer"]["period_s"] == 0.5
+    assert viewer_node_spec(cfg, RerunMode("save"), PERIOD_NS).config.viewer.period_s == 0.5
 
 
 def test_viewer_node_spec_is_slow_and_outside_the_chain() -> None:
@@ -232,7 +232,7 @@ def make_viewer(
     spec = viewer_node_spec(cfg, parse_rerun_option(f"save:{out}"), PERIOD_NS, {"nice": 0, "pace_timeout_s": 0.0})
     handle = GlobalDataSystem.attach(gds.name, layout, "viewer")
     clock = FakeClock(kind, spec.schedule.period_ns)
-    ctx = NodeContext("viewer", handle, dict(spec.config), spec.schedule, clock, restarts, ports=spec.ports)
+    ctx = NodeContext("viewer", handle, spec.config, spec.schedule, clock, restarts, ports=spec.ports)
     node = ViewerNode()
     node.configure(ctx)
     return node, clock, handle

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from nasrem.config.combinations import check_node_sections, check_task_space
 from nasrem.config.robot_facts import RobotFacts, _check_against_robot, robot_facts
 from nasrem.config.schema import SCHEMA, Field, _f
 from nasrem.description.environment import parse_environment
@@ -301,8 +302,9 @@ def validate(
             raise ConfigError("td.trajectory.space", "Cartesian waypoints are poses in C_z = world")
         if cart and traj["space"] != "cartesian":
             raise ConfigError("td.trajectory.space", f"{td['servo_algorithm']} tracks a Cartesian trajectory")
-        _check_task_space(cfg)
+        check_task_space(cfg)
         _check_force(cfg, data, initial)
+        check_node_sections(cfg)
         try:
             _check_against_robot(cfg, facts)
         except ConfigError as exc:
@@ -349,57 +351,6 @@ def _check_force(cfg: dict[str, Any], data: dict[str, Any], initial: bool) -> No
             f"{force['limit_n']:g} N",
             "td.force.contact_n",
             "td.force.limit_n",
-        )
-
-
-def _check_task_space(cfg: dict[str, Any]) -> None:
-    """Refuse what job assignment cannot map (the task-space contract): a joint-space law has no θ_d
-    for a Cartesian plan; in teleoperation and shared control C_o must be the plan's space and, for a
-    Cartesian one, of C_z's kind; world C_o and C_z may differ in T_w and T_ee (job assignment composes
-    them, nasrem.td.operator_mapping), except under hybrid_force, whose f_0 is along C_z's axes.
-    """
-    try:
-        _check_task_space_keys(cfg)
-    except ConfigError as exc:
-        # the combination is at fault: a --set of any of its keys is the source
-        exc.also_keys = ("operator.algorithm", "operator.C_o", "td.C_z", "td.servo_algorithm", "td.trajectory.space")
-        raise
-
-
-def _check_task_space_keys(cfg: dict[str, Any]) -> None:
-    td, op = cfg["td"], cfg["operator"]
-    space = td["trajectory"]["space"]
-    if space == "cartesian" and td["servo_algorithm"] not in CARTESIAN_ALGORITHMS:
-        raise ConfigError(
-            "td.servo_algorithm",
-            f"{td['servo_algorithm']} is a joint-space law: it has no joint set point for a Cartesian plan "
-            f"(td.trajectory.space: cartesian); use {' or '.join(sorted(CARTESIAN_ALGORITHMS))}, or a joint plan",
-        )
-    if op["algorithm"] == "autonomous":
-        return
-    co, cz = op["C_o"], td["C_z"]
-    who = f"operator.algorithm {op['algorithm']}"
-    if (co["kind"] == "joint") != (space == "joint"):
-        raise ConfigError(
-            "operator.C_o.kind",
-            f"with {who} the operator's set point replaces the plan's, so C_o must be the plan's space: C_o "
-            f"{co['kind']} on a {space} plan (td.trajectory.space) cannot be mapped",
-        )
-    if space != "cartesian":
-        return
-    frames_differ = co["T_w"] != cz["T_w"] or co["T_ee"] != cz["T_ee"]
-    if co["kind"] != cz["kind"] or (frames_differ and co["kind"] != "world"):
-        raise ConfigError(
-            "operator.C_o",
-            f"with {who} the operator's Cartesian set point is mapped into C_z by composing the frames of two "
-            f"world systems only: C_o (kind {co['kind']}, T_w, T_ee) must be of td.C_z's kind ({cz['kind']}), "
-            "and equal to it unless both are world",
-        )
-    if frames_differ and td["servo_algorithm"] == "hybrid_force":
-        raise ConfigError(
-            "operator.C_o",
-            f"with {who} under hybrid_force the operator's f_0 is along td.C_z's axes: C_o's T_w and T_ee must "
-            "equal td.C_z's",
         )
 
 

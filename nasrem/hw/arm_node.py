@@ -40,12 +40,10 @@ the brake starts at the N-th consecutive cycle without a fresh command after a c
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from nasrem.config.nodes import ArmNodeConfig
 from nasrem.description.robot_description import RobotDescription
-from nasrem.errors import ConfigError
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
@@ -67,25 +65,14 @@ from nasrem.runtime.schedule import Input
 _NO_COMMAND = -(1 << 62)
 
 
-def start_configuration(cfg: dict[str, Any]) -> np.ndarray:
-    """Where the arm stands at power-on [rad | m]: the node set's resolved ``start_q``, or for a joint
-    trajectory ``plant.initial_q`` / its first waypoint (the plant solves no inverse kinematics)."""
-    if cfg.get("start_q") is not None:
-        return np.array(cfg["start_q"], dtype=float)
-    traj = cfg["td"]["trajectory"]
-    if traj["space"] != "joint":
-        raise ConfigError("plant.initial_q", "a Cartesian trajectory's start configuration is resolved by the node set")
-    given = cfg["plant"]["initial_q"]
-    return np.array(given if given is not None else traj["waypoints"][0], dtype=float)
-
-
 class ArmNode(Node):
     """The simulated arm (see the module docstring)."""
 
     name = "arm"
+    Config = ArmNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: ArmNodeConfig) -> Ports:
         """Tick k applies the executor's command of tick k-1; the soak's sensor faults come from outside."""
         return Ports(
             inputs=[Input("td.command", 1)],
@@ -94,10 +81,11 @@ class ArmNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg: dict[str, Any] = ctx.config
-        desc = RobotDescription.load(cfg["robot"])
-        q0 = start_configuration(cfg)
-        self.arm = SimulatedArm(desc, PlantOptions.from_config(cfg), q0=q0)
+        cfg: ArmNodeConfig = ctx.config
+        desc = RobotDescription.load(cfg.robot)
+        # Where the arm stands at power-on: the node set resolved it (the plant solves no inverse kinematics).
+        q0 = np.array(cfg.start_q, dtype=float)
+        self.arm = SimulatedArm(desc, PlantOptions.from_config(cfg.servo, cfg.plant), q0=q0)
         self.dof = desc.dof
         self.period_ns = ctx.schedule.period_ns
         self.realtime = ctx.clock.kind == "realtime"  # the sensor-to-torque latency is a real-time figure
@@ -120,7 +108,7 @@ class ArmNode(Node):
         s = self.cmd_reader.seq()
         self.last_seen_seq = s - (s & 1)
         #: Servo periods without a fresh command that the drives tolerate (N).
-        self.timeout_cycles = int(cfg["plant"]["command_timeout_cycles"])
+        self.timeout_cycles = cfg.plant.command_timeout_cycles
         #: What the drives applied over the last period (DRIVE_*), and the newest command's age.
         self.drive_state = DRIVE_OFF
         self.cmd_age = -1

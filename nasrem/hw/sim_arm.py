@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from nasrem.description.environment import TOOL_TIP_GEOM, EnvironmentObject, parse_environment
+from nasrem.config.sections import PlantConfig, ServoConfig
+from nasrem.description.environment import TOOL_TIP_GEOM, EnvironmentObject
 from nasrem.description.mjcf import (
     WRIST_FORCE_SENSOR,
     WRIST_SITE,
@@ -84,22 +85,22 @@ class PlantOptions:
         return max(self.brake_time_constant_s, 2.0 * self.timestep_s)
 
     @classmethod
-    def from_config(cls, cfg: dict) -> PlantOptions:
-        p = cfg["plant"]
+    def from_config(cls, servo: ServoConfig, p: PlantConfig) -> PlantOptions:
+        """The plant of the ``plant`` section at the servo period."""
         return cls(
-            timestep_s=1.0 / cfg["servo"]["rate_hz"],
-            payload_mass_kg=p["payload_mass_kg"],
-            payload_com_m=tuple(p["payload_com_m"]),
-            friction_scale=p["friction_scale"],
-            encoder_counts_per_rev=p["encoder_counts_per_rev"],
-            velocity_noise_std=p["velocity_noise_std"],
-            torque_noise_std=p["torque_noise_std"],
-            gauge_noise_std=p["gauge_noise_std"],
-            seed=p["seed"],
-            brake_time_constant_s=p["brake_time_constant_s"],
-            environment=parse_environment(p["environment"]),
-            tool_tip_radius_m=p["tool_tip_radius_m"],
-            substeps=p["substeps"],
+            timestep_s=servo.period_s,
+            payload_mass_kg=p.payload_mass_kg,
+            payload_com_m=(p.payload_com_m[0], p.payload_com_m[1], p.payload_com_m[2]),
+            friction_scale=p.friction_scale,
+            encoder_counts_per_rev=p.encoder_counts_per_rev,
+            velocity_noise_std=p.velocity_noise_std,
+            torque_noise_std=p.torque_noise_std,
+            gauge_noise_std=p.gauge_noise_std,
+            seed=p.seed,
+            brake_time_constant_s=p.brake_time_constant_s,
+            environment=p.environment,
+            tool_tip_radius_m=p.tool_tip_radius_m,
+            substeps=p.substeps,
         )
 
 

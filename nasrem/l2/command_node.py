@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.nodes import L2NodeConfig
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
-from nasrem.initial import initial_configuration
 from nasrem.interfaces.client_slots import SlotWatch
 from nasrem.interfaces.records import MESSAGE_BYTES
 from nasrem.interfaces.vocabulary import (
@@ -79,9 +79,10 @@ class _Command:
 
 class CommandInterfaceNode(Node):
     name = "l2"
+    Config = L2NodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: L2NodeConfig) -> Ports:
         """Clients' slots and the executor's progress come from outside its cycle: all watched. In
         lockstep it keeps pace with the arm through the executor's command of the tick before (without
         an input it would run through all its ticks at once, before any client came), never holding
@@ -104,17 +105,16 @@ class CommandInterfaceNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg = ctx.config
-        self.cfg = cfg
+        cfg: L2NodeConfig = ctx.config
         self.ctx = ctx
-        l2 = cfg["l2"]
+        l2 = cfg.l2
         self.period_s = ctx.schedule.period_ns * 1e-9
-        self.validator = CommandValidator(cfg, initial_configuration(cfg))
-        self.queue_depth = int(l2["queue_depth"])
-        self.min_gap_s = 1.0 / float(l2["max_commands_per_s"])
-        self.lease_timeout_s = float(l2["lease_timeout_s"])
-        self.joint_plan = cfg["td"]["trajectory"]["space"] == "joint"
-        self.force_task = cfg["td"]["servo_algorithm"] == "hybrid_force"
+        self.validator = CommandValidator(cfg.robot, l2, cfg.plant, np.array(cfg.start_q, dtype=float))
+        self.queue_depth = l2.queue_depth
+        self.min_gap_s = 1.0 / l2.max_commands_per_s
+        self.lease_timeout_s = l2.lease_timeout_s
+        self.joint_plan = not cfg.td.cartesian_plan
+        self.force_task = cfg.td.servo_algorithm == "hybrid_force"
         self.clients = [ctx.reader(f"l2.client{k}") for k in range(MAX_CLIENTS)]
         self.client_values = [r.new_value() for r in self.clients]
         self.replies = [ctx.writer(f"l2.reply{k}") for k in range(MAX_CLIENTS)]

@@ -25,12 +25,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import mujoco
 import numpy as np
 
-from nasrem.description.environment import parse_environment
+from nasrem.config.sections import L2Config, PlantConfig, RobotSource
 from nasrem.description.mjcf import MjcfOptions, load_plant
 from nasrem.errors import KinematicsError
 from nasrem.interfaces.vocabulary import MAX_COMMAND_POINTS
@@ -64,22 +63,22 @@ class Checked:
 
 
 class CommandValidator:
-    """The checks of the module docstring for one run (``cfg``: its validated configuration)."""
+    """The checks of the module docstring for one run: its robot, ``l2`` limits and the plant's world
+    (``plant.environment``, the tool tip), with the arm standing at ``q_start`` [rad | m]."""
 
-    def __init__(self, cfg: dict[str, Any], q_start: np.ndarray) -> None:
-        l2 = cfg["l2"]
-        self.robot = robot = Robot.load(cfg["robot"])
+    def __init__(self, robot_source: RobotSource, l2: L2Config, plant: PlantConfig, q_start: np.ndarray) -> None:
+        self.robot = robot = Robot.load(robot_source)
         self.dof = robot.dof
         desc = robot.description
         self.lower, self.upper = robot.lower, robot.upper
         self.v_max = desc.velocity_limits() if desc is not None else np.full(self.dof, 1.0)
         self.a_max = desc.acceleration_limits() if desc is not None else np.full(self.dof, 5.0)
-        self.tau_max = robot.torque_limits * l2["torque_fraction"]
+        self.tau_max = robot.torque_limits * l2.torque_fraction
         self.has_dynamics = desc is not None and desc.has_dynamics
-        self.limit_margin = l2["limit_margin"]
-        self.margin_m = l2["collision_margin_m"]
+        self.limit_margin = l2.limit_margin
+        self.margin_m = l2.collision_margin_m
         self.kin = CzKinematics(robot, CoordinateSystem.for_robot(robot, "world"))
-        self._collision = _CollisionModel(robot, cfg, q_start, self.margin_m) if desc is not None else None
+        self._collision = _CollisionModel(robot, plant, q_start, self.margin_m) if desc is not None else None
 
     # ---- commands into checked paths ----------------------------------------------------------------
     def move_joints(self, start: np.ndarray, goal: np.ndarray, duration_s: float, speed: float) -> Checked:
@@ -192,12 +191,10 @@ class CommandValidator:
 class _CollisionModel:
     """A scratch MuJoCo copy of the plant's world, and the geom pairs that may collide."""
 
-    def __init__(self, robot: Robot, cfg: dict[str, Any], q_start: np.ndarray, margin_m: float) -> None:
+    def __init__(self, robot: Robot, plant: PlantConfig, q_start: np.ndarray, margin_m: float) -> None:
         assert robot.description is not None
-        p = cfg["plant"]
         self.model = m = load_plant(
-            robot.description,
-            MjcfOptions(environment=parse_environment(p["environment"]), tool_tip_radius_m=p["tool_tip_radius_m"]),
+            robot.description, MjcfOptions(environment=plant.environment, tool_tip_radius_m=plant.tool_tip_radius_m)
         )
         self.data = mujoco.MjData(m)
         self.margin = margin_m

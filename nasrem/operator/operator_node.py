@@ -31,24 +31,20 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.nodes import OperatorNodeConfig
+from nasrem.config.sections import OperatorConfig, RunSections, TDConfig
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
-from nasrem.initial import initial_configuration, pose_from_config
+from nasrem.initial import coordinate_system
 from nasrem.interfaces.vocabulary import CZ_KINDS, OP_ALGORITHMS
 from nasrem.operator.input_shaping import InputShaper
 from nasrem.requests import RequestInbox
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
-from nasrem.wm.kinematics import CoordinateSystem, CzKinematics
+from nasrem.wm.kinematics import CzKinematics
 from nasrem.wm.representations import so3_exp
 from nasrem.wm.robot import Robot
-
-
-def operator_coordinates(robot: Robot, cfg: dict[str, Any]) -> CoordinateSystem:
-    """C_o of the run (``operator.C_o``), with the description's base and tool unless given."""
-    co = cfg["operator"]["C_o"]
-    return CoordinateSystem.for_robot(robot, co["kind"], pose_from_config(co["T_w"]), pose_from_config(co["T_ee"]))
 
 
 class ScriptedMotion:
@@ -80,61 +76,60 @@ class ScriptedMotion:
 
 class OperatorNode(Node):
     name = "operator"
+    Config = OperatorNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: OperatorNodeConfig) -> Ports:
         """Requests and the live input device (``nasrem teleop``) come from outside the node set."""
         return Ports(
             watches=["cmd.request", "op.device"], outputs=["op.params", "op.setpoint", "op.ack", "hist.op_device"]
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        self.cfg = ctx.config
+        cfg: OperatorNodeConfig = ctx.config
         self.base_ns = ctx.clock.base_period_ns
-        self.robot = Robot.load(self.cfg["robot"])
+        self.robot = Robot.load(cfg.robot)
         self.params_out = ctx.writer("op.params")
         self.setpoint_out = ctx.writer("op.setpoint")
-        self.inbox = RequestInbox(ctx, "op.ack")
+        self.inbox = RequestInbox(ctx, "op.ack", cfg.document)
         self.device = LatestValue(ctx.reader("op.device"))
         self.device_log = ctx.ring_writer("hist.op_device")  # each device value taken, with its tick
         self._device_entry = self.device_log.new_sample()
         self._device_taken = False
-        self.q0 = initial_configuration(self.cfg, self.robot)
-        self.fixed_algorithm = self.cfg["td"]["servo_algorithm"] == "hybrid_force"
-        self._apply(self.cfg)
+        self.q0 = np.array(cfg.start_q, dtype=float)
+        self.fixed_algorithm = cfg.td.servo_algorithm == "hybrid_force"
+        self._apply(cfg.operator, cfg.td)
         self.params_out.publish(-1, Status.OK)
         self._sample(0.0)
         self.setpoint_out.publish(-1, Status.OK)
 
-    def _apply(self, cfg: dict[str, Any]) -> None:
-        """Take the operator's parameters from a validated config (at start and on ``nasrem set``)."""
-        op = cfg["operator"]
-        self.co = operator_coordinates(self.robot, cfg)
+    def _apply(self, op: OperatorConfig, td: TDConfig) -> None:
+        """Take the operator's parameters (at start and on ``nasrem set``); the press force's direction is
+        ``td.force.direction``. The script's vectors fit C_o (checked by validation)."""
+        self.op = op
+        self.co = coordinate_system(self.robot, op.C_o)
         kin = CzKinematics(self.robot, self.co)
         kin.update_pose(self.q0)
         self.T_centre = kin.T.copy()
         n = self.robot.dof if self.co.kind == "joint" else 6
-        amp = np.asarray(op["script"]["amplitude"], dtype=float)
-        freq = np.asarray(op["script"]["frequency_hz"], dtype=float)
-        for name, arr in (("amplitude", amp), ("frequency_hz", freq)):
-            if arr.size not in (1, n):
-                raise ConfigError(f"operator.script.{name}", f"expected 1 or {n} values for C_o = {self.co.kind}")
+        amp = np.asarray(op.script.amplitude, dtype=float)
+        freq = np.asarray(op.script.frequency_hz, dtype=float)
         self.script = ScriptedMotion(
-            np.broadcast_to(amp, (n,)).copy(), np.broadcast_to(freq, (n,)).copy(), op["script"]["ramp_s"]
+            np.broadcast_to(amp, (n,)).copy(), np.broadcast_to(freq, (n,)).copy(), op.script.ramp_s
         )
-        self.keyboard = op["input"] == "keyboard"
-        self._press_script = float(op["script"]["press_n"])
-        direction = np.asarray(cfg["td"]["force"]["direction"], dtype=float)
+        self.keyboard = op.input == "keyboard"
+        self._press_script = op.script.press_n
+        direction = np.asarray(td.force.direction, dtype=float)
         self._press_direction = direction / np.linalg.norm(direction) if direction.any() else direction
         if self.co.kind == "joint":
             desc = self.robot.description
             assert desc is not None
-            f = op["joint_limit_fraction"]
+            f = op.joint_limit_fraction
             v_max, a_max = f * desc.velocity_limits(), f * desc.acceleration_limits()
         else:
-            v_max = np.repeat(np.asarray(op["max_speed"], dtype=float), 3)
-            a_max = np.repeat(np.asarray(op["max_accel"], dtype=float), 3)
-        shaper = InputShaper(v_max, a_max, 1.0 / op["rate_hz"])
+            v_max = np.repeat(np.asarray(op.max_speed, dtype=float), 3)
+            a_max = np.repeat(np.asarray(op.max_accel, dtype=float), 3)
+        shaper = InputShaper(v_max, a_max, 1.0 / op.rate_hz)
         old = getattr(self, "shaper", None)
         if old is not None and old.pos.size == n:  # a run-time change: on from where the set point is
             shaper.reset(old.pos)
@@ -143,11 +138,11 @@ class OperatorNode(Node):
         self.shaper = shaper
         p = self.params_out.value
         p["c_o_kind"] = CZ_KINDS[self.co.kind]
-        p["op_algorithm"] = OP_ALGORITHMS[op["algorithm"]]
+        p["op_algorithm"] = OP_ALGORITHMS[op.algorithm]
         p["T_w"][:] = self.co.T_w
         p["T_ee"][:] = self.co.T_ee
-        p["R_o"][:] = np.diag(op["R_o"])
-        p["shared_weight"] = op["shared_weight"]
+        p["R_o"][:] = np.diag(op.R_o)
+        p["shared_weight"] = op.shared_weight
 
     def _sample(self, t: float) -> None:
         """z_0, ż_0, z̈_0 at time t [s] into ``op.setpoint``."""
@@ -179,21 +174,21 @@ class OperatorNode(Node):
             sp["xdd_0"][:] = acc
         sp["f_0"][:3] = press * self._press_direction if press else 0.0
         sp["f_0"][3:] = 0.0
-        sp["active"] = self.cfg["operator"]["algorithm"] != "autonomous"
+        sp["active"] = self.op.algorithm != "autonomous"
 
     def cycle(self, tick: int, t_ns: int) -> None:
-        def apply(new: dict[str, Any], key: str, value: Any) -> str:
-            if self.fixed_algorithm and new["operator"]["algorithm"] != self.cfg["operator"]["algorithm"]:
+        def apply(new: RunSections, key: str, value: Any) -> str:
+            if self.fixed_algorithm and new.operator.algorithm != self.op.algorithm:
                 raise ConfigError(
                     "operator.algorithm",
                     "fixed in a run that started under hybrid_force (the executor's force machine is "
                     "the autonomous task's or the operator's from the start); restart the run",
                 )
-            self._apply(new)
+            self._apply(new.operator, new.td)
             self.params_out.publish(tick, Status.OK)
             return f"{key} = {value!r} applied"
 
-        self.cfg = self.inbox.serve(self.cfg, tick, apply)
+        self.inbox.serve(tick, apply)
         self._sample(tick * self.base_ns * 1e-9)
         if self._device_taken:  # logged for a recording's replay (nasrem.interfaces.records INPUT_LOGS)
             self._device_taken = False

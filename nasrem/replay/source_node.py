@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.nodes import ReplaySourceNodeConfig
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.interfaces.recording import RecordingError, read_recording
@@ -28,9 +29,10 @@ class ReplaySourceNode(Node):
     """The arm replaced by its recording (module docstring)."""
 
     name = "arm"
+    Config = ReplaySourceNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: ReplaySourceNodeConfig) -> Ports:
         """The arm's ports (the lockstep plan and the layout stay the run's: tests/test_replay.py holds the
         two declarations equal); the commands it waits for are read by no one."""
         return Ports(
@@ -40,8 +42,8 @@ class ReplaySourceNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg: dict[str, Any] = ctx.config
-        rec = read_recording(cfg["replay"]["path"])
+        cfg: ReplaySourceNodeConfig = ctx.config
+        rec = read_recording(cfg.replay.path)
         self.ticks0 = int(rec.ticks[0])
         self.rows = rec.rows
         self.sensors_rows, self.sensors_present = rec.streams["sensors"], rec.present["sensors"]
@@ -72,11 +74,11 @@ class ReplaySourceNode(Node):
         if any(r == "op.device" for events in self.inputs.values() for r, _ in events):
             self._teleop = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="teleop")
         # --step: ticks are published up to replay.control's allowed_tick, the supervisor moving it on.
-        self.stepped = bool(cfg["replay"].get("step", False))
+        self.stepped = cfg.replay.step
         self.control = ctx.reader("replay.control")
         self._control = self.control.new_value()
         self._heartbeat = ctx.heartbeat
-        rate = float(cfg["replay"].get("rate", 0.0))
+        rate = cfg.replay.rate
         self.pace_ns = round(ctx.schedule.period_ns / rate) if rate > 0 else 0
         self.t0_ns = time.monotonic_ns()
         self._publish_row(-1)

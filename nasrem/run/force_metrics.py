@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.sections import ForceConfig, section_of
 from nasrem.interfaces.vocabulary import ForcePhase
 from nasrem.td.force_task import ForceTaskParams
 
@@ -47,7 +48,7 @@ class ForceRecorder:
     """
 
     def __init__(self, cfg: dict[str, Any], R_ref_world: np.ndarray) -> None:
-        self.params = ForceTaskParams.from_config(cfg["td"]["force"])
+        self.params = ForceTaskParams.from_config(section_of(ForceConfig, cfg["td"]["force"]))
         self.rate_hz = float(cfg["servo"]["rate_hz"])
         self.n = self.params.direction
         slide = self.params.slide_m

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.sections import run_sections
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system
@@ -72,8 +73,9 @@ class RunMonitor:
         self.dof = robot.dof
         self.rate_hz = cfg["servo"]["rate_hz"]
         self.joint_space = cfg["td"]["trajectory"]["space"] == "joint"
-        self.kin_true = CzKinematics(robot, coordinate_system(robot, cfg))
-        self.kin_des = CzKinematics(robot, coordinate_system(robot, cfg))
+        td = run_sections(cfg).td
+        self.kin_true = CzKinematics(robot, coordinate_system(robot, td.C_z))
+        self.kin_des = CzKinematics(robot, coordinate_system(robot, td.C_z))
         #: The force task's samples (hybrid_force), for the summary's force section.
         self.force = (
             ForceRecorder(cfg, self.kin_true.R_ref_world) if cfg["td"]["servo_algorithm"] == "hybrid_force" else None
@@ -107,7 +109,7 @@ class RunMonitor:
         # The reference the errors are against: the set point job assignment commanded for each sample
         # (the planner's, paused while the executor holds, or the operator's), joined by tick with the
         # plant's true state.
-        self.trajectory = make_trajectory(cfg)
+        self.trajectory = make_trajectory(td.trajectory)
         self.operator_reference = True
         cap = 1 << 16
         self._cap = cap

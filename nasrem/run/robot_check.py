@@ -32,6 +32,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from nasrem.config.sections import run_sections
 from nasrem.description.mjcf import WRIST_SITE, load_plant
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
@@ -173,7 +174,7 @@ def check_plan_rates(cfg: dict[str, Any], desc: RobotDescription) -> None:
     traj = cfg["td"]["trajectory"]
     if traj["space"] != "joint":
         return
-    v, a = make_trajectory(cfg).peak_rates(per_segment=200)
+    v, a = make_trajectory(run_sections(cfg).td.trajectory).peak_rates(per_segment=200)
     names = desc.joint_names()
     for what, peaks, limits, unit in (
         ("speed", v, desc.velocity_limits(), "/s"),

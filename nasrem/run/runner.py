@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from nasrem.bridge.process import BridgeProcess
+from nasrem.config.sections import run_sections
 from nasrem.description.robot_description import RobotDescription
 from nasrem.errors import ConfigError
 from nasrem.initial import initial_configuration
@@ -35,7 +36,8 @@ def run_duration_s(cfg: dict[str, Any], duration: float | None) -> float:
         return duration
     if cfg["duration_s"] is not None:
         return float(cfg["duration_s"])
-    return make_trajectory(cfg).duration_s + force_task_length_s(cfg)
+    td = run_sections(cfg).td
+    return make_trajectory(td.trajectory).duration_s + force_task_length_s(td)
 
 
 def run(
@@ -65,7 +67,8 @@ def run(
         log(f"robot {desc.name}: {note}")
     check_before_the_first_torque(cfg, desc)
     robot = Robot.from_description(desc)
-    check_static_error(robot, cfg, initial_configuration(cfg, robot))
+    sections = run_sections(cfg)
+    check_static_error(robot, sections.td, sections.goals, initial_configuration(cfg, robot))
     # A real-time run: is the host fast enough and are the cores free? (may set servo.rate_hz: auto)
     budget = startup_budget(cfg)
     if budget["checked"]:

@@ -29,6 +29,7 @@ import signal
 import time
 from typing import Any
 
+from nasrem.config.sections import run_sections
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.interfaces.vocabulary import STOP_CONTROLLED, STOP_NOW
@@ -62,7 +63,7 @@ class ControlledStop:
         self.out = gds.writer("run.stop")
         self.mon = mon
         period_s = 1.0 / cfg["servo"]["rate_hz"]
-        self.stop_s = controlled_stop_ticks(make_trajectory(cfg), period_s) * period_s
+        self.stop_s = controlled_stop_ticks(make_trajectory(run_sections(cfg).td.trajectory), period_s) * period_s
         self.kind = 0
         self.deadline = 0.0
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 from nasrem.errors import NasremError
 from nasrem.gds.global_data_system import GlobalDataSystem
@@ -57,7 +57,8 @@ class NodeContext:
     Attributes:
         name: the node's name (its writer identity in the layout).
         gds: the global data system attached as process ``name`` (the runtime's, not the node's).
-        config: the node's configuration dictionary.
+        config: the node's configuration: for the node set's nodes their ``Node.Config``, a frozen
+            dataclass of the typed sections they compute from (nasrem.config.nodes).
         schedule: the node's schedule.
         clock: the clock the node runs under (``clock.kind`` is ``"realtime"`` or ``"lockstep"``).
         restarts: how many times the supervisor has restarted this node before.
@@ -68,7 +69,7 @@ class NodeContext:
 
     name: str
     _gds: GlobalDataSystem
-    config: dict[str, Any]
+    config: Any
     schedule: Schedule
     clock: Clock
     restarts: int = 0
@@ -141,10 +142,13 @@ class Node:
 
     #: The node's name; set by the runner from its :class:`~nasrem.runtime.spec.NodeSpec`.
     name: str = ""
+    #: The type of the node's configuration (``ctx.config``), made from the run's typed sections by the
+    #: node set (nasrem.config.nodes.node_config); None: the node takes whatever its spec carries.
+    Config: ClassVar[type[Any] | None] = None
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
-        """What the node reads, writes and waits for under run configuration ``config``: its inputs
+    def declare(cls, config: Any) -> Ports:
+        """What the node reads, writes and waits for under its configuration ``config``: its inputs
         (with their lockstep lags), watches, outputs and wake-ups (:class:`~nasrem.runtime.ports.Ports`).
         The node set's wiring is derived from these declarations."""
         raise NotImplementedError(f"{cls.__name__} declares no ports")

@@ -164,7 +164,7 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
             wake = [gds.reader(name) for name in spec.schedule.wake_on]
             clock = RealTimeClock(spec.schedule, params.base_period_ns, 0, wake, spec.rt.spin_ns, should_stop)
         ctx = NodeContext(
-            spec.name, gds, dict(spec.config), spec.schedule, clock, params.restarts, report, spec.ports, heartbeat
+            spec.name, gds, spec.config, spec.schedule, clock, params.restarts, report, spec.ports, heartbeat
         )
         factory = spec.resolve_factory()
         made = factory()

@@ -73,7 +73,8 @@ class NodeSpec:
         name: process name; the layout's records written by this node name it as writer.
         factory: ``"package.module:callable"`` returning a :class:`~nasrem.runtime.node.Node`
             (a class or a function), imported in the child process.
-        config: passed to ``configure`` as ``ctx.config`` (must be picklable).
+        config: passed to ``configure`` as ``ctx.config`` (must be picklable; the node set's nodes get
+            their ``Node.Config``, nasrem.config.nodes).
         schedule: period, phase, ``wake_on`` and lockstep inputs.
         restart_policy: what to do when the process dies or hangs.
         rt: real-time options of the process.
@@ -83,7 +84,7 @@ class NodeSpec:
 
     name: str
     factory: str
-    config: dict[str, Any] = field(default_factory=dict)
+    config: Any = field(default_factory=dict)
     schedule: Schedule = field(default_factory=lambda: Schedule(1_000_000))
     restart_policy: RestartPolicy = field(default_factory=RestartPolicy)
     rt: RtOptions = field(default_factory=RtOptions)

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.sections import run_sections
 from nasrem.initial import coordinate_system
 from nasrem.soak.windows import _RingTap
 from nasrem.td.planner import JointTrajectory, make_trajectory
@@ -146,9 +147,10 @@ class FaultAnalyser:
         self.rate_hz = float(cfg["servo"]["rate_hz"])
         self.dtypes = {t.key: t.dtype for t in taps}
         self.last_tick = {t.key: t.last_tick for t in taps}
-        self.trajectory = make_trajectory(cfg)
+        td = run_sections(cfg).td
+        self.trajectory = make_trajectory(td.trajectory)
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
-        self.kin = CzKinematics(robot, coordinate_system(robot, cfg))
+        self.kin = CzKinematics(robot, coordinate_system(robot, td.C_z))
         stale = cfg["wm"]["stale_after_periods"]
         dt = 1.0 / self.rate_hz
         self.stale_ticks = {

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 
+from nasrem.config.sections import SPConfig
 from nasrem.wm.actuators import ActuatorTransmission
 from nasrem.wm.forces import StrainGaugeWrist
 
@@ -55,17 +56,18 @@ class FilterParameters:
     fault_after_cycles: int = 20
 
     @classmethod
-    def from_config(cls, sp_cfg: dict) -> FilterParameters:
-        f, c = sp_cfg["filter"], sp_cfg["comparator"]
+    def from_config(cls, sp: SPConfig) -> FilterParameters:
+        """The joints' part of the ``sp`` section."""
+        f, c = sp.filter, sp.comparator
         return cls(
-            f["kind"],
-            f["position_std_rad"],
-            f["velocity_std_rad_s"],
-            f["accel_std_rad_s2"],
-            c["max_jump_rad"],
-            c["limit_margin_rad"],
-            c["max_velocity_rad_s"],
-            c["fault_after_cycles"],
+            f.kind,
+            f.position_std_rad,
+            f.velocity_std_rad_s,
+            f.accel_std_rad_s2,
+            c.max_jump_rad,
+            c.limit_margin_rad,
+            c.max_velocity_rad_s,
+            c.fault_after_cycles,
         )
 
 

@@ -14,10 +14,10 @@ row (the executor then holds); wrist ``STALE`` when no good gauge reading arrive
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
+from nasrem.config.nodes import SPNodeConfig
 from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
@@ -68,9 +68,10 @@ class SensoryProcessingNode(Node):
     """Level-1 SP for the joints and the wrist (see the module docstring)."""
 
     name = "sp"
+    Config = SPNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: SPNodeConfig) -> Ports:
         """The arm's sample of the tick, and World Modeling's requests as of the tick before."""
         return Ports(
             inputs=[Input("hw.sensors", 0), Input("wm.sp_request", 1)],
@@ -79,8 +80,8 @@ class SensoryProcessingNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg: dict[str, Any] = ctx.config
-        desc = RobotDescription.load(cfg["robot"])
+        cfg: SPNodeConfig = ctx.config
+        desc = RobotDescription.load(cfg.robot)
         dt = ctx.schedule.period_ns * 1e-9
         lo, hi = desc.position_limits()
         transmission = ActuatorTransmission([lk.motor.gear_ratio for lk in desc.links])
@@ -90,15 +91,15 @@ class SensoryProcessingNode(Node):
             desc.sensors.encoders.counts_per_rev,
             lo,
             hi,
-            FilterParameters.from_config(cfg["sp"]),
+            FilterParameters.from_config(cfg.sp),
         )
         # The wrist's calibration R_w from the robot's sensor data sheet (the plant reads the same sheet
         # with its own model of the sensor).
-        w = cfg["sp"]["wrist"]
+        w = cfg.sp.wrist
         self.wrist = WristSensoryProcessing(
-            wrist_sensor(desc.sensors.wrist), w["window"], w["max_residual"], w["residual_floor"]
+            wrist_sensor(desc.sensors.wrist), w.window, w.max_residual, w.residual_floor
         )
-        self.dropout_ticks = max(1, round(cfg["sp"]["wrist"]["dropout_after_s"] / dt))
+        self.dropout_ticks = max(1, round(w.dropout_after_s / dt))
         self.hw = ctx.reader("hw.sensors")
         self.raw = self.hw.new_value()
         self.raw_meta = ReadMeta()

@@ -15,6 +15,7 @@ Sampling is allocation-free; appending a command builds its segments once (not i
 from __future__ import annotations
 
 import bisect
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -30,7 +31,7 @@ START_MATCH_TOLERANCE = 1e-9
 class CommandPlan(JointTrajectory):
     """θ_d(s): the configured joint plan, then the commands appended to it (see the module docstring)."""
 
-    def __init__(self, waypoints: list[list[float]], segment_s: list[float], dwell_s: float = 0.0) -> None:
+    def __init__(self, waypoints: Sequence[Sequence[float]], segment_s: Sequence[float], dwell_s: float = 0.0) -> None:
         super().__init__(waypoints, segment_s, dwell_s)
         self._pieces: list[_PiecewiseQuintic] = []
         self._starts: list[float] = []

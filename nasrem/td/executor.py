@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nasrem.config.sections import GainsConfig
 from nasrem.interfaces.vocabulary import ALGORITHM_IDS, CARTESIAN_ALGORITHMS, POSITION_HOLDS, HoldReason, Mode
 from nasrem.wm.control import (
     cartesian_computed_torque,
@@ -91,7 +92,7 @@ class ServoExecutor:
         self,
         dof: int,
         algorithm: str,
-        gains: dict,
+        gains: GainsConfig,
         torque_limits: np.ndarray,
         hold_kv: np.ndarray,
         posture: np.ndarray,
@@ -144,23 +145,24 @@ class ServoExecutor:
         self.q_cmd_initialised = False
         self.set_algorithm(algorithm, gains)
 
-    def set_algorithm(self, algorithm: str, gains: dict) -> None:
+    def set_algorithm(self, algorithm: str, gains: GainsConfig) -> None:
         if algorithm not in ALGORITHM_IDS:
             raise ValueError(f"unknown servo algorithm {algorithm!r}; one of {', '.join(ALGORITHM_IDS)}")
         self.algorithm = algorithm
         self.algorithm_id = ALGORITHM_IDS[algorithm]
-        self.kp = np.asarray(gains["kp"], dtype=float)
-        self.kv = np.asarray(gains["kv"], dtype=float)
-        self.kp_x = np.asarray(gains["kp_cartesian"], dtype=float)
-        self.kv_x = np.asarray(gains["kv_cartesian"], dtype=float)
-        self.k_posture = float(gains["k_posture"])
+        assert gains.pd_kp is not None and gains.pd_kv is not None, "gains from nasrem.td.torque_gains.torque_gains"
+        self.kp = np.asarray(gains.kp, dtype=float)
+        self.kv = np.asarray(gains.kv, dtype=float)
+        self.kp_x = np.asarray(gains.kp_cartesian, dtype=float)
+        self.kv_x = np.asarray(gains.kv_cartesian, dtype=float)
+        self.k_posture = float(gains.k_posture)
         self.kv_posture = 2.0 * np.sqrt(self.k_posture)
-        self.k_posture_rate = float(gains.get("k_posture_rate", 0.0))
-        self.pd_kp = np.asarray(gains["pd_kp"], dtype=float)
-        self.pd_kv = np.asarray(gains["pd_kv"], dtype=float)
-        self.kf_force = float(gains.get("kf_force", 0.0))
-        self.ki_force = float(gains.get("ki_force", 0.0))
-        self.kv_force = float(gains.get("kv_force", 0.0))
+        self.k_posture_rate = float(gains.k_posture_rate)
+        self.pd_kp = np.asarray(gains.pd_kp, dtype=float)
+        self.pd_kv = np.asarray(gains.pd_kv, dtype=float)
+        self.kf_force = float(gains.kf_force)
+        self.ki_force = float(gains.ki_force)
+        self.kv_force = float(gains.kv_force)
         self.q_cmd_initialised = False
 
     @property

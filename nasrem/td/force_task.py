@@ -33,11 +33,12 @@ All forces are the tool's on the environment [N] (:mod:`nasrem.wm.contact_wrench
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
+from nasrem.config.sections import ForceConfig, TDConfig
 from nasrem.interfaces.vocabulary import FORCE_CONTROLLED_PHASES, POSITION_HOLDS, ForcePhase, HoldReason
 
 #: The approach's speed ramps in over this time [s] (a quintic from rest).
@@ -90,11 +91,12 @@ class ForceTaskParams:
     max_penetration_m: float
 
     @classmethod
-    def from_config(cls, force: dict[str, Any]) -> ForceTaskParams:
-        n = np.asarray(force["direction"], dtype=float)
+    def from_config(cls, force: ForceConfig) -> ForceTaskParams:
+        """The task of ``td.force``: the direction normalised, the slide across it only."""
+        n = np.asarray(force.direction, dtype=float)
         n = n / np.linalg.norm(n)
-        slide = np.asarray(force["slide_m"], dtype=float)
-        keys = {k: float(v) for k, v in force.items() if k not in ("direction", "slide_m")}
+        slide = np.asarray(force.slide_m, dtype=float)
+        keys = {k: float(v) for k, v in dataclasses.asdict(force).items() if k not in ("direction", "slide_m")}
         return cls(direction=n, slide_m=slide - n * float(n @ slide), **keys)
 
     def nominal_length_s(self) -> float:
@@ -104,11 +106,11 @@ class ForceTaskParams:
         return approach + self.ramp_s + self.press_s + self.slide_s + self.release_s + self.retract_s + self.end_dwell_s
 
 
-def force_task_length_s(cfg: dict[str, Any]) -> float:
+def force_task_length_s(td: TDConfig) -> float:
     """The force task's nominal length [s]; 0 for a run without one."""
-    if cfg["td"]["servo_algorithm"] != "hybrid_force":
+    if td.servo_algorithm != "hybrid_force":
         return 0.0
-    return ForceTaskParams.from_config(cfg["td"]["force"]).nominal_length_s()
+    return ForceTaskParams.from_config(td.force).nominal_length_s()
 
 
 class ForceSafety:

@@ -27,10 +27,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
+from nasrem.config.sections import GainsConfig, OverloadConfig
 from nasrem.interfaces.vocabulary import OVERLOAD_CONSECUTIVE, OVERLOAD_MISS_RATE, OVERLOAD_STATE_AGE
 from nasrem.wm.control import pd_delay_margin_s
 
@@ -41,23 +41,24 @@ from nasrem.wm.control import pd_delay_margin_s
 LATE_PERIODS = 2
 
 
-def law_delay_margin_s(algorithm: str, gains: dict[str, Any], inertia_diag: np.ndarray) -> float:
+def law_delay_margin_s(algorithm: str, gains: GainsConfig, inertia_diag: np.ndarray) -> float:
     """The delay margin [s] of the servo algorithm's feedback loop with these gains (see
     :func:`nasrem.wm.control.pd_delay_margin_s`): computed torque on its acceleration gains; the
     operational-space law on its Cartesian ones; the torque-gain laws (pd, pd_gravity, feedforward,
     and resolved rate's inner joint PD) on the joints' inertia ``inertia_diag`` [kg m²] (diag A(θ) at
     the start configuration, rotors included)."""
     if algorithm == "computed_torque":
-        return pd_delay_margin_s(gains["kp"], gains["kv"])
+        return pd_delay_margin_s(np.asarray(gains.kp), np.asarray(gains.kv))
     if algorithm in ("operational_space", "hybrid_force"):  # (hybrid_force: its position directions)
-        return pd_delay_margin_s(gains["kp_cartesian"], gains["kv_cartesian"])
-    return pd_delay_margin_s(gains["pd_kp"], gains["pd_kv"], inertia_diag)
+        return pd_delay_margin_s(np.asarray(gains.kp_cartesian), np.asarray(gains.kv_cartesian))
+    assert gains.pd_kp is not None and gains.pd_kv is not None, "gains from nasrem.td.torque_gains.torque_gains"
+    return pd_delay_margin_s(np.asarray(gains.pd_kp), np.asarray(gains.pd_kv), inertia_diag)
 
 
-def state_age_limit_s(overload: dict[str, Any], delay_margin_s: float, period_s: float) -> float:
+def state_age_limit_s(overload: OverloadConfig, delay_margin_s: float, period_s: float) -> float:
     """``servo.overload.max_state_age_s``, or by default a quarter of the law's delay margin; at
     least two servo periods (a command from the newest sample is one period old when it is applied)."""
-    given = overload["max_state_age_s"]
+    given = overload.max_state_age_s
     return max(2.0 * period_s, given if given is not None else 0.25 * delay_margin_s)
 
 
@@ -74,20 +75,23 @@ class OverloadLimits:
     enabled: bool = True
 
     @classmethod
-    def from_config(cls, cfg: dict[str, Any], period_s: float, delay_margin_s: float) -> OverloadLimits:
-        o = cfg["servo"]["overload"]
-        window = max(1, round(o["window_s"] / period_s))
-        consecutive = o["max_consecutive_misses"]
+    def from_config(
+        cls, o: OverloadConfig, command_timeout_cycles: int, period_s: float, delay_margin_s: float
+    ) -> OverloadLimits:
+        """The limits of ``servo.overload`` for servo period ``period_s`` [s] and the law's delay margin [s];
+        the consecutive-miss limit defaults to half the drives' watchdog ``plant.command_timeout_cycles``."""
+        window = max(1, round(o.window_s / period_s))
+        consecutive = o.max_consecutive_misses
         if consecutive is None:
-            consecutive = max(1, int(cfg["plant"]["command_timeout_cycles"]) // 2)
+            consecutive = max(1, command_timeout_cycles // 2)
         return cls(
             period_ns=round(period_s * 1e9),
             window=window,
-            max_misses=math.floor(o["max_miss_rate"] * window),
+            max_misses=math.floor(o.max_miss_rate * window),
             max_consecutive=int(consecutive),
             max_state_age_ns=round(state_age_limit_s(o, delay_margin_s, period_s) * 1e9),
-            settle=max(1, round(o["settle_s"] / period_s)),
-            enabled=bool(o["enabled"]),
+            settle=max(1, round(o.settle_s / period_s)),
+            enabled=o.enabled,
         )
 
 

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import bisect
 import itertools
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
+from nasrem.config.sections import TrajectoryConfig
 from nasrem.errors import ConfigError
 from nasrem.wm.representations import matrix_to_angle_axis, rpy_to_matrix
 
@@ -118,7 +119,7 @@ def _sample_times(t_knots: np.ndarray, per_segment: int) -> np.ndarray:
     return np.concatenate([np.linspace(a, b, per_segment, endpoint=False) for a, b in itertools.pairwise(t_knots)])
 
 
-def _durations(segment_s: list[float], n_points: int) -> np.ndarray:
+def _durations(segment_s: Sequence[float], n_points: int) -> np.ndarray:
     d = np.asarray(segment_s, dtype=float)
     if len(d) == 1 and n_points > 2:
         d = np.full(n_points - 1, d[0])
@@ -130,7 +131,7 @@ def _durations(segment_s: list[float], n_points: int) -> np.ndarray:
 class JointTrajectory:
     """θ_d(t) through joint-space waypoints (N values each, [rad or m]); starts after ``dwell_s``."""
 
-    def __init__(self, waypoints: list[list[float]], segment_s: list[float], dwell_s: float = 0.0) -> None:
+    def __init__(self, waypoints: Sequence[Sequence[float]], segment_s: Sequence[float], dwell_s: float = 0.0) -> None:
         pts = np.asarray(waypoints, dtype=float)
         if len(pts) == 1:
             pts = np.vstack([pts, pts])
@@ -171,7 +172,7 @@ class CartesianTrajectory:
     After ``sample(t)``: ``T`` (4x4 desired pose), ``twist`` [v; ω], ``accel`` [v̇; ω̇], ``jerk`` (6,).
     """
 
-    def __init__(self, waypoints: list[list[float]], segment_s: list[float], dwell_s: float = 0.0) -> None:
+    def __init__(self, waypoints: Sequence[Sequence[float]], segment_s: Sequence[float], dwell_s: float = 0.0) -> None:
         pts = np.asarray(waypoints, dtype=float)
         if len(pts) == 1:
             pts = np.vstack([pts, pts])
@@ -249,8 +250,7 @@ class CartesianTrajectory:
         self.jerk[3:] = k * thddd
 
 
-def make_trajectory(cfg: dict[str, Any]) -> JointTrajectory | CartesianTrajectory:
+def make_trajectory(traj: TrajectoryConfig) -> JointTrajectory | CartesianTrajectory:
     """The planner of the run's ``td.trajectory``."""
-    traj = cfg["td"]["trajectory"]
-    cls = JointTrajectory if traj["space"] == "joint" else CartesianTrajectory
-    return cls(traj["waypoints"], traj["segment_s"], traj["dwell_s"])
+    cls = JointTrajectory if traj.space == "joint" else CartesianTrajectory
+    return cls(traj.waypoints, traj.segment_s, traj.dwell_s)

@@ -3,21 +3,12 @@
 Each servo tick, triggered by SP's joint state (a joint-space law on a joint plan) or by the kinematics
 support's publication for the newest sample (a Cartesian law or plan; :mod:`nasrem.nodeset`):
 
-- **job assignment** (§2.4.1): with Op_algorithm ``autonomous`` the set points come from the planner
-  (teleoperation and shared control are the operator's, see ``op.params``),
-- **planning** (§2.4.2): the set point z_d, ż_d, z̈_d and jerk at the plan's own time, published on
-  ``td.setpoint`` (the dynamics support computes τ_model from it). The plan's time follows the sample
-  ticks but stops while the executor holds (:mod:`nasrem.td.plan_clock`): the plan pauses with the arm
-  and, on resume, continues from the held state: from the point of the path nearest the arm ahead of
-  where it paused, with the set point starting at the measured state and blending back onto the path
-  (:mod:`nasrem.td.resume_blend`) while the plan's speed ramps up again from the arm's, within the
-  plan's own peak speed and acceleration. The path is then continued, late by about the hold (less the
-  arm's coast along the path, plus the ramp's missing speed). The plan's time is in ``td.setpoint``
-  (``plan_time_s``, ``plan_rate``) every cycle; a restarted executor reads it back in ``configure``
-  and starts paused there, so its first running cycle resumes the plan from the measured state
-  instead of jumping to where the run's clock is.
-  A run's length is not extended by its holds: the run ends at its duration with the plan that much
-  less advanced (the lag is ``td.setpoint`` tick x period - ``plan_time_s``),
+- **job assignment** (§2.4.1): with Op_algorithm ``autonomous`` the set points come from the planner;
+  in teleoperation and shared control the operator's replace or join them (:mod:`nasrem.td.job_assignment`),
+- **planning** (§2.4.2): the set point z_d, ż_d, z̈_d and jerk at the plan's own time, which stops while
+  the executor holds and resumes from the held state (:mod:`nasrem.td.planning`), published on
+  ``td.setpoint`` (the dynamics support computes τ_model from it). A run's length is not extended by its
+  holds: the run ends at its duration with the plan that much less advanced,
 - **executor** (§2.4.3): checks that its inputs are fresh (SP's state, the dynamics no older than
   ``wm.stale_after_periods`` of their period, and the kinematics of that state where the command uses
   them: a Cartesian law or plan, see :func:`nasrem.td.executor.uses_kinematics`) and that SP reports
@@ -33,14 +24,15 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.config.nodes import ExecutorNodeConfig
+from nasrem.config.sections import GainsConfig, RunSections, TDConfig
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
-from nasrem.initial import coordinate_system, initial_configuration
+from nasrem.initial import coordinate_system
 from nasrem.interfaces.vocabulary import (
     ALGORITHM_IDS,
     CZ_KINDS,
-    OP_ALGORITHMS,
     STOP_CONTROLLED,
     STOP_NONE,
     STOP_NOW,
@@ -61,16 +53,14 @@ from nasrem.td.force_task import (
     ForceTask,
     ForceTaskParams,
 )
+from nasrem.td.job_assignment import JobAssignment
 from nasrem.td.operator_force import OperatorForce
-from nasrem.td.operator_mapping import OperatorMapping
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
-from nasrem.td.plan_clock import PlanClock, controlled_stop_ticks
-from nasrem.td.plan_resume import PlanResume
+from nasrem.td.plan_clock import controlled_stop_ticks
 from nasrem.td.planner import CartesianTrajectory, JointTrajectory, make_trajectory
-from nasrem.td.resume_blend import CartesianResumeBlend, JointResumeBlend
+from nasrem.td.planning import Planning, restore_plan_clock
 from nasrem.td.torque_gains import check_static_error, start_inertia, torque_gains
 from nasrem.wm.dynamics import FrictionModel
-from nasrem.wm.representations import so3_exp, so3_log
 from nasrem.wm.robot import Robot
 
 #: How far [rad or m] the arm may be from the configuration a support's terms were computed at for them
@@ -81,18 +71,18 @@ START_CYCLES = 50
 
 class ServoTaskDecompositionNode(Node):
     name = "executor"
+    Config = ExecutorNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: ExecutorNodeConfig) -> Ports:
         """SP's state of the tick; the kinematics of the tick where the command uses them (a Cartesian
         law or plan), else of the tick before (they then run after the chain); the slow supports' terms
         one tick after the state they came from, as in real time, where it never waits for them; the
         operator's parameters and set point of the tick in teleoperation and shared control (in
         autonomous operation of the tick before: the chain does not wait for the operator). It wakes on
         what it waits for first."""
-        td = config["td"]
-        kin_first = uses_kinematics(td["servo_algorithm"], td["trajectory"]["space"] != "joint")
-        operator_lag = 0 if config["operator"]["algorithm"] != "autonomous" else 1
+        kin_first = uses_kinematics(config.td.servo_algorithm, config.td.cartesian_plan)
+        operator_lag = 0 if config.operator.algorithm != "autonomous" else 1
         return Ports(
             inputs=[
                 Input("sp.joint_state", 0),
@@ -116,73 +106,70 @@ class ServoTaskDecompositionNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg: dict[str, Any] = ctx.config
-        self.cfg = cfg
-        robot = Robot.load(cfg["robot"])
+        cfg: ExecutorNodeConfig = ctx.config
+        robot = Robot.load(cfg.robot)
         self.dof = n = robot.dof
         self.dt = ctx.schedule.period_ns * 1e-9
-        td = cfg["td"]
-        q0 = initial_configuration(cfg, robot)
-        posture = np.array(td["posture"], dtype=float) if td["posture"] is not None else q0
+        td = cfg.td
+        q0 = np.array(cfg.start_q, dtype=float)
+        posture = np.array(td.posture, dtype=float) if td.posture is not None else q0
         # The joints' inertia at the start: the torque-gain laws' default gains and their delay margin.
         self._inertia_q0 = start_inertia(robot, q0)
         self._q0 = q0
         self.executor = ServoExecutor(
             n,
-            td["servo_algorithm"],
+            td.servo_algorithm,
             self._gains(td),
             robot.torque_limits,
-            td["hold"]["kv"],
+            np.asarray(td.hold.kv, dtype=float),
             posture,
             self.dt,
-            blend_s=td["switch_blend_s"],
+            blend_s=td.switch_blend_s,
         )
         self.robot = robot
         # The latency supervisor: the chain's misses and the age of the state each command comes from.
         self.clock = ctx.clock
-        self.supervisor = OverloadSupervisor(self._overload_limits(cfg))
+        self.overload, self.drive_timeout_ticks = cfg.servo.overload, cfg.plant.command_timeout_cycles
+        self.supervisor = OverloadSupervisor(self._overload_limits(td))
         # Friction is compensated at the *planned* velocity (J_inv ẋ_d for Cartesian set points): with
         # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal. While
         # hybrid_force presses, its Coulomb term fades in through zero speed over FRICTION_SMOOTHING_RAD_S,
         # in position control over the tenth of it (nasrem.td.force_task says why).
-        smoothing = POSITION_FRICTION_SMOOTHING_RAD_S if td["servo_algorithm"] == "hybrid_force" else 0.0
+        smoothing = POSITION_FRICTION_SMOOTHING_RAD_S if td.servo_algorithm == "hybrid_force" else 0.0
         self.friction_model = FrictionModel.of(robot, smoothing)
         self.friction_pressing = FrictionModel.of(robot, FRICTION_SMOOTHING_RAD_S)
         self._qd_friction = np.zeros(n)
         # A joint plan takes Level-2 commands after its configured part (nasrem.td.command_plan).
-        traj = td["trajectory"]
+        traj = td.trajectory
         self.trajectory: JointTrajectory | CartesianTrajectory = (
-            CommandPlan(traj["waypoints"], traj["segment_s"], traj["dwell_s"])
-            if traj["space"] == "joint"
-            else make_trajectory(cfg)
+            CommandPlan(traj.waypoints, traj.segment_s, traj.dwell_s)
+            if traj.space == "joint"
+            else make_trajectory(traj)
         )
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
         # Whether the kinematics' age is a reason to hold (the algorithm can change while running).
-        self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
-        # Resuming after a hold: where to go on from on the plan, the blend back onto it, the speed ramp.
-        self.resume = PlanResume(self.trajectory, n, self.dt)
+        self.needs_kinematics = uses_kinematics(td.servo_algorithm, not self.joint_space)
         self.inputs = ServoInputs(n)
         self.inputs.q_d[:] = q0
         # hybrid_force: the force task (approach, press, slide, release, retract after the plan's end) in
         # autonomous operation and shared control; in teleoperation the operator's press force decides
         # (nasrem.td.operator_force). operator.algorithm is fixed in such a run (the operator node says so).
         self.force_task: ForceTask | OperatorForce | None = None
-        if td["servo_algorithm"] == "hybrid_force":
-            params = ForceTaskParams.from_config(td["force"])
-            teleop = cfg["operator"]["algorithm"] == "teleoperation"
+        if td.servo_algorithm == "hybrid_force":
+            params = ForceTaskParams.from_config(td.force)
+            teleop = cfg.operator.algorithm == "teleoperation"
             self.force_task = OperatorForce(params, self.dt) if teleop else ForceTask(params, self.dt)
             self.inputs.force_direction[:] = params.direction
         self._wrench_valid = False
         self._cycles = 0  # cycles computed so far (the start-up rule of _current_at_start)
         # Freshness limits [ticks].
-        stale = cfg["wm"]["stale_after_periods"]
+        stale = cfg.wm.stale_after_periods
         self.stale_state = max(1, math.ceil(stale))
-        self.dyn_period_ticks = max(1, round(cfg["wm"]["dynamics"]["period_s"] / self.dt))
-        # The drives' watchdog: a gap in our commands longer than this and the arm braked meanwhile.
-        self.drive_timeout_ticks = int(cfg["plant"]["command_timeout_cycles"])
-        self._plan_ran = False  # whether this process has run the plan yet (the gap rule needs a last cycle)
+        self.dyn_period_ticks = max(1, round(cfg.wm.dynamics.period_s / self.dt))
+        # (self.drive_timeout_ticks: the drives' watchdog; a gap in our commands longer than this and the
+        # arm braked meanwhile.)
         self.stale_dynamics = math.ceil(stale * self.dyn_period_ticks)
-        self.uses_avoidance = bool(cfg["obstacles"])
+        self.uses_avoidance = bool(cfg.obstacles)
         # Records.
         g = ctx
         self.state = LatestValue(g.reader("sp.joint_state"))
@@ -191,11 +178,8 @@ class ServoTaskDecompositionNode(Node):
         self.avd = LatestValue(g.reader("wm.avoidance"))
         self.op_params = LatestValue(g.reader("op.params"))
         self.op_setpoint = LatestValue(g.reader("op.setpoint"))
-        self.inbox = RequestInbox(g, "td.ack")
-        self.op_algorithm = OP_ALGORITHMS[cfg["operator"]["algorithm"]]
-        self.shared_weight = cfg["operator"]["shared_weight"]
-        self.task_rows = np.ones(6, dtype=bool)
-        self._blend_R = np.eye(3)
+        self.inbox = RequestInbox(g, "td.ack", cfg.document)
+        self.jobs = JobAssignment(self.op_params, self.op_setpoint, cfg.operator, self.inputs, self.joint_space)
         self.params_out = g.writer("td.params")
         self.setpoint_out = g.writer("td.setpoint")
         self.command_out = g.writer("td.command")
@@ -221,11 +205,11 @@ class ServoTaskDecompositionNode(Node):
         self._stop_value = self._stop_requests.new_value()
         self.stop_kind = STOP_NONE
         self._stop_ramp_ticks = controlled_stop_ticks(self.trajectory, self.dt)
-        self.co_to_cz = OperatorMapping()  # C_o → C_z (identity until op.params says otherwise)
-        self._co_frames: tuple[np.ndarray, np.ndarray] | None = None
-        self._fill_params(cfg)
+        self._fill_params(td)
         self.params_out.publish(-1, Status.OK)
-        self.plan_clock, restored_tick = self._restore_plan_clock(g, n if self.joint_space else 6)
+        restored = restore_plan_clock(ctx, self.dt, n if self.joint_space else 6)
+        self.planning = Planning(self.trajectory, self.inputs, self._sp, restored, self.dt, self.drive_timeout_ticks)
+        self.plan_clock, restored_tick = restored.clock, restored.tick
         self.commands: CommandFollower | None = None
         if isinstance(self.trajectory, CommandPlan):
             self.commands = CommandFollower(
@@ -236,22 +220,21 @@ class ServoTaskDecompositionNode(Node):
                 self._stop_ramp_ticks,
                 log=g.ring_writer("hist.l2_command"),
             )
-            if self._previous_progress is not None:
-                self.commands.restore(self._previous_progress, self._previous_q_d, self.plan_clock.s)
+            if restored.previous_progress is not None:
+                self.commands.restore(restored.previous_progress, restored.previous_q_d, self.plan_clock.s)
             self.commands.publish(restored_tick)
-        self._plan(restored_tick, running=None)
-        self._publishable_setpoint()
+        self.planning.step(restored_tick, running=None)
+        self.planning.publishable()
         self.setpoint_out.publish(restored_tick, Status.OK)
         self.last_src = -2
-        self.op_rows = np.ones(6, dtype=bool)
 
-    def _gains(self, td: dict[str, Any]) -> dict[str, Any]:
-        return torque_gains(td, self._inertia_q0)
+    def _gains(self, td: TDConfig) -> GainsConfig:
+        return torque_gains(td.gains, self._inertia_q0)
 
-    def _overload_limits(self, cfg: dict[str, Any]) -> OverloadLimits:
-        td = cfg["td"]
-        margin = law_delay_margin_s(td["servo_algorithm"], self._gains(td), self._inertia_q0)
-        return OverloadLimits.from_config(cfg, self.dt, margin)
+    def _overload_limits(self, td: TDConfig) -> OverloadLimits:
+        """The latency supervisor's limits under ``td``'s law (the state-age limit follows its gains)."""
+        margin = law_delay_margin_s(td.servo_algorithm, self._gains(td), self._inertia_q0)
+        return OverloadLimits.from_config(self.overload, self.drive_timeout_ticks, self.dt, margin)
 
     def _poll_stop(self, src: int) -> None:
         """A stop request (run.stop) from the supervisor: a controlled one ramps the plan to rest (in
@@ -268,7 +251,7 @@ class ServoTaskDecompositionNode(Node):
         if kind <= self.stop_kind:
             return
         self.stop_kind = kind
-        if kind == STOP_CONTROLLED and self.op_algorithm == OP_ALGORITHMS["autonomous"]:
+        if kind == STOP_CONTROLLED and self.jobs.autonomous:
             ramp = (
                 self._stop_ramp_ticks if self.commands is None else max(self._stop_ramp_ticks, self.commands.stop_ticks)
             )
@@ -277,121 +260,27 @@ class ServoTaskDecompositionNode(Node):
             self.plan_clock.pause()
             self.plan_clock.stop(src, 1)  # paused: stopped at once
 
-    def _restore_plan_clock(self, g: Any, dim: int) -> tuple[PlanClock, int]:
-        """The plan's clock and the tick of the set point to publish before the first cycle.
-
-        A fresh run (``td.setpoint`` never published): the plan's time is the run's, from tick 0. A
-        restarted executor (the record survives in the run's segment): paused at the last published
-        ``plan_time_s``, so the first running cycle resumes the plan from the measured state. If that
-        record cannot be read (the previous instance was killed in the middle of publishing it), the
-        plan pauses at the first cycle's sample time instead (the plan without its delays so far).
-        """
-        reader = g.reader("td.setpoint")
-        prev = reader.new_value()
-        meta = reader.read(prev)
-        reader.close()
-        self._previous_q_d = prev["q_d"].copy()
-        progress = g.reader("td.progress")
-        self._previous_progress: np.ndarray | None = progress.new_value()
-        if not (progress.read(self._previous_progress).seq and meta.consistent and meta.seq):
-            self._previous_progress = None
-        progress.close()
-        self._restore_at_first_cycle = False
-        # The last sample the plan ran at: a resume goes on no further along the plan than it would
-        # have gone since then without the hold.
-        self._last_running_src = 0
-        if meta.consistent and meta.seq == 0:
-            return PlanClock(self.dt, dim), 0
-        if meta.consistent:
-            s0 = float(prev["plan_time_s"])
-            self._last_running_src = int(prev["tick"])
-            return PlanClock(self.dt, dim, s0=s0, paused=True), int(prev["tick"])
-        self._restore_at_first_cycle = True
-        return PlanClock(self.dt, dim, paused=True), -1
-
-    def _fill_params(self, cfg: dict[str, Any]) -> None:
-        """``td.params`` (Servo_algorithm, C_z, the task rows the operator leaves to TD) from a config."""
-        cz = coordinate_system(self.robot, cfg)
-        self.cz = cz
-        if self._co_frames is not None:  # a run-time C_z: the operator's set point maps anew
-            self.co_to_cz.set_frames(*self._co_frames, cz.T_w, cz.T_ee)
+    def _fill_params(self, td: TDConfig) -> None:
+        """``td.params`` (Servo_algorithm, C_z, the task rows the operator leaves to TD) from ``td``."""
+        cz = coordinate_system(self.robot, td.C_z)
+        self.jobs.set_cz(cz)
         p = self.params_out.value
-        p["algorithm"] = ALGORITHM_IDS[cfg["td"]["servo_algorithm"]]
+        p["algorithm"] = ALGORITHM_IDS[td.servo_algorithm]
         p["cz_kind"] = CZ_KINDS[cz.kind]
         p["T_w"][:] = cz.T_w
         p["T_ee"][:] = cz.T_ee
         p["space"] = 0 if self.joint_space else 1
-        p["task_rows"][:] = self.task_rows
+        p["task_rows"][:] = self.jobs.task_rows
 
     # ---- job assignment (§2.4.1) ----------------------------------------------------------------
     def _job_assignment(self, blend: bool = True) -> None:
-        """Teleoperation: the operator's set point replaces the planner's; shared: a blend of both by
-        ``operator.shared_weight`` in the C_o directions R_o selects. Autonomous: the planner's.
-        ``blend`` False: only take the operator's parameters."""
-        if self.op_params.poll():
-            op = self.op_params.value
-            self.op_algorithm = int(op["op_algorithm"])
-            self.shared_weight = float(op["shared_weight"])
-            rows = np.diag(op["R_o"]) > 0.5
-            # Teleoperation: TD's task is what the operator commands; the rest is the world model's
-            # redundancy resolution (the null space of the selected rows).
-            rows_now = rows if self.op_algorithm == OP_ALGORITHMS["teleoperation"] else np.ones(6, dtype=bool)
-            if not np.array_equal(rows_now, self.task_rows):
-                self.task_rows = rows_now
-                self.params_out.value["task_rows"][:] = rows_now
-                self.params_out.publish(self.last_src, Status.OK)
-            self.op_rows = rows
-            self._co_frames = (op["T_w"].copy(), op["T_ee"].copy())
-            self.co_to_cz.set_frames(*self._co_frames, self.cz.T_w, self.cz.T_ee)
-        if self.op_algorithm == OP_ALGORITHMS["autonomous"] or not blend:
-            return
-        self.op_setpoint.poll()
-        if not self.op_setpoint.published or not bool(self.op_setpoint.value["active"]):
-            return
-        o, x = self.op_setpoint.value, self.inputs
-        w = 1.0 if self.op_algorithm == OP_ALGORITHMS["teleoperation"] else self.shared_weight
-        if self.joint_space:
-            x.q_d += w * (o["q_0"] - x.q_d)
-            x.qd_d += w * (o["qd_0"] - x.qd_d)
-            x.qdd_d += w * (o["qdd_0"] - x.qdd_d)
-            return
-        sel = self.op_rows.astype(float) * w
-        task = self.force_task
-        m = self.co_to_cz
-        if not m.identity:  # C_o's frames differ from C_z's: composed (nasrem.td.operator_mapping)
-            m.map(o["T_0"], o["xd_0"], o["xdd_0"])
-            x.T_d[:3, 3] += m.selection(sel[:3]) @ (m.T[:3, 3] - x.T_d[:3, 3])
-            x.xd_d[:3] += m.P @ (m.xd[:3] - x.xd_d[:3])
-            x.xdd_d[:3] += m.P @ (m.xdd[:3] - x.xdd_d[:3])
-            rot = m.selection(sel[3:])
-            x.xd_d[3:] += rot @ (m.xd[3:] - x.xd_d[3:])
-            x.xdd_d[3:] += rot @ (m.xdd[3:] - x.xdd_d[3:])
-            self._blend_orientation(float(sel[3:].max()), m.T[:3, :3])
-        elif isinstance(task, ForceTask) and task.phase != ForcePhase.NONE:
-            # shared control during the force task: the task owns the force direction, the operator's
-            # share moves the tool across it (its press force is blended in the task, see _force_task)
-            n = task.p.direction
-            pairs = ((x.T_d[:3, 3], o["T_0"][:3, 3]), (x.xd_d[:3], o["xd_0"][:3]), (x.xdd_d[:3], o["xdd_0"][:3]))
-            for mine, theirs in pairs:
-                delta = sel[:3] * (theirs - mine)
-                mine += delta - n * float(n @ delta)
-            x.xd_d[3:] += sel[3:] * (o["xd_0"][3:] - x.xd_d[3:])
-            x.xdd_d[3:] += sel[3:] * (o["xdd_0"][3:] - x.xdd_d[3:])
-        else:
-            x.T_d[:3, 3] += sel[:3] * (o["T_0"][:3, 3] - x.T_d[:3, 3])
-            x.xd_d += sel * (o["xd_0"] - x.xd_d)
-            x.xdd_d += sel * (o["xdd_0"] - x.xdd_d)
-        if m.identity:
-            self._blend_orientation(float(sel[3:].max()), o["T_0"][:3, :3])
-
-    def _blend_orientation(self, w_rot: float, R_op: np.ndarray) -> None:
-        """The fraction ``w_rot`` of the rotation from the planner's orientation to the operator's."""
-        if w_rot == 0.0:
-            return
-        x = self.inputs
-        R_plan = x.T_d[:3, :3]
-        self._blend_R[:] = so3_exp(w_rot * so3_log(R_op @ R_plan.T)) @ R_plan
-        x.T_d[:3, :3] = self._blend_R
+        """The operator's parameters as they change (a change of TD's task rows is published on
+        ``td.params``), then, with ``blend``, the operator's share of the set point (nasrem.td.job_assignment)."""
+        if self.jobs.take_parameters():
+            self.params_out.value["task_rows"][:] = self.jobs.task_rows
+            self.params_out.publish(self.last_src, Status.OK)
+        if blend:
+            self.jobs.assign(self.force_task)
 
     # ---- run-time changes -------------------------------------------------------------------------
     def _serve_request(self, tick: int) -> None:
@@ -403,85 +292,28 @@ class ServoTaskDecompositionNode(Node):
             return
         self._requests_seq = seq
 
-        def apply(new: dict[str, Any], key: str, value: Any) -> str:
+        def apply(new: RunSections, key: str, value: Any) -> str:
             if key.startswith("td.trajectory"):
                 raise ConfigError(key, "the trajectory cannot change while running")
             task = self.force_task
             if key.startswith("td.force"):
                 raise ConfigError(key, "the force task cannot change while running")
-            if task is not None and task.active and new["td"]["servo_algorithm"] != self.executor.algorithm:
+            td = new.td
+            if task is not None and task.active and td.servo_algorithm != self.executor.algorithm:
                 raise ConfigError(key, f"the force task is under way ({task.phase.name.lower()}): no switch of law now")
-            td = new["td"]
-            check_static_error(self.robot, new, self._q0)
-            self.executor.set_algorithm(td["servo_algorithm"], self._gains(td))
-            self.needs_kinematics = uses_kinematics(td["servo_algorithm"], not self.joint_space)
+            check_static_error(self.robot, td, new.goals, self._q0)
+            self.executor.set_algorithm(td.servo_algorithm, self._gains(td))
+            self.needs_kinematics = uses_kinematics(td.servo_algorithm, not self.joint_space)
             if self.kin.published:  # this cycle's control may need the terms the last copy skipped
                 self._copy_kinematics()
-            if td["posture"] is not None:
-                self.executor.posture[:] = td["posture"]
-            self.supervisor.limits = self._overload_limits(new)  # the state-age limit follows the law
-            self._fill_params(new)
+            if td.posture is not None:
+                self.executor.posture[:] = td.posture
+            self.supervisor.limits = self._overload_limits(td)  # the state-age limit follows the law
+            self._fill_params(td)
             self.params_out.publish(tick, Status.OK)
-            return f"{key} = {value!r} applied (bumpless over {td['switch_blend_s']} s)"
+            return f"{key} = {value!r} applied (bumpless over {td.switch_blend_s} s)"
 
-        self.cfg = self.inbox.serve(self.cfg, tick, apply)
-
-    def _plan(self, tick: int, running: bool | None) -> None:
-        """Planning: the set point at the plan's time for sample ``tick`` into ``td.setpoint`` and the
-        executor's inputs. ``running``: the executor runs its control law this cycle (False: it holds,
-        and the plan stands still; None: before the first cycle, the clock as configured)."""
-        traj, x, sp, pc = self.trajectory, self.inputs, self._sp, self.plan_clock
-        if running is None:
-            pass
-        elif not running:
-            pc.pause()
-        else:
-            if not pc.paused and self._plan_ran and tick - self._last_running_src > self.drive_timeout_ticks:
-                # No command from us for longer than the drives' watchdog (the chain stalled, e.g. a
-                # restart starving the CPUs): the arm braked meanwhile, as in a hold. Go on as after
-                # one, from the measured state, instead of jumping to where the plan's clock got.
-                pc.pause()
-            if pc.paused:
-                self.resume.start(tick, self.plan_clock, self._last_running_src, self.inputs)
-            pc.advance(tick)
-            self._last_running_src = tick
-            self._plan_ran = True
-        traj.sample(pc.s)
-        sp.tick[...] = tick
-        sp.plan_time_s[...] = pc.s
-        sp.plan_rate[...] = pc.rate
-        if isinstance(traj, JointTrajectory):
-            pc.scale(traj.vel, traj.acc, traj.jerk)
-            blend = self.resume.blend
-            if blend.active:
-                assert isinstance(blend, JointResumeBlend)
-                blend.apply(tick, traj.pos, traj.vel, traj.acc, traj.jerk)
-            x.q_d[:] = traj.pos
-            x.qd_d[:] = traj.vel
-            x.qdd_d[:] = traj.acc
-            sp.jerk_d[:] = traj.jerk
-        else:
-            pc.scale(traj.twist, traj.accel, traj.jerk)
-            blend = self.resume.blend
-            if blend.active:
-                assert isinstance(blend, CartesianResumeBlend)
-                blend.apply(tick, traj.T, traj.twist, traj.accel, traj.jerk)
-            x.T_d[:] = traj.T
-            x.xd_d[:] = traj.twist
-            x.xdd_d[:] = traj.accel
-            sp.xjerk_d[:] = traj.jerk
-
-    def _publishable_setpoint(self) -> None:
-        """``td.setpoint``'s z_d, ż_d, z̈_d: the set point the executor tracks, after job assignment and
-        the force task (so the dynamics support's τ_model is the operator's in teleoperation, §2.4.2)."""
-        sp, x = self._sp, self.inputs
-        if not self.joint_space:
-            sp.T_d[:] = x.T_d
-            sp.xd_d[:] = x.xd_d
-            sp.xdd_d[:] = x.xdd_d
-        sp.q_d[:] = x.q_d
-        sp.qd_d[:] = x.qd_d
-        sp.qdd_d[:] = x.qdd_d
+        self.inbox.serve(tick, apply)
 
     def _copy_kinematics(self) -> None:
         """The kinematics record's terms into the executor's inputs: T always (``hist.servo``'s x), the
@@ -523,16 +355,6 @@ class ServoTaskDecompositionNode(Node):
             return HoldReason.STALE_DYNAMICS
         return HoldReason.NONE
 
-    def _operator_press(self, n: np.ndarray) -> float | None:
-        """The operator's press force along n [N] from f_0 (C_o axes, which are C_z's here), or None in
-        autonomous operation or while the operator's set point is not active."""
-        if self.op_algorithm == OP_ALGORITHMS["autonomous"]:
-            return None
-        self.op_setpoint.poll()
-        if not self.op_setpoint.published or not bool(self.op_setpoint.value["active"]):
-            return None
-        return float(n @ self.op_setpoint.value["f_0"][:3])
-
     def _force_task(self, reason: HoldReason) -> HoldReason:
         """The force task's set points for this cycle, and the hold reason with its safety events: a hold
         for another reason pauses it (and ends it when it lasts longer than ``td.force.max_pause_s``)."""
@@ -544,13 +366,21 @@ class ServoTaskDecompositionNode(Node):
             return reason
         if task.phase == ForcePhase.NONE and self.executor.algorithm != "hybrid_force":
             return reason  # switched away from hybrid_force before the task began: it does not begin
-        f_operator = self._operator_press(task.p.direction)
+        f_operator = self.jobs.operator_press(task.p.direction)
         if isinstance(task, OperatorForce):
             reason = task.step(f_operator or 0.0, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d)
         else:
             plan_done = self.plan_clock.s >= self.trajectory.duration_s
             reason = task.step(
-                plan_done, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d, f_operator, self.shared_weight
+                plan_done,
+                x.T,
+                x.wrench,
+                self._wrench_valid,
+                x.T_d,
+                x.xd_d,
+                x.xdd_d,
+                f_operator,
+                self.jobs.shared_weight,
             )
         x.force_controlled = task.force_controlled and reason == HoldReason.NONE
         x.f_d[:] = task.f_d
@@ -583,10 +413,7 @@ class ServoTaskDecompositionNode(Node):
         if self.uses_avoidance and self.avd.poll():
             x.tau_avd[:] = self.avd.value["tau_avd"]
         self._serve_request(tick)
-        if self._restore_at_first_cycle:  # restarted without a readable plan time: see _restore_plan_clock
-            self._restore_at_first_cycle = False
-            self.plan_clock.hold_at(src * self.dt)
-            self._last_running_src = src
+        self.planning.first_cycle(src)
         self._poll_stop(src)
         if self.commands is not None:
             self.commands.take(src, self.plan_clock)
@@ -596,7 +423,7 @@ class ServoTaskDecompositionNode(Node):
             reason = HoldReason.STALE_STATE  # never run the law on a state older than its margin allows
         elif sup.causes and reason == HoldReason.NONE:
             reason = HoldReason.OVERLOAD
-        self._plan(src, running=reason == HoldReason.NONE)
+        self.planning.step(src, running=reason == HoldReason.NONE)
         if self.commands is not None:
             self.commands.follow(src, self.plan_clock, x.q)
         if isinstance(self.force_task, ForceTask):  # the task's set point first, the operator's share on it
@@ -606,7 +433,7 @@ class ServoTaskDecompositionNode(Node):
             self._job_assignment()
             if self.force_task is not None:
                 reason = self._force_task(reason)
-        self._publishable_setpoint()
+        self.planning.publishable()
         if self.joint_space:
             self.friction_model.compute(x.qd_d, x.friction)
         else:

@@ -16,10 +16,11 @@ max measured).
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
 
 import numpy as np
 
+from nasrem.config.sections import GainsConfig, GoalsConfig, TDConfig
 from nasrem.errors import ConfigError
 from nasrem.wm.robot import Robot
 
@@ -33,39 +34,38 @@ def start_inertia(robot: Robot, q0: np.ndarray) -> np.ndarray:
     return np.where(inertia > 0.0, inertia, 1.0)
 
 
-def torque_gains(td: dict[str, Any], inertia_q0: np.ndarray) -> dict[str, Any]:
+def torque_gains(gains: GainsConfig, inertia_q0: np.ndarray) -> GainsConfig:
     """``td.gains`` with pd_kp and pd_kv made from the start inertia where they are not given."""
-    gains = dict(td["gains"])
-    w = float(gains["pd_omega"])
-    if gains.get("pd_kp") is None:
-        gains["pd_kp"] = (inertia_q0 * w * w).tolist()
-    if gains.get("pd_kv") is None:
-        gains["pd_kv"] = (2.0 * inertia_q0 * w).tolist()
-    return gains
+    w = gains.pd_omega
+    return dataclasses.replace(
+        gains,
+        pd_kp=gains.pd_kp if gains.pd_kp is not None else tuple((inertia_q0 * w * w).tolist()),
+        pd_kv=gains.pd_kv if gains.pd_kv is not None else tuple((2.0 * inertia_q0 * w).tolist()),
+    )
 
 
-def static_error_rad(robot: Robot, cfg: dict[str, Any], q0: np.ndarray) -> np.ndarray | None:
+def static_error_rad(robot: Robot, td: TDConfig, q0: np.ndarray) -> np.ndarray | None:
     """The per-joint static error bound [rad] of the module docstring for the run's law (None for a law
     that models what it needs)."""
-    law = cfg["td"]["servo_algorithm"]
+    law = td.servo_algorithm
     if law not in LEFT_OUT:
         return None
-    kp = np.broadcast_to(np.asarray(torque_gains(cfg["td"], start_inertia(robot, q0))["pd_kp"], float), (robot.dof,))
+    kp = np.broadcast_to(np.asarray(torque_gains(td.gains, start_inertia(robot, q0)).pd_kp, float), (robot.dof,))
     left = np.maximum(np.abs(robot.coulomb_pos), np.abs(robot.coulomb_neg))
     if law == "pd":
-        traj = cfg["td"]["trajectory"]
-        poses = [q0] + ([np.asarray(w, float) for w in traj["waypoints"]] if traj["space"] == "joint" else [])
+        traj = td.trajectory
+        poses = [q0] + ([np.asarray(w, float) for w in traj.waypoints] if traj.space == "joint" else [])
         left = left + np.max([np.abs(robot.gravity(q)) for q in poses], axis=0)
     return np.asarray(left / kp)
 
 
-def check_static_error(robot: Robot, cfg: dict[str, Any], q0: np.ndarray) -> None:
+def check_static_error(robot: Robot, td: TDConfig, goals: GoalsConfig, q0: np.ndarray) -> None:
     """ConfigError when the law's static error bound exceeds ``goals.max_joint_error_rad``."""
-    goal = cfg["goals"]["max_joint_error_rad"]
-    err = static_error_rad(robot, cfg, q0)
+    goal = goals.max_joint_error_rad
+    err = static_error_rad(robot, td, q0)
     if err is None or goal is None or float(err.max()) <= goal:
         return
-    law = cfg["td"]["servo_algorithm"]
+    law = td.servo_algorithm
     j = int(np.argmax(err))
     exc = ConfigError(
         "td.servo_algorithm",

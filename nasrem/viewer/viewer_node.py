@@ -22,10 +22,8 @@ Clocks:
   waits for the viewer. :meth:`ViewerNode.shutdown` waits for the producers' last tick (at most
   ``viewer.final_wait_s``) and drains, so the recording ends with the run's last servo cycle.
 
-Config (``ctx.config``, built by :func:`viewer_node_spec`)::
-
-    {"run": <the validated run config>, "rerun": RerunMode.to_config(),
-     "viewer": {"period_s", "rate_3d_hz", "path_rate_hz", "nice", "pace_timeout_s", "final_wait_s"}}
+Config (``ctx.config``, built by :func:`viewer_node_spec`): :class:`~nasrem.config.nodes.ViewerNodeConfig`,
+the run's sections (the viewer shows all of it), the Rerun mode and the ``viewer`` section.
 """
 
 from __future__ import annotations
@@ -38,8 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from nasrem.config import SCHEMA, validate_section
-from nasrem.description.environment import parse_environment
+from nasrem.config import validate_section
+from nasrem.config.nodes import ViewerNodeConfig
+from nasrem.config.sections import ViewerConfig, run_sections, section_of
 from nasrem.errors import ConfigError
 from nasrem.gds.record import RecordReader
 from nasrem.gds.ring import RingReader
@@ -64,14 +63,10 @@ NODE_NAME = "viewer"
 RINGS = ("hist.hw", "hist.sp", "hist.servo")  # read in this order: the joins by tick need hw first
 READ_CHUNK = 4096
 
-#: The viewer's settings and their defaults: the run config's ``viewer`` section (nasrem.config.SCHEMA).
-VIEWER_DEFAULTS: dict[str, float] = {k: float(f.default) for k, f in SCHEMA["viewer"].items()}
 
-
-def viewer_settings(overrides: dict[str, Any] | None = None) -> dict[str, float]:
-    """The viewer's settings: :data:`VIEWER_DEFAULTS` with ``overrides``, validated (:class:`ConfigError`)."""
-    tree = validate_section("viewer", dict(overrides or {}))
-    return {k: float(v) for k, v in tree.items()}
+def viewer_settings(overrides: dict[str, Any] | None = None) -> ViewerConfig:
+    """The viewer's settings: the ``viewer`` section's defaults with ``overrides``, validated (:class:`ConfigError`)."""
+    return section_of(ViewerConfig, validate_section("viewer", dict(overrides or {})))
 
 
 def viewer_node_spec(
@@ -91,17 +86,18 @@ def viewer_node_spec(
     if not mode.enabled:
         raise ConfigError("--rerun", "the viewer is off; do not add its node")
     s = viewer_settings({**cfg.get("viewer", {}), **(settings or {})})
-    ticks = max(1, round(s["period_s"] * 1e9 / servo_period_ns))
+    ticks = max(1, round(s.period_s * 1e9 / servo_period_ns))
     cores = cfg.get("servo", {}).get("cores")
+    config = ViewerNodeConfig(run_sections(cfg), mode.to_config(), s)
     return NodeSpec(
         name=NODE_NAME,
         factory=FACTORY,
-        config={"run": cfg, "rerun": mode.to_config(), "viewer": s},
+        config=config,
         schedule=Schedule(ticks * servo_period_ns, 0),
         # A viewer that cannot keep up is restarted like any node, but never judged hung while it flushes.
         restart_policy=RestartPolicy(max_restarts=2, hang_periods=50, hang_min_s=5.0),
         rt=RtOptions(cpus=tuple(int(c) for c in cores) if cores else None, gc="default", spin_ns=0),
-        ports=ViewerNode.declare(cfg),
+        ports=ViewerNode.declare(config),
     )
 
 
@@ -109,33 +105,29 @@ class ViewerNode(Node):
     """Reads the rings and records of the run and logs them to Rerun (see the module docstring)."""
 
     name = NODE_NAME
+    Config = ViewerNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: ViewerNodeConfig) -> Ports:
         """An observer: it reads the history rings, the nodes' and the supervisor's statistics and the
         records it shows as they come, and writes nothing the node set reads (never waited for)."""
         shown = (SUPERVISOR_RECORD, "wm.activation", "l2.obstacles", "wm.avoidance", "td.params", "cmd.request")
         return Ports(watches=[*RINGS, *shown, "stats.*", "*.ack"])
 
     def configure(self, ctx: NodeContext) -> None:
-        """Validate the config, lower the CPU priority, open the Rerun stream, take the readers."""
-        cfg = ctx.config
-        for key in ("run", "rerun", "viewer"):
-            if key not in cfg:
-                raise ConfigError(
-                    f"nodes.{ctx.name}.config", f"missing {key!r}; build the spec with viewer_node_spec()"
-                )
-        self.settings = viewer_settings(cfg["viewer"])
-        run: dict[str, Any] = cfg["run"]
-        self.mode = RerunMode.from_config(cfg["rerun"])
-        nice = int(self.settings["nice"])
+        """Lower the CPU priority, open the Rerun stream, take the readers."""
+        cfg: ViewerNodeConfig = ctx.config
+        self.settings = cfg.viewer
+        run = cfg.run
+        self.mode = RerunMode.from_config(cfg.rerun)
+        nice = self.settings.nice
         if nice:
             with contextlib.suppress(OSError):
                 os.nice(nice)  # before Rerun starts its threads, so they inherit it
         self.lockstep = ctx.clock.kind == "lockstep"
         self.clock = ctx.clock
         self.base_ns = ctx.clock.base_period_ns
-        robot = Robot.load(run["robot"])
+        robot = Robot.load(run.robot)
         self.dof = robot.dof
         layout = ctx.layout
         self.node_names = [r.name.removeprefix("stats.") for r in layout.records if r.name.startswith("stats.")]
@@ -143,20 +135,18 @@ class ViewerNode(Node):
         settings = RecorderSettings(
             servo_period_ns=self.base_ns,
             realtime=not self.lockstep,
-            every_3d_ticks=max(1, round(rate_hz / self.settings["rate_3d_hz"])),
-            path_every_ticks=max(1, round(rate_hz / self.settings["path_rate_hz"])),
+            every_3d_ticks=max(1, round(rate_hz / self.settings.rate_3d_hz)),
+            path_every_ticks=max(1, round(rate_hz / self.settings.path_rate_hz)),
         )
-        joint_space = run["td"]["trajectory"]["space"] == "joint"
-        obstacles = bool(run.get("obstacles"))
-        cz = coordinate_system(robot, run)
-        force = run["td"]["servo_algorithm"] == "hybrid_force"
-        direction = np.asarray(run["td"]["force"]["direction"], dtype=float)
+        joint_space = not run.td.cartesian_plan
+        obstacles = bool(run.obstacles)
+        cz = coordinate_system(robot, run.td.C_z)
+        force = run.td.servo_algorithm == "hybrid_force"
+        direction = np.asarray(run.td.force.direction, dtype=float)
         bp = default_blueprint(robot.dof, cartesian=cz.kind != "joint", obstacles=obstacles, force=force)
         self.rec, message = open_recording_stream(self.mode, ctx.run_id, bp, restarts=ctx.restarts)
         self.message = message
-        self.rec.send_recording_name(
-            f"{run['robot']} {run['td']['servo_algorithm']} ({ctx.clock.kind}) run {ctx.run_id}"
-        )
+        self.rec.send_recording_name(f"{run.robot} {run.td.servo_algorithm} ({ctx.clock.kind}) run {ctx.run_id}")
         self.recorder = Recorder(
             self.rec,
             robot,
@@ -165,12 +155,12 @@ class ViewerNode(Node):
             obstacles,
             self.node_names,
             settings,
-            environment=parse_environment(run["plant"]["environment"]),
+            environment=run.plant.environment,
             force_direction=direction / np.linalg.norm(direction) if force else None,
         )
         self.recorder.log_static()
-        if run.get("replay"):  # a replay: the recording's θ and τ beside the replayed ones
-            self.recorder.log_recorded(read_recording(run["replay"]["path"]))
+        if run.replay is not None:  # a replay: the recording's θ and τ beside the replayed ones
+            self.recorder.log_recorded(read_recording(run.replay.path))
         # Ring readers from the oldest sample: a viewer that starts late (or restarts) loses nothing.
         self.rings: dict[str, RingReader] = {name: ctx.ring_reader(name, start="oldest") for name in RINGS}
         self.bufs = {name: r.new_buffer(READ_CHUNK) for name, r in self.rings.items()}
@@ -209,7 +199,7 @@ class ViewerNode(Node):
     def cycle(self, tick: int, t_ns: int) -> None:
         """Drain the rings and poll the records (in lockstep, after the chain reached ``tick``)."""
         if self.lockstep:
-            self._pace(tick, self.settings["pace_timeout_s"])
+            self._pace(tick, self.settings.pace_timeout_s)
         self.drain()
 
     def drain(self) -> int:
@@ -269,7 +259,7 @@ class ViewerNode(Node):
         try:
             end = getattr(self.clock, "end_tick", None)
             if self.lockstep and end is not None:
-                self._pace(int(end) - 1, self.settings["final_wait_s"])
+                self._pace(int(end) - 1, self.settings.final_wait_s)
             self.drain()
             rec = self.recorder
             lost = ", ".join(f"{k} {v}" for k, v in rec.lost.items())

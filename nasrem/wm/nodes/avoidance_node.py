@@ -8,10 +8,10 @@ dynamics rate, and publishes it with the distance to the nearest obstacle on ``w
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
+from nasrem.config.nodes import AvoidanceNodeConfig
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.interfaces.vocabulary import SUPPORT_AVOIDANCE
@@ -24,9 +24,10 @@ from nasrem.wm.robot import Robot
 
 class AvoidanceNode(Node):
     name = "avoidance"
+    Config = AvoidanceNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: AvoidanceNodeConfig) -> Ports:
         """SP's state and Level 2's obstacles of the tick; the coordinator's activation as of the tick before."""
         return Ports(
             inputs=[Input("sp.joint_state", 0), Input("l2.obstacles", 0), Input("wm.activation", 1)],
@@ -34,9 +35,9 @@ class AvoidanceNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg = ctx.config
-        self.robot = Robot.load(cfg["robot"])
-        self.points_per_link = cfg["wm"]["avoidance"]["points_per_link"]
+        cfg: AvoidanceNodeConfig = ctx.config
+        self.robot = Robot.load(cfg.robot)
+        self.points_per_link = cfg.wm.avoidance.points_per_link
         self.state = LatestValue(ctx.reader("sp.joint_state"))
         self.obstacles = LatestValue(ctx.reader("l2.obstacles"))
         self.activation = LatestValue(ctx.reader("wm.activation"))

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 
+from nasrem.config.sections import RobotSource
 from nasrem.description.robot_description import RobotDescription
 from nasrem.interfaces.vocabulary import CZ_NAMES
 from nasrem.wm.kinematics import CoordinateSystem
@@ -18,9 +18,9 @@ def cz_from_params(robot: Robot, params: np.ndarray) -> CoordinateSystem:
     return CoordinateSystem(CZ_NAMES[int(params["cz_kind"])], params["T_w"].copy(), params["T_ee"].copy())
 
 
-def robot_for_cz(cfg: dict[str, Any], cz: CoordinateSystem) -> Robot:
+def robot_for_cz(robot: RobotSource, cz: CoordinateSystem) -> Robot:
     """The robot model with C_z's T_w as its base and T_ee as its tool (world = the C_z reference)."""
-    desc = RobotDescription.load(cfg["robot"])
+    desc = RobotDescription.load(robot)
     # The new world is the C_z reference frame: gravity, given in the description's world, turns with it
     # (R_ref_world = R_w · R_world_base⁻¹).
     R_ref_world = cz.T_w[:3, :3] @ desc.T_world_base[:3, :3].T

@@ -30,6 +30,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from nasrem.config.nodes import CoordinatorNodeConfig
+from nasrem.config.sections import SPConfig, run_sections
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
@@ -51,32 +53,31 @@ from nasrem.runtime.schedule import Input
 SP_ACK_TIMEOUT_S = 1.0
 
 
-def sp_request_from_config(req: Any, cfg: dict[str, Any], request_id: int) -> None:
-    """Fill a ``wm.sp_request`` value from ``sp.*``: start and end criteria (run time [s] in servo ticks;
-    no end: continuous), the update rate, the filter and the comparators."""
-    sp = cfg["sp"]
-    f, c, when = sp["filter"], sp["comparator"], sp["request"]
-    rate_hz = cfg["servo"]["rate_hz"]
+def sp_request_from_config(req: Any, sp: SPConfig, rate_hz: float, request_id: int) -> None:
+    """Fill a ``wm.sp_request`` value from ``sp.*`` at servo rate ``rate_hz`` [Hz]: start and end criteria
+    (run time [s] in servo ticks; no end: continuous), the update rate, the filter and the comparators."""
+    f, c, when = sp.filter, sp.comparator, sp.request
     req["request_id"] = request_id
-    req["start_tick"] = round(when["start_s"] * rate_hz)
-    req["end_tick"] = -1 if when["end_s"] is None else round(when["end_s"] * rate_hz)
-    req["rate_divider"] = when["rate_divider"]
-    req["filter_kind"] = 1 if f["kind"] == "kalman" else 0
-    req["position_std_rad"] = f["position_std_rad"] or 0.0
-    req["velocity_std_rad_s"] = f["velocity_std_rad_s"]
-    req["accel_std_rad_s2"] = f["accel_std_rad_s2"]
-    req["max_jump_rad"] = c["max_jump_rad"]
-    req["limit_margin_rad"] = c["limit_margin_rad"]
-    req["max_velocity_rad_s"] = c["max_velocity_rad_s"]
-    req["fault_after_cycles"] = c["fault_after_cycles"]
-    req["wrist_window"] = sp["wrist"]["window"]
+    req["start_tick"] = round(when.start_s * rate_hz)
+    req["end_tick"] = -1 if when.end_s is None else round(when.end_s * rate_hz)
+    req["rate_divider"] = when.rate_divider
+    req["filter_kind"] = 1 if f.kind == "kalman" else 0
+    req["position_std_rad"] = f.position_std_rad or 0.0
+    req["velocity_std_rad_s"] = f.velocity_std_rad_s
+    req["accel_std_rad_s2"] = f.accel_std_rad_s2
+    req["max_jump_rad"] = c.max_jump_rad
+    req["limit_margin_rad"] = c.limit_margin_rad
+    req["max_velocity_rad_s"] = c.max_velocity_rad_s
+    req["fault_after_cycles"] = c.fault_after_cycles
+    req["wrist_window"] = sp.wrist.window
 
 
 class CoordinatorNode(Node):
     name = "coordinator"
+    Config = CoordinatorNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: CoordinatorNodeConfig) -> Ports:
         """It monitors the supports at its own tick (not ahead of them) and follows TD's parameters and
         Level 2's obstacles of that tick; ``nasrem set sp.*`` requests come from outside."""
         return Ports(
@@ -93,34 +94,32 @@ class CoordinatorNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg = ctx.config
+        cfg: CoordinatorNodeConfig = ctx.config
+        self.rate_hz = cfg.servo.rate_hz
         self.params = LatestValue(ctx.reader("td.params"))
         self.obstacles = LatestValue(ctx.reader("l2.obstacles"))
         self.out = ctx.writer("wm.activation")
         self.request = ctx.writer("wm.sp_request")
-        sp_request_from_config(self.request.value, cfg, 1)
+        sp_request_from_config(self.request.value, cfg.sp, self.rate_hz, 1)
         self.request.publish(-1, Status.OK)
         self.sp_ack = LatestValue(ctx.reader("sp.ack"))
-        # A nasrem set sp.* waiting for SP's acknowledgement: (request id, key, value, config, SP request
-        # id, the tick by which SP must have answered).
+        # A nasrem set sp.* waiting for SP's acknowledgement: (request id, key, value, the run document
+        # it makes, SP request id, the tick by which SP must have answered).
         self.pending: tuple[int, str, Any, dict[str, Any], int, int] | None = None
-        self.ack_within_ticks = round(SP_ACK_TIMEOUT_S * cfg["servo"]["rate_hz"])
-        stale = cfg["wm"]["stale_after_periods"]
+        self.ack_within_ticks = round(SP_ACK_TIMEOUT_S * self.rate_hz)
         # Ages in base ticks (every record carries its producer's tick): the same test in real time and
         # in lockstep, where wall-clock ages mean nothing.
-        servo_s = 1.0 / cfg["servo"]["rate_hz"]
-        stale = cfg["wm"]["stale_after_periods"]
-        dyn_ticks = cfg["wm"]["dynamics"]["period_s"] / servo_s
+        stale = cfg.wm.stale_after_periods
+        dyn_ticks = cfg.wm.dynamics.period_s / cfg.servo.period_s
         self.watch = [
             (SUPPORT_KINEMATICS, ctx.reader("wm.kinematics"), stale + self.period_ticks(ctx)),
             (SUPPORT_DYNAMICS, ctx.reader("wm.dynamics"), stale * dyn_ticks + self.period_ticks(ctx)),
             (SUPPORT_AVOIDANCE, ctx.reader("wm.avoidance"), stale * dyn_ticks + self.period_ticks(ctx)),
         ]
-        self.algorithm = cfg["td"]["servo_algorithm"]
-        self.cartesian_plan = cfg["td"]["trajectory"]["space"] != "joint"
-        self.n_obstacles = len(cfg["obstacles"])
-        self.cfg = cfg
-        self.inbox = RequestInbox(ctx, "wm.ack")
+        self.algorithm = cfg.td.servo_algorithm
+        self.cartesian_plan = cfg.td.cartesian_plan
+        self.n_obstacles = len(cfg.obstacles)
+        self.inbox = RequestInbox(ctx, "wm.ack", cfg.document)
         self.request_id = 1
         self._publish(-1)
 
@@ -160,7 +159,7 @@ class CoordinatorNode(Node):
                 status = int(ack["status"])
                 said = bytes(ack["message"]).decode("utf-8", "replace")
                 if status == Status.OK:
-                    self.cfg = new
+                    self.inbox.document = new
                     message = f"{key} = {value!r} applied by SP at tick {int(ack['tick'])} (request {sp_id})"
                 else:
                     message = f"{key} = {value!r} refused by SP: {said}"
@@ -176,12 +175,14 @@ class CoordinatorNode(Node):
             return
         rid, key, value = req
         try:
-            new = revalidate(self.cfg, key, value)
+            assert self.inbox.document is not None
+            new = revalidate(self.inbox.document, key, value)
+            sp = run_sections(new).sp
         except ConfigError as exc:
             self.inbox.answer(rid, Status.ERROR, str(exc), tick)
             return
         self.request_id += 1
-        sp_request_from_config(self.request.value, new, self.request_id)
+        sp_request_from_config(self.request.value, sp, self.rate_hz, self.request_id)
         self.request.publish(tick, Status.OK)
         self.pending = (rid, key, value, new, self.request_id, tick + self.ack_within_ticks)
 

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from nasrem.errors import ConfigError
+from nasrem.config.nodes import DynamicsNodeConfig
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
-from nasrem.initial import coordinate_system, initial_configuration
+from nasrem.initial import coordinate_system
 from nasrem.interfaces.vocabulary import SUPPORT_OPSPACE, SUPPORT_TAU_MODEL, Mode, supports_for
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
@@ -34,20 +34,21 @@ from nasrem.wm.robot import Robot
 
 class DynamicsNode(Node):
     name = "dynamics"
+    Config = DynamicsNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: DynamicsNodeConfig) -> Ports:
         """SP's state and TD's set point and parameters of the tick; the coordinator's activation as of
         the tick before; with payload estimation, the executor's history up to the tick."""
         inputs = [Input("sp.joint_state", 0), Input("td.setpoint", 0), Input("td.params", 0), Input("wm.activation", 1)]
-        if config["wm"]["payload"]["estimate"]:
+        if config.wm.payload.estimate:
             inputs.append(Input("hist.servo", 0))
         return Ports(inputs=inputs, outputs=["wm.dynamics"])
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg = ctx.config
-        self.cfg = cfg
-        self.robot = Robot.load(cfg["robot"])
+        cfg: DynamicsNodeConfig = ctx.config
+        self.robot_source = cfg.robot
+        self.robot = Robot.load(cfg.robot)
         self.dyn = DynamicsSupport(self.robot)
         self.state = LatestValue(ctx.reader("sp.joint_state"))
         self.setpoint = LatestValue(ctx.reader("td.setpoint"))
@@ -58,28 +59,21 @@ class DynamicsNode(Node):
         # Adaptive-control support (§2.4.3): τ_act and SP's θ, θ̇ of every servo sample since the last
         # period, from the executor's history (TD → WM), feed a recursive least-squares payload estimate.
         self.payload: PayloadEstimator | None = None
-        if cfg["wm"]["payload"]["estimate"]:
-            p = cfg["wm"]["payload"]
-            nyquist_hz = 0.5 / cfg["wm"]["dynamics"]["period_s"]
-            if p["filter_hz"] >= nyquist_hz:
-                raise ConfigError(
-                    "wm.payload.filter_hz",
-                    f"{p['filter_hz']} Hz must be below {nyquist_hz:g} Hz: the estimator takes one filtered "
-                    "sample per dynamics period (wm.dynamics.period_s)",
-                )
-            self.payload = PayloadEstimator(self.robot, forgetting=p["forgetting"], estimate_inertia=False)
+        p = cfg.wm.payload
+        if p.estimate:  # (its filter below the dynamics period's Nyquist rate: checked by validation)
+            self.payload = PayloadEstimator(self.robot, forgetting=p.forgetting, estimate_inertia=False)
             self.servo_hist = ctx.ring_reader("hist.servo", start="now")
             self.servo_buf = self.servo_hist.new_buffer(256)
             self.payload_filter = PayloadRegressorFilter(
-                self.robot, 1.0 / cfg["servo"]["rate_hz"], p["filter_hz"], max_block=len(self.servo_buf)
+                self.robot, cfg.servo.period_s, p.filter_hz, max_block=len(self.servo_buf)
             )
             self._last_src = -2  # the newest sample fed to the filter (-2: none)
         self.opspace: OperationalSpaceSupport | None = None
-        self._build_opspace(coordinate_system(self.robot, cfg))
+        self._build_opspace(coordinate_system(self.robot, cfg.td.C_z))
         # The terms at the initial configuration, before the first cycle: the executor has a g(θ) to
         # hold the arm with from its first cycle on, instead of holding with g = 0 until we run.
-        self.active = supports_for(cfg["td"]["servo_algorithm"], len(cfg["obstacles"]))
-        q0 = initial_configuration(cfg, self.robot)
+        self.active = supports_for(cfg.td.servo_algorithm, len(cfg.obstacles))
+        q0 = np.array(cfg.start_q, dtype=float)
         self._compute(q0, np.zeros_like(q0), -1)
 
     def _build_opspace(self, cz: CoordinateSystem) -> None:
@@ -88,7 +82,7 @@ class DynamicsNode(Node):
             self.opspace = None
             return
         reference = "world" if cz.kind == "world" else "end_effector"
-        self.opspace = OperationalSpaceSupport(robot_for_cz(self.cfg, cz), frame="tool", reference=reference)
+        self.opspace = OperationalSpaceSupport(robot_for_cz(self.robot_source, cz), frame="tool", reference=reference)
 
     def _estimate_payload(self, v: Any) -> None:
         """Feed the filter every servo sample since the last period, then one RLS step from its newest

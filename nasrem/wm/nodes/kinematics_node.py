@@ -10,13 +10,12 @@ activated the inverse), published on ``wm.kinematics``. Status ``SINGULAR`` whil
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from nasrem.config.nodes import KinematicsNodeConfig
 from nasrem.gds.status import Status
 from nasrem.gds.views import FieldViews, LatestValue
-from nasrem.initial import coordinate_system, initial_configuration
+from nasrem.initial import coordinate_system
 from nasrem.interfaces.vocabulary import CZ_KINDS, SUPPORT_INVERSE, uses_kinematics
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
@@ -30,15 +29,15 @@ from nasrem.wm.robot import Robot
 
 class KinematicsNode(Node):
     name = "kinematics"
+    Config = KinematicsNodeConfig
 
     @classmethod
-    def declare(cls, config: dict[str, Any]) -> Ports:
+    def declare(cls, config: KinematicsNodeConfig) -> Ports:
         """SP's state and wrench of the tick, and the coordinator's activation as of the tick before.
         Where the executor's command uses the kinematics (a Cartesian law or plan) it runs before the
         executor, woken by SP's state, and takes TD's C_z as of the tick before; else after it, woken by
         its command, with TD's C_z of the same tick (for the history's x)."""
-        td = config["td"]
-        first = uses_kinematics(td["servo_algorithm"], td["trajectory"]["space"] != "joint")
+        first = uses_kinematics(config.td.servo_algorithm, config.td.cartesian_plan)
         return Ports(
             inputs=[
                 Input("sp.joint_state", 0),
@@ -51,8 +50,8 @@ class KinematicsNode(Node):
         )
 
     def configure(self, ctx: NodeContext) -> None:
-        cfg = ctx.config
-        self.robot = Robot.load(cfg["robot"])
+        cfg: KinematicsNodeConfig = ctx.config
+        self.robot = Robot.load(cfg.robot)
         self.state = LatestValue(ctx.reader("sp.joint_state"))
         self.wrist = LatestValue(ctx.reader("sp.wrist"))
         self.params = LatestValue(ctx.reader("td.params"))
@@ -62,22 +61,21 @@ class KinematicsNode(Node):
         self._state = FieldViews(self.state.value)
         self._wrist = FieldViews(self.wrist.value)
         self._out = FieldViews(self.out.value)
-        self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg))
+        self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg.td.C_z))
         self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]  # rewritten only when C_z changes
         self._wrench_in_record = False  # the record's wrench fields hold a valid wrench (else zeros)
         # SP reports the wrench in the wrist sensor's frame; C_z's wrench is the tool's on the environment.
         self.contact = ContactWrench(self.robot, self.kin.cz.T_ee)
         self._wrench_point = np.zeros(6)
-        k = cfg["wm"]["kinematics"]
-        self.robot_kwargs = k
-        self.inverse = InverseSupport(6, self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
+        self.damping = k = cfg.wm.kinematics
+        self.inverse = InverseSupport(6, self.robot.dof, w0=k.w0, lambda_max=k.lambda_max)
         self.active = SUPPORT_INVERSE
         self.last_src = -2
         self.rows = np.ones(6, dtype=bool)
         self.all_rows = True
         self.J_task = np.zeros((6, self.robot.dof))
         # The terms at the initial configuration, before the first cycle (the executor starts with them).
-        q0 = initial_configuration(cfg, self.robot)
+        q0 = np.array(cfg.start_q, dtype=float)
         self._compute(q0, np.zeros_like(q0), None, -1)
 
     def _set_rows(self, rows: np.ndarray) -> None:
@@ -88,8 +86,8 @@ class KinematicsNode(Node):
             return
         self.rows = rows.copy()
         self.all_rows = bool(rows.all())
-        k = self.robot_kwargs
-        self.inverse = InverseSupport(int(rows.sum()), self.robot.dof, w0=k["w0"], lambda_max=k["lambda_max"])
+        k = self.damping
+        self.inverse = InverseSupport(int(rows.sum()), self.robot.dof, w0=k.w0, lambda_max=k.lambda_max)
         self.J_task = np.zeros((int(rows.sum()), self.robot.dof))
 
     def cycle(self, tick: int, t_ns: int) -> None:
