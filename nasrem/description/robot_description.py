@@ -23,7 +23,7 @@ The format is part of the public API (documented in the README and ``robots/READ
                 torque_limit: 100.0}
     sensors:                      # optional: the sensor data sheet (nasrem.description.sensors)
       wrist: {gauges: 8, radius_m: 0.05, seed: 7, pose: {xyz: [0, 0, 0], rpy: [0, 0, 0]}}
-      encoders: {counts_per_rev: 65536}
+      encoders: {counts_per_rev: 65536, coupling: null}   # coupling: N x N actuator-to-joint C (fig. 6)
 
 rpy is roll-pitch-yaw about fixed axes, R = Rz(yaw) Ry(pitch) Rx(roll).
 
@@ -58,6 +58,8 @@ from nasrem.yaml_file import read_yaml
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 CONVENTIONS = ("standard", "modified")  # of a YAML description; a URDF or MJCF chain is "frames"
+#: The largest condition number of an encoder coupling matrix (as nasrem.wm.actuators accepts).
+MAX_COUPLING_CONDITION = 1e8
 #: Joint speed and acceleration limits where a description gives none (revolute, prismatic).
 DEFAULT_VELOCITY_LIMIT = (3.0, 1.0)  # [rad/s], [m/s]
 DEFAULT_ACCELERATION_LIMIT = (20.0, 5.0)  # [rad/s²], [m/s²]
@@ -210,7 +212,7 @@ class RobotDescription:
         if "tool" in data:
             changes["T_flange_tool"], changes["tool_inertial"] = v.tool("robot.tool", data["tool"])
         if "sensors" in data:
-            changes["sensors"] = v.sensors("robot.sensors", data["sensors"])
+            changes["sensors"] = v.sensors("robot.sensors", data["sensors"], base.dof)
         return dataclasses.replace(base, **changes)
 
     @classmethod
@@ -247,7 +249,7 @@ class RobotDescription:
             errors.append(ConfigError("links", "must be a non-empty list of links", source))
             raw_links = []
         links = tuple(checked(v.link, f"links[{i}]", row) for i, row in enumerate(raw_links))
-        sensors = checked(v.sensors, "sensors", data.get("sensors"))
+        sensors = checked(v.sensors, "sensors", data.get("sensors"), len(raw_links))
         raise_all(errors)
         convention = str(data["convention"])
         notes = []
@@ -471,7 +473,7 @@ class _Validator:
             )
         return T, ToolInertial(mass, (com[0], com[1], com[2]), tuple(inertia))  # type: ignore[arg-type]
 
-    def sensors(self, key: str, value: Any) -> SensorSheet:
+    def sensors(self, key: str, value: Any, dof: int) -> SensorSheet:
         if value is None:
             return SensorSheet()
         if not isinstance(value, dict):
@@ -496,11 +498,25 @@ class _Validator:
         enc = value.get("encoders") or {}
         if not isinstance(enc, dict):
             raise self.fail(f"{key}.encoders", "expected a mapping")
-        self.allowed_keys(f"{key}.encoders", enc, {"counts_per_rev"})
+        self.allowed_keys(f"{key}.encoders", enc, {"counts_per_rev", "coupling"})
         cpr = self.number(f"{key}.encoders.counts_per_rev", enc.get("counts_per_rev", 65536))
         if cpr != int(cpr) or cpr < 1:
             raise self.fail(f"{key}.encoders.counts_per_rev", f"expected a positive integer, got {cpr:g}")
-        return SensorSheet(WristSensorSheet.manufactured(WRIST_GAUGES, radius, seed, pose), EncoderSheet(int(cpr)))
+        coupling = self.coupling(f"{key}.encoders.coupling", enc.get("coupling"), dof)
+        wrist_sheet = WristSensorSheet.manufactured(WRIST_GAUGES, radius, seed, pose)
+        return SensorSheet(wrist_sheet, EncoderSheet(int(cpr), coupling))
+
+    def coupling(self, key: str, value: Any, dof: int) -> tuple[tuple[float, ...], ...] | None:
+        """An N x N actuator-to-joint coupling matrix (None: independent joints), invertible."""
+        if value is None:
+            return None
+        if not isinstance(value, list) or len(value) != dof:
+            raise self.fail(key, f"expected {dof} rows of {dof} numbers (joints x motors)")
+        rows = tuple(tuple(self.vector(f"{key}[{i}]", row, dof)) for i, row in enumerate(value))
+        condition = float(np.linalg.cond(np.array(rows)))
+        if not condition < MAX_COUPLING_CONDITION:
+            raise self.fail(key, f"must be invertible (condition number {condition:.3g}): every joint needs a motor")
+        return rows
 
     def link(self, key: str, row: Any) -> Link:
         """One link row; every problem of the row at once (a ConfigErrors for several)."""

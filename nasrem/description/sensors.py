@@ -16,8 +16,13 @@ The sheet is part of the robot description (``sensors:`` in the robot YAML, ever
         pose: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # the sensor frame in the tool frame
       encoders:
         counts_per_rev: 65536      # motor-side encoder counts per motor revolution
+        coupling: [[1, 0, ...], ...]   # optional: the N x N actuator-to-joint coupling C of fig. 6
 
-The gearing from motor to joint (and any coupling between joints, fig. 6) is each link's ``motor``.
+The gear ratio G_j from motor to joint is each link's ``motor``; with the coupling the joints follow
+the motors as θ = C diag(1/G) θ_m (column j of C: how much each joint turns per turn of motor j's gear
+output; none: C = I, independent joints; lower-triangular for a wrist whose motors drive through the
+housings of the joints before them). The plant computes the motor angles from the joint angles with
+its own inverse of C; SP maps the counts back with the world model's transmission (nasrem.wm.actuators).
 """
 
 from __future__ import annotations
@@ -102,9 +107,11 @@ class WristSensorSheet:
 
 @dataclass(frozen=True)
 class EncoderSheet:
-    """The joint encoders: motor-side counts per motor revolution (the gear ratio is the link's motor's)."""
+    """The joint encoders: motor-side counts per motor revolution (the gear ratio is the link's motor's),
+    and the actuator-to-joint coupling C (rows: joints, columns: motors; None: independent joints)."""
 
     counts_per_rev: int = 65536
+    coupling: tuple[tuple[float, ...], ...] | None = None
 
 
 @dataclass(frozen=True)

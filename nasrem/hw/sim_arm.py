@@ -174,6 +174,11 @@ class SimulatedArm:
         self._cpr = float(cpr if cpr is not None else desc.sensors.encoders.counts_per_rev)
         gear = np.array([lk.motor.gear_ratio for lk in desc.links], dtype=float)
         self._counts_per_rad = gear * self._cpr / (2 * math.pi)
+        # Coupled joints (fig. 6, the data sheet's C): the motors stand at θ_m = diag(G) C⁻¹ θ, the inverse
+        # this plant's own; independent joints skip the product.
+        coupling = desc.sensors.encoders.coupling
+        self._joint_to_motor: np.ndarray | None = None if coupling is None else np.linalg.inv(np.array(coupling))
+        self._q_motor_side = np.zeros(self.dof)
         self._counts_f = np.zeros(self.dof)
         self._noisy = options.velocity_noise_std > 0 or options.torque_noise_std > 0 or options.gauge_noise_std > 0
         self._noise_block = np.zeros((1024, 2 * self.dof + N_GAUGES))
@@ -299,9 +304,13 @@ class SimulatedArm:
     def sense(self) -> None:
         """Fill ``counts``, ``qd_meas``, ``tau_meas``, ``gauges`` (and ``wrench_true``) from the plant."""
         n = self.dof
-        # Encoders: the motor angle quantised to whole counts, counts = round(G θ cpr / 2π).
+        # Encoders: the motor angle quantised to whole counts, counts = round(G C⁻¹ θ cpr / 2π).
         c = self._counts_f
-        np.multiply(self._qpos, self._counts_per_rad, out=c)
+        q = self._qpos
+        if self._joint_to_motor is not None:
+            np.matmul(self._joint_to_motor, self._qpos, out=self._q_motor_side)
+            q = self._q_motor_side
+        np.multiply(q, self._counts_per_rad, out=c)
         np.rint(c, out=c)
         self.counts[:] = c
         noise = self._next_noise() if self._noisy else None

@@ -84,7 +84,7 @@ class SensoryProcessingNode(Node):
         desc = RobotDescription.load(cfg.robot)
         dt = ctx.schedule.period_ns * 1e-9
         lo, hi = desc.position_limits()
-        transmission = ActuatorTransmission([lk.motor.gear_ratio for lk in desc.links])
+        transmission = ActuatorTransmission([lk.motor.gear_ratio for lk in desc.links], desc.sensors.encoders.coupling)
         self.joints = JointSensoryProcessing(
             dt,
             transmission,
