@@ -140,8 +140,11 @@ def test_goals_say_met_missed_and_how_far_off() -> None:
             "sensor_to_torque_p99_us": {"median": 900.0},
         },
         "servo_python_us_p50": {"realtime_max_node": 60.0},
+        "adaptation": {"adaptive_vs_known": 1.01, "none_vs_adaptive": 2.0},
     }
     goals = {g["figure"]: g for g in evaluate_goals(report)}
+    assert goals["adaptation.adaptive_vs_known"]["met"] is True
+    assert goals["adaptation.none_vs_adaptive"]["met"] is False
     assert set(goals) == set(GOALS)
     assert goals["ratios.gds_handoff_vs_pipe"]["met"] is True
     assert goals["ratios.wm_kinematics_vs_pinocchio"]["met"] is False

@@ -16,6 +16,8 @@ GOALS: dict[str, tuple[str, float, str]] = {
     "realtime.executor_max_consecutive_misses": ("<", 20.0, "never 20 misses in a row"),
     "realtime.sensor_to_torque_p99_us": ("<=", 500.0, "p99 sensor-to-torque latency at most 500 us"),
     "servo_python_us_p50": ("<=", 50.0, "servo-side Python work at most 50 us median per cycle"),
+    "adaptation.adaptive_vs_known": ("<=", 1.2, "adaptive control tracks within 1.2x of a known payload"),
+    "adaptation.none_vs_adaptive": (">=", 3.0, "adaptive control at least 3x better than no payload model"),
 }
 
 
@@ -64,6 +66,8 @@ def evaluate_goals(r: dict[str, Any]) -> list[dict[str, Any]]:
         "realtime.executor_max_consecutive_misses": rt_["executor_max_consecutive_misses"]["median"],
         "realtime.sensor_to_torque_p99_us": rt_["sensor_to_torque_p99_us"]["median"],
         "servo_python_us_p50": r["servo_python_us_p50"]["realtime_max_node"],
+        "adaptation.adaptive_vs_known": r["adaptation"]["adaptive_vs_known"],
+        "adaptation.none_vs_adaptive": r["adaptation"]["none_vs_adaptive"],
     }
     out = []
     for key, (op, goal, text) in GOALS.items():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from nasrem.bench.adaptation import format_adaptation
 from nasrem.bench.force import format_force
 from nasrem.bench.goals import SERVO_CHAIN
 from nasrem.bench.machine import _f
@@ -129,6 +130,8 @@ def format_report(r: dict[str, Any]) -> str:
     lines += ["", *format_viewer(r["viewer"])]
     if r.get("force"):
         lines += ["", *format_force(r["force"])]
+    if r.get("adaptation"):
+        lines += ["", *format_adaptation(r["adaptation"])]
     lines += ["", "goals:"]
     for gl in r["goals"]:
         state = "met " if gl["met"] else ("MISS" if gl["met"] is False else "n/a ")

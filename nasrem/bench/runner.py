@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from nasrem.bench.adaptation import bench_adaptation
 from nasrem.bench.force import bench_force
 from nasrem.bench.goals import SERVO_CHAIN, BenchPlan, evaluate_goals
 from nasrem.bench.handoff import bench_gds
@@ -56,6 +57,7 @@ def run_bench(
     report["viewer"] = timed("viewer", lambda: bench_viewer(cfg, plan.viewer_s, max(1, plan.repeats - 1)))
     if plan.force_runs:
         report["force"] = timed("force", lambda: bench_force(plan.force_runs))
+    report["adaptation"] = timed("adaptation", bench_adaptation)
     report["section_s"] = sections
     rt_ = report["realtime"]
     chain = {n: rt_["servo_compute_p50_us"][n]["median"] for n in SERVO_CHAIN}

@@ -76,6 +76,8 @@ def check_node_sections(cfg: dict[str, Any]) -> None:
             )
     cfg["prim"]["obstacle_motion"] = _obstacle_motion(cfg["prim"]["obstacle_motion"], len(cfg["obstacles"]))
     payload, period_s = cfg["wm"]["payload"], cfg["wm"]["dynamics"]["period_s"]
+    if payload["adapt"] and not payload["estimate"]:
+        raise ConfigError("wm.payload.adapt", "adapts to the payload estimate: needs wm.payload.estimate true")
     nyquist_hz = 0.5 / period_s
     if payload["estimate"] and payload["filter_hz"] >= nyquist_hz:
         raise ConfigError(

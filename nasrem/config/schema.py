@@ -230,6 +230,18 @@ SCHEMA: dict[str, Any] = {
             "filter_hz": _f(
                 5.0, "cutoff of the low-pass on the payload regressor and torque [Hz] (< 1 / (2 period_s))", 0.1, 100.0
             ),
+            "adapt": Field(
+                "bool",
+                False,
+                "adaptive control (§2.4.3): fold the estimated payload into the dynamics terms (A, b, g, τ_model, "
+                "the operational-space terms); needs estimate",
+            ),
+            "adapt_min_updates": Field(
+                "int", 5, "adapt: take an estimate only after this many updates (one per dynamics period)", 1, 100000
+            ),
+            "adapt_max_mass_std_kg": _f(
+                0.5, "adapt: take an estimate only while its mass standard deviation is at most this [kg]", 0.0, 1e3
+            ),
         },
     },
     "td": {

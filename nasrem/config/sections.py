@@ -157,6 +157,9 @@ class PayloadConfig:
     estimate: bool
     forgetting: float  # [1] per dynamics period
     filter_hz: float  # [Hz]
+    adapt: bool
+    adapt_min_updates: int  # [updates]
+    adapt_max_mass_std_kg: float  # [kg]
 
 
 @dataclass(frozen=True)

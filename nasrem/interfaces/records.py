@@ -210,6 +210,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("opspace_valid", "u1"),
                 ("payload_mass_kg", "f8"),
                 ("payload_com_m", "f8", (3,)),
+                ("payload_in_model_kg", "f8"),  # the payload mass these terms carry (wm.payload.adapt; 0: none)
             ]
         ),
         "wm.avoidance": _dt(

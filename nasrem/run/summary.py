@@ -69,6 +69,8 @@ def _payload_summary(gds: GlobalDataSystem, cfg: dict[str, Any]) -> dict[str, An
         "com_error_m": round(float(np.linalg.norm(com - plant_com)), 4),
         "filter_hz": p["filter_hz"],
         "forgetting": p["forgetting"],
+        # wm.payload.adapt: the mass the dynamics terms carried at the end (None: adaptation off)
+        "in_model_kg": round(float(v["payload_in_model_kg"]), 4) if p["adapt"] else None,
     }
 
 

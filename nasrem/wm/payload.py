@@ -373,3 +373,50 @@ class PayloadRegressorFilter:
         self.Y[:] = last[:, :N_INERTIAL]
         self.y[:] = last[:, N_INERTIAL]
         self.samples += m
+
+
+class PayloadAdaptation:
+    """Adaptive control's other half (§2.4.3): the estimated payload folded into the models the dynamics
+    terms come from, so A, b, g, τ_model and the operational-space terms carry it.
+
+    The payload is a point mass m at c (the last joint's frame) added to the last body of each attached
+    model (``attach``: a model the support computes with, never the estimator's own, which must stay
+    nominal for y = τ_act − τ_nominal to remain the payload's). The estimator's confidence gates it: an
+    estimate is taken only after ``min_updates`` updates and while its mass standard deviation is at most
+    ``max_mass_std_kg``, a negative mass is taken as none; otherwise the payload taken last stays.
+    """
+
+    def __init__(self, min_updates: int, max_mass_std_kg: float) -> None:
+        self.min_updates = int(min_updates)
+        self.max_mass_std_kg = float(max_mass_std_kg)
+        self._models: list[tuple[pin.Model, pin.Inertia]] = []
+        #: The payload in the models: mass [kg] and centre of mass in the last joint's frame [m].
+        self.mass_kg = 0.0
+        self.com_joint = np.zeros(3)
+
+    def attach(self, model: pin.Model) -> None:
+        """A model to carry the payload (its last body's nominal inertia kept); the payload taken so far
+        goes into it at once."""
+        j = model.njoints - 1
+        self._models.append((model, pin.Inertia(model.inertias[j])))
+        self._apply(model, self._models[-1][1])
+
+    def detach(self, model: pin.Model) -> None:
+        self._models = [(m, nominal) for m, nominal in self._models if m is not model]
+
+    def offer(self, estimator: PayloadEstimator) -> bool:
+        """Take the estimator's payload if it is confident (class docstring); True when the models changed."""
+        if estimator.samples < self.min_updates or estimator.mass_std_kg > self.max_mass_std_kg:
+            return False
+        m = max(estimator.mass_kg, 0.0)
+        c = estimator.first_moment_joint / m if m > 0.0 else np.zeros(3)
+        if np.linalg.norm(c) > MAX_POINT_MASS_COM_M:
+            return False
+        self.mass_kg, self.com_joint = m, c
+        for model, nominal in self._models:
+            self._apply(model, nominal)
+        return True
+
+    def _apply(self, model: pin.Model, nominal: pin.Inertia) -> None:
+        payload = pin.Inertia(self.mass_kg, self.com_joint, np.zeros((3, 3)))
+        model.inertias[model.njoints - 1] = nominal + payload

@@ -8,6 +8,8 @@ null-space torque projector in C_z when operational-space control is active. Pub
 With ``wm.payload.estimate`` (adaptive-control support, §2.4.3): the payload's mass and centre of mass
 from every servo sample since the last period in the executor's history ``hist.servo`` (SP's θ, θ̇ and the
 τ_act the executor sent; never the plant's true state), see :class:`nasrem.wm.payload.PayloadRegressorFilter`.
+With ``wm.payload.adapt`` the terms are computed with the estimated payload once the estimate is confident
+(:class:`nasrem.wm.payload.PayloadAdaptation`), the estimator keeping the nominal model.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from nasrem.config.nodes import DynamicsNodeConfig
 from nasrem.gds.status import Status
@@ -28,7 +31,7 @@ from nasrem.wm.dynamics import DynamicsSupport
 from nasrem.wm.kinematics import CoordinateSystem
 from nasrem.wm.nodes.common import cz_from_params, robot_for_cz
 from nasrem.wm.opspace import OperationalSpaceSupport
-from nasrem.wm.payload import PayloadEstimator, PayloadRegressorFilter
+from nasrem.wm.payload import PayloadAdaptation, PayloadEstimator, PayloadRegressorFilter
 from nasrem.wm.robot import Robot
 
 
@@ -49,7 +52,15 @@ class DynamicsNode(Node):
         cfg: DynamicsNodeConfig = ctx.config
         self.robot_source = cfg.robot
         self.robot = Robot.load(cfg.robot)
-        self.dyn = DynamicsSupport(self.robot)
+        p = cfg.wm.payload
+        # adaptive control: the terms from a model of their own that carries the payload taken
+        self.adaptation = PayloadAdaptation(p.adapt_min_updates, p.adapt_max_mass_std_kg) if p.adapt else None
+        if self.adaptation is not None:
+            adapted = Robot(pin.Model(self.robot.model), self.robot.description)
+            self.adaptation.attach(adapted.model)
+            self.dyn = DynamicsSupport(adapted)
+        else:
+            self.dyn = DynamicsSupport(self.robot)
         self.state = LatestValue(ctx.reader("sp.joint_state"))
         self.setpoint = LatestValue(ctx.reader("td.setpoint"))
         self.params = LatestValue(ctx.reader("td.params"))
@@ -59,7 +70,6 @@ class DynamicsNode(Node):
         # Adaptive-control support (§2.4.3): τ_act and SP's θ, θ̇ of every servo sample since the last
         # period, from the executor's history (TD → WM), feed a recursive least-squares payload estimate.
         self.payload: PayloadEstimator | None = None
-        p = cfg.wm.payload
         if p.estimate:  # (its filter below the dynamics period's Nyquist rate: checked by validation)
             self.payload = PayloadEstimator(self.robot, forgetting=p.forgetting, estimate_inertia=False)
             self.servo_hist = ctx.ring_reader("hist.servo", start="now")
@@ -82,7 +92,12 @@ class DynamicsNode(Node):
             self.opspace = None
             return
         reference = "world" if cz.kind == "world" else "end_effector"
-        self.opspace = OperationalSpaceSupport(robot_for_cz(self.robot_source, cz), frame="tool", reference=reference)
+        robot = robot_for_cz(self.robot_source, cz)
+        if self.adaptation is not None:
+            if self.opspace is not None:
+                self.adaptation.detach(self.opspace.model)
+            self.adaptation.attach(robot.model)
+        self.opspace = OperationalSpaceSupport(robot, frame="tool", reference=reference)
 
     def _estimate_payload(self, v: Any) -> None:
         """Feed the filter every servo sample since the last period, then one RLS step from its newest
@@ -111,6 +126,8 @@ class DynamicsNode(Node):
             self.payload.update_regressor(self.payload_filter.Y, self.payload_filter.y)
             v["payload_mass_kg"] = self.payload.mass_kg
             v["payload_com_m"][:] = self.payload.com_m
+            if self.adaptation is not None:
+                self.adaptation.offer(self.payload)  # (the next period's terms carry it)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         if self.params.poll():
@@ -153,6 +170,8 @@ class DynamicsNode(Node):
                 status = Status.SINGULAR
         else:
             v["opspace_valid"] = False
+        if self.adaptation is not None:
+            v["payload_in_model_kg"] = self.adaptation.mass_kg
         if self.payload is not None and src_tick >= 0:
             self._estimate_payload(v)
         self.out.publish(src_tick, status)
