@@ -45,7 +45,8 @@ def _cmd_robot_list(args: argparse.Namespace) -> int:
     for name in available_robots():
         desc = RobotDescription.load(name)
         kind = "dynamics" if desc.has_dynamics else "kinematics only"
-        print(f"{name:10s} {desc.dof} DOF, {desc.convention} DH, {kind}")
+        convention = {"standard": "standard DH", "modified": "modified DH", "whitney_lozinski": "Whitney-Lozinski"}
+        print(f"{name:10s} {desc.dof} DOF, {convention.get(desc.convention, desc.convention)}, {kind}")
     return 0
 
 

@@ -26,9 +26,9 @@ def puma_dict() -> dict:
 
 
 def test_shipped_robots_are_listed_and_load() -> None:
-    assert available_robots() == ["panda", "puma560", "stanford"]
+    assert available_robots() == ["panda", "puma560", "puma560_wl", "stanford"]
     dofs = {name: nasrem.load_robot(name).dof for name in available_robots()}
-    assert dofs == {"panda": 7, "puma560": 6, "stanford": 6}
+    assert dofs == {"panda": 7, "puma560": 6, "puma560_wl": 6, "stanford": 6}
     assert nasrem.load_robot("stanford").description.is_prismatic().tolist() == [0, 0, 1, 0, 0, 0]
 
 
@@ -48,7 +48,7 @@ def test_puma_actuators_are_reflected_to_the_joints() -> None:
     ("mutate", "key", "fragment"),
     [
         (lambda d: d.update(colour="red"), "colour", "unknown key"),
-        (lambda d: d.update(convention="craig"), "convention", "standard, modified"),
+        (lambda d: d.update(convention="craig"), "convention", "standard, modified, whitney_lozinski"),
         (lambda d: d["links"][1].update(mass="heavy"), "links[1].mass", "expected a number"),
         (lambda d: d["links"][2].update(mass=-1.0), "links[2].mass", ">= 0"),
         (lambda d: d["links"][0].update(joint="spherical"), "links[0].joint", "revolute, prismatic"),
@@ -81,7 +81,7 @@ def test_yaml_syntax_error_names_the_line(tmp_path) -> None:
 
 
 def test_unknown_robot_lists_the_shipped_ones() -> None:
-    with pytest.raises(RobotNotFound, match="panda, puma560, stanford"):
+    with pytest.raises(RobotNotFound, match="panda, puma560, puma560_wl, stanford"):
         nasrem.load_robot("r2d2")
 
 
@@ -133,7 +133,7 @@ def test_the_convention_is_required_not_silently_standard() -> None:
     with pytest.raises(ConfigError) as err:
         RobotDescription.from_dict(data, source="test.yaml")
     assert err.value.key == "convention"
-    assert str(err.value) == "test.yaml: convention: missing (required): one of standard, modified"
+    assert str(err.value) == "test.yaml: convention: missing (required): one of standard, modified, whitney_lozinski"
 
 
 def test_a_robot_has_dynamics_only_when_every_link_has_a_mass() -> None:

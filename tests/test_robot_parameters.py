@@ -35,7 +35,9 @@ import nasrem
 from nasrem.description.robot_description import Motor, RobotDescription, available_robots, pose_from_xyz_rpy
 
 ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
-SHIPPED = available_robots()
+#: Robots made from another shipped one rather than from publications, and the test that checks them.
+DERIVED = {"puma560_wl": "tests/test_whitney_lozinski.py"}
+SHIPPED = [name for name in available_robots() if name not in DERIVED]
 KINEMATICS_ONLY = {"stanford"}  # its README: masses and centres of mass not physically consistent
 
 # ---- a small Markdown table parser ----------------------------------------------------------------
@@ -261,6 +263,8 @@ def test_every_shipped_robot_is_checked() -> None:
     assert SHIPPED == ["panda", "puma560", "stanford"]
     for name in SHIPPED:
         assert "## Sources" in readme(name), f"robots/{name}/README.md names no sources"
+    for name, test in DERIVED.items():
+        assert name in available_robots() and test in readme(name), f"robots/{name}/README.md names no check"
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -37,6 +37,10 @@ inertia are given); ``tool_in_last_joint()`` is the tool frame in the last joint
   frame is DH frame i-1 and link frame i sits at the distal end: link_in_joint(i) = Rz(θ0) Tz(d) Tx(a) Rx(α).
 - modified DH (Craig 1986, printed in §5.1 of the note), A_i = Rx(α_{i-1}) Tx(a_{i-1}) Rz(θ_i) Tz(d_i):
   joint i's frame is link frame i: link_in_joint(i) = I.
+- Whitney–Lozinski (§5.1), W_i = Ry(θ_i) Tr(0, y_i, z_i) Rz(φ_i) Ry(Ω_i) Rx(Ψ_i), rows
+  ``{joint: revolute, theta, y, z, phi, omega, psi}``: joint i turns about the y axis of link frame i-1,
+  so its frame is link frame i-1 turned by Rx(-π/2) (z onto y), and link frame i sits in it at
+  Rx(π/2) Ry(θ_i) Tr(0, y_i, z_i) Rz(φ_i) Ry(Ω_i) Rx(Ψ_i). ``base`` is link frame 0 in the world.
 
 Actuators are reflected to the joint as in ``robot-parameters.md``: armature J_m G², viscous B G²,
 Coulomb |G| T_c; the friction torque opposes motion, τ_f(q̇) = -(B G² q̇ + |G| T_c(sign q̇)), zero at q̇ = 0.
@@ -57,7 +61,14 @@ from nasrem.errors import ConfigError, ConfigErrors, RobotNotFound, raise_all
 from nasrem.yaml_file import read_yaml
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
-CONVENTIONS = ("standard", "modified")  # of a YAML description; a URDF or MJCF chain is "frames"
+#: Of a YAML description (a URDF or MJCF chain is "frames").
+CONVENTIONS = ("standard", "modified", "whitney_lozinski")
+#: The link parameters of each convention (a joint's variable adds to theta).
+LINK_PARAMETERS = {
+    "standard": ("a", "alpha", "d", "theta"),
+    "modified": ("a", "alpha", "d", "theta"),
+    "whitney_lozinski": ("theta", "y", "z", "phi", "omega", "psi"),
+}
 #: The largest condition number of an encoder coupling matrix (as nasrem.wm.actuators accepts).
 MAX_COUPLING_CONDITION = 1e8
 #: Joint speed and acceleration limits where a description gives none (revolute, prismatic).
@@ -137,6 +148,8 @@ class Link:
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
     inertia: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     motor: Motor = field(default_factory=Motor)
+    #: ``whitney_lozinski`` convention: (y, z, phi, omega, psi) [m, m, rad, rad, rad] (theta is ``theta``).
+    w: tuple[float, float, float, float, float] | None = None
     #: ``frames`` convention (a URDF or MJCF chain): this joint's frame in the previous joint's frame
     #: (the first: in the base frame), its z axis the joint axis; com and inertia are in it.
     placement: np.ndarray | None = None
@@ -248,7 +261,8 @@ class RobotDescription:
         if not isinstance(raw_links, list) or not raw_links:
             errors.append(ConfigError("links", "must be a non-empty list of links", source))
             raw_links = []
-        links = tuple(checked(v.link, f"links[{i}]", row) for i, row in enumerate(raw_links))
+        convention_given = data.get("convention") if data.get("convention") in CONVENTIONS else "standard"
+        links = tuple(checked(v.link, f"links[{i}]", row, convention_given) for i, row in enumerate(raw_links))
         sensors = checked(v.sensors, "sensors", data.get("sensors"), len(raw_links))
         raise_all(errors)
         convention = str(data["convention"])
@@ -334,9 +348,19 @@ class RobotDescription:
         """Standard DH: link frame i in joint i's frame at zero joint value."""
         return _rot("z", lk.theta) @ _trans(0, 0, lk.d) @ _trans(lk.a, 0, 0) @ _rot("x", lk.alpha)
 
+    def _wl_link(self, lk: Link) -> np.ndarray:
+        """Whitney–Lozinski: link frame i in joint i's frame at zero joint value (module docstring)."""
+        assert lk.w is not None
+        y, z, phi, omega, psi = lk.w
+        M = _trans(0.0, y, z) @ _rot("z", phi) @ _rot("y", omega) @ _rot("x", psi)
+        return _rot("x", math.pi / 2) @ _rot("y", lk.theta) @ M
+
     def joint_placement(self, i: int) -> np.ndarray:
         """Pose of joint i's frame in joint i-1's frame (joint 0: in the world frame), 4x4."""
         lk = self.links[i]
+        if self.convention == "whitney_lozinski":
+            parent = self.T_world_base if i == 0 else self._wl_link(self.links[i - 1])
+            return parent @ _rot("x", -math.pi / 2)
         if self.convention == "frames":
             assert lk.placement is not None
             return self.T_world_base @ lk.placement if i == 0 else lk.placement.copy()
@@ -347,7 +371,9 @@ class RobotDescription:
         return prev @ _rot("x", lk.alpha) @ _trans(lk.a, 0, 0) @ _rot("z", lk.theta) @ _trans(0, 0, lk.d)
 
     def link_in_joint(self, i: int) -> np.ndarray:
-        """DH link frame i (where com and inertia are given) in joint i's frame, 4x4."""
+        """Link frame i (where com and inertia are given) in joint i's frame, 4x4."""
+        if self.convention == "whitney_lozinski":
+            return self._wl_link(self.links[i])
         if self.convention == "frames":
             return np.eye(4)
         if self.convention == "standard":
@@ -518,8 +544,8 @@ class _Validator:
             raise self.fail(key, f"must be invertible (condition number {condition:.3g}): every joint needs a motor")
         return rows
 
-    def link(self, key: str, row: Any) -> Link:
-        """One link row; every problem of the row at once (a ConfigErrors for several)."""
+    def link(self, key: str, row: Any, convention: str = "standard") -> Link:
+        """One link row of ``convention``; every problem of the row at once (a ConfigErrors for several)."""
         if not isinstance(row, dict):
             raise self.fail(key, "expected a mapping")
         errors: list[ConfigError] = []
@@ -531,18 +557,16 @@ class _Validator:
                 errors.append(exc)
                 return default
 
+        params = LINK_PARAMETERS[convention]
         allowed = {
-            "joint", "a", "alpha", "d", "theta", "limits", "mass", "com", "inertia", "motor",
-            "velocity_limit", "acceleration_limit",
+            "joint", *params, "limits", "mass", "com", "inertia", "motor", "velocity_limit", "acceleration_limit",
         }  # fmt: skip
         checked(self.allowed_keys, key, row, allowed)
-        errors += [
-            self.fail(f"{key}.{k}", "missing (required)") for k in ("joint", "a", "alpha", "d", "theta") if k not in row
-        ]
+        errors += [self.fail(f"{key}.{k}", "missing (required)") for k in ("joint", *params) if k not in row]
         joint = checked(self.choice, f"{key}.joint", row["joint"], JOINT_TYPES) if "joint" in row else None
-        dh = {
-            k: checked(self.number, f"{key}.{k}", row[k], default=0.0) for k in ("a", "alpha", "d", "theta") if k in row
-        }
+        if convention == "whitney_lozinski" and joint == "prismatic":
+            errors.append(self.fail(f"{key}.joint", "a Whitney-Lozinski link is revolute (about the previous y axis)"))
+        dh = {k: checked(self.number, f"{key}.{k}", row[k], default=0.0) for k in params if k in row}
         limits = None
         if row.get("limits") is not None:
             pair = checked(self.vector, f"{key}.limits", row["limits"], 2)
@@ -566,12 +590,16 @@ class _Validator:
             rate_limits.append(x)
         raise_all(errors)
         assert joint is not None  # (a missing or bad joint is one of the errors)
+        w = None
+        if convention == "whitney_lozinski":
+            w = (dh["y"], dh["z"], dh["phi"], dh["omega"], dh["psi"])
         return Link(
             joint=joint,
-            a=dh["a"],
-            alpha=dh["alpha"],
-            d=dh["d"],
+            a=dh.get("a", 0.0),
+            alpha=dh.get("alpha", 0.0),
+            d=dh.get("d", 0.0),
             theta=dh["theta"],
+            w=w,
             limits=limits,
             mass=mass,
             com=(com[0], com[1], com[2]),
