@@ -199,3 +199,53 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
         "inner": inner,
         "bare_matches_node": check,
     }
+
+
+# -- the block-triangular inverse against the singularity-robust one ------------------------------------
+def bench_inverses(rounds: int, inner: int, seed: int = 0) -> dict[str, Any]:
+    """The kinematics support's two J⁻¹ for the PUMA (a tool beyond its spherical wrist), alternating in
+    rounds on the same Jacobians away from singularities: the singularity-robust inverse with its
+    null-space projector (:class:`~nasrem.wm.inverses.InverseSupport`, LAPACK's Cholesky) and the
+    block-triangular one (:class:`~nasrem.wm.inverses.BlockTriangularInverse`, two 3x3 adjugates); the
+    median over rounds of the mean µs per update. → ``ratios.block_triangular_vs_sr``."""
+    from nasrem.wm.inverses import BlockTriangularInverse, InverseSupport
+    from nasrem.wm.kinematics import CoordinateSystem, CzKinematics
+    from nasrem.wm.representations import transform_from_xyz_rpy
+    from nasrem.wm.robot import Robot
+
+    robot = Robot.load("puma560")
+    desc = robot.description
+    assert desc is not None
+    centre = desc.wrist_centre()
+    assert centre is not None
+    T_ee = transform_from_xyz_rpy([0.0, 0.0, 0.1], [0.0, 0.0, 0.0])
+    kin = CzKinematics(robot, CoordinateSystem.for_robot(robot, "world", T_ee=T_ee))
+    X = desc.link_in_joint(5) @ T_ee
+    r_tool = X[:3, :3].T @ (X[:3, 3] - centre)
+    sr, bt = InverseSupport(6, 6), BlockTriangularInverse()
+    rng = np.random.default_rng(seed)
+    cases: list[tuple[np.ndarray, np.ndarray]] = []
+    while len(cases) < inner:
+        kin.update(rng.uniform(-2.5, 2.5, 6), np.zeros(6))
+        r = kin.T[:3, :3] @ r_tool
+        if bt.update(kin.J, r):
+            cases.append((kin.J.copy(), r))
+    worst = max(float(np.abs(bt.J_inv - np.linalg.inv(J)).max()) for J, r in cases[:5] if bt.update(J, r))
+    times: dict[str, list[float]] = {"singularity_robust": [], "block_triangular": []}
+    clock = time.perf_counter_ns
+    for _ in range(rounds):
+        t0 = clock()
+        for J, _r in cases:
+            sr.update(J)
+        t1 = clock()
+        for J, r in cases:
+            bt.update(J, r)
+        t2 = clock()
+        times["singularity_robust"].append((t1 - t0) / inner / 1e3)
+        times["block_triangular"].append((t2 - t1) / inner / 1e3)
+    med = {k: round(statistics.median(v), 2) for k, v in times.items()}
+    return {
+        "us_per_update": med,
+        "ratio": round(med["block_triangular"] / med["singularity_robust"], 3),
+        "max_abs_difference_from_numpy_inverse": worst,
+    }

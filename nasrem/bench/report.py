@@ -42,6 +42,14 @@ def format_report(r: dict[str, Any]) -> str:
                 f"  {'':<10} of which C_z kinematics {b['cz_kinematics_update_us']:.1f}, inverse "
                 f"{b['inverse_update_us']:.1f}, reading/copying/publishing {b['rest_read_copy_publish_us']:.1f}"
             )
+    if r.get("inverses"):
+        inv = r["inverses"]
+        us = inv["us_per_update"]
+        lines.append(
+            f"  PUMA J⁻¹ per update: singularity-robust {us['singularity_robust']:.1f} us, block-triangular "
+            f"{us['block_triangular']:.1f} us (ratio {inv['ratio']:.2f}; equal to numpy's inverse within "
+            f"{inv['max_abs_difference_from_numpy_inverse']:.1e})"
+        )
     nc = r["node_cycles"]
     lines += ["", f"per-node cycle cost, whole node set stepped in one process ({nc['ticks']} ticks) [us]:"]
     lines.append(f"  {'node':<12}{'p50':>8}{'p99':>8}{'mean':>8}   p50 paced at the servo rate")

@@ -11,7 +11,7 @@ from nasrem.bench.adaptation import bench_adaptation
 from nasrem.bench.force import bench_force
 from nasrem.bench.goals import SERVO_CHAIN, BenchPlan, evaluate_goals
 from nasrem.bench.handoff import bench_gds
-from nasrem.bench.kinematics import bench_kinematics
+from nasrem.bench.kinematics import bench_inverses, bench_kinematics
 from nasrem.bench.lockstep import bench_lockstep
 from nasrem.bench.machine import machine_description
 from nasrem.bench.node_cycles import bench_node_cycles
@@ -45,6 +45,7 @@ def run_bench(
         lambda: [bench_kinematics(c, plan.kin_rounds, plan.kin_inner) for c in [cfg, *(extra_kinematics or [])]],
     )
     report["kinematics"] = kin
+    report["inverses"] = timed("inverses", lambda: bench_inverses(plan.kin_rounds, 4 * plan.kin_inner))
     report["node_cycles"] = timed("node_cycles", lambda: bench_node_cycles(cfg, plan.node_ticks))
     report["gds"] = timed("gds", lambda: bench_gds(plan.handoff_n, plan.repeats))
     report["lockstep"] = timed("lockstep", lambda: bench_lockstep(cfg, plan.lockstep_s, plan.repeats))
@@ -65,6 +66,7 @@ def run_bench(
         "wm_kinematics_vs_pinocchio": kin[0]["ratio"],
         "gds_handoff_vs_pipe": round(report["gds"]["ratio"]["median"], 4),
         "lateness_p99_vs_cyclictest": round(rt_["ratio_lateness_p99"]["median"], 3),
+        "block_triangular_vs_sr": report["inverses"]["ratio"],
     }
     report["lockstep_cycles_per_s"] = report["lockstep"]["cycles_per_s"]["median"]
     report["latency_us"] = {

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from nasrem.config.robot_facts import RobotFacts
 from nasrem.errors import ConfigError
 from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
 
@@ -62,10 +63,11 @@ def _task_space_keys(cfg: dict[str, Any]) -> None:
         )
 
 
-def check_node_sections(cfg: dict[str, Any]) -> None:
+def check_node_sections(cfg: dict[str, Any], facts: RobotFacts) -> None:
     """What the nodes take as given: the scripted master's vectors fit C_o, the scripted obstacle motion
-    names configured obstacles (normalised in place to {index, amplitude, period_s, start_s}), and the
-    payload estimate's filter is below the dynamics period's Nyquist rate."""
+    names configured obstacles (normalised in place to {index, amplitude, period_s, start_s}), the
+    block-triangular inverse has a spherical wrist to work on, and the payload estimate's filter is below
+    the dynamics period's Nyquist rate."""
     op = cfg["operator"]
     n = cfg["dof"] if op["C_o"]["kind"] == "joint" else 6
     for name in ("amplitude", "frequency_hz"):
@@ -75,6 +77,14 @@ def check_node_sections(cfg: dict[str, Any]) -> None:
                 f"operator.script.{name}", f"expected 1 or {n} values for C_o = {op['C_o']['kind']}, got {size}"
             )
     cfg["prim"]["obstacle_motion"] = _obstacle_motion(cfg["prim"]["obstacle_motion"], len(cfg["obstacles"]))
+    if cfg["wm"]["kinematics"]["inverse"] == "block_triangular" and facts.spherical_wrist is False:
+        exc = ConfigError(
+            "wm.kinematics.inverse",
+            f"block_triangular needs a 6-joint arm whose last three axes meet (a spherical wrist); "
+            f"{facts.name or 'this robot'} has none: use singularity_robust",
+        )
+        exc.also_keys = ("robot",)
+        raise exc
     payload, period_s = cfg["wm"]["payload"], cfg["wm"]["dynamics"]["period_s"]
     if payload["adapt"] and not payload["estimate"]:
         raise ConfigError("wm.payload.adapt", "adapts to the payload estimate: needs wm.payload.estimate true")

@@ -30,6 +30,7 @@ class RobotFacts:
     velocity_limits: tuple[float, ...] | None = None  # [rad/s | m/s]
     acceleration_limits: tuple[float, ...] | None = None  # [rad/s² | m/s²]
     joint_names: tuple[str, ...] | None = None
+    spherical_wrist: bool | None = None  # the last three joint axes meet (a 6-joint arm)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-serialisable (the validated config carries it as ``robot_facts``)."""
@@ -44,6 +45,7 @@ class RobotFacts:
             "velocity_limits": None if self.velocity_limits is None else list(self.velocity_limits),
             "acceleration_limits": None if self.acceleration_limits is None else list(self.acceleration_limits),
             "joint_names": None if self.joint_names is None else list(self.joint_names),
+            "spherical_wrist": self.spherical_wrist,
         }
 
     @classmethod
@@ -62,6 +64,7 @@ class RobotFacts:
             opt("velocity_limits"),
             opt("acceleration_limits"),
             opt("joint_names"),
+            d.get("spherical_wrist"),
         )
 
 
@@ -120,4 +123,5 @@ def robot_facts(name: str | dict[str, Any]) -> RobotFacts:
         tuple(float(x) for x in desc.velocity_limits()),
         tuple(float(x) for x in desc.acceleration_limits()),
         tuple(desc.joint_names()),
+        desc.dof == 6 and desc.wrist_centre() is not None,
     )

@@ -215,6 +215,14 @@ SCHEMA: dict[str, Any] = {
         "kinematics": {
             "w0": _f(0.01, "manipulability below which the inverse is damped (Nakamura)", 0.0, 10.0),
             "lambda_max": _f(0.02, "damping at a singularity", 0.0, 10.0),
+            "inverse": Field(
+                "choice",
+                "singularity_robust",
+                "the kinematics support's J⁻¹: singularity_robust (damped, §5.2), or block_triangular (a 6-joint "
+                "arm with a spherical wrist: the wrist-centre Jacobian's two 3x3 blocks, §4.1.2; the damped "
+                "inverse where the manipulability is below w0)",
+                choices=("singularity_robust", "block_triangular"),
+            ),
         },
         "dynamics": {
             "period_s": _f(0.012, "dynamics refresh period [s] (the note: 10-16 ms)", 0.0005, 0.1, soft_hi=0.016),

@@ -134,6 +134,7 @@ class KinematicsConfig:
 
     w0: float  # [1], manipulability
     lambda_max: float  # [1]
+    inverse: str  # singularity_robust | block_triangular
 
 
 @dataclass(frozen=True)

@@ -304,7 +304,7 @@ def validate(
             raise ConfigError("td.trajectory.space", f"{td['servo_algorithm']} tracks a Cartesian trajectory")
         check_task_space(cfg)
         _check_force(cfg, data, initial)
-        check_node_sections(cfg)
+        check_node_sections(cfg, facts)
         try:
             _check_against_robot(cfg, facts)
         except ConfigError as exc:

@@ -380,6 +380,32 @@ class RobotDescription:
             return self._dh_distal(self.links[i])
         return np.eye(4)
 
+    def wrist_centre(self, tol: float = 1e-9) -> np.ndarray | None:
+        """Where the last three joint axes meet, in the last joint's frame [m] (a spherical wrist: the point
+        stays put in that frame whatever the joints), or None: fewer than 6 joints, a prismatic one among
+        the last three, or axes that do not meet within ``tol`` [m]."""
+        if self.dof < 6 or any(lk.joint != "revolute" for lk in self.links[-3:]):
+            return None
+        n = self.dof
+        # The three joint frames at zero joint values, in the first one's frame: origin and z axis each.
+        frames = [np.eye(4)]
+        for k in (n - 2, n - 1):
+            frames.append(frames[-1] @ self.joint_placement(k))
+        A, b = np.zeros((3, 3)), np.zeros(3)
+        for T in frames:
+            P = np.eye(3) - np.outer(T[:3, 2], T[:3, 2])  # projects across the axis
+            A += P
+            b += P @ T[:3, 3]
+        if np.linalg.matrix_rank(A, tol=1e-9) < 3:
+            return None  # parallel axes
+        x = np.linalg.solve(A, b)
+        for T in frames:
+            d = x - T[:3, 3]
+            if np.linalg.norm(d - T[:3, 2] * float(T[:3, 2] @ d)) > tol:
+                return None
+        last = frames[-1]
+        return np.asarray(last[:3, :3].T @ (x - last[:3, 3]))
+
     def tool_in_last_joint(self) -> np.ndarray:
         """Tool frame (T_ee applied to the last link frame) in the last joint's frame, 4x4."""
         return self.link_in_joint(self.dof - 1) @ self.T_flange_tool

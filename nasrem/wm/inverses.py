@@ -160,3 +160,73 @@ class InverseSupport:
         self._potrs(self._L, X, lower=1, overwrite_b=1)  # info ≠ 0 only for invalid arguments
         np.dot(self.J_inv, J, out=N)
         np.subtract(self._eye, N, out=N)
+
+
+def _inverse3(A: np.ndarray, out: np.ndarray) -> float:
+    """The inverse of a 3x3 matrix by its adjugate into ``out``; returns det A (``out`` unchanged at 0)."""
+    a, b, c, d, e, f, g, h, i = A.ravel().tolist()
+    co0, co1, co2 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co0 + b * co1 + c * co2
+    if det == 0.0:
+        return 0.0
+    k = 1.0 / det
+    out[...] = (
+        (co0 * k, (c * h - b * i) * k, (b * f - c * e) * k),
+        (co1 * k, (a * i - c * g) * k, (c * d - a * f) * k),
+        (co2 * k, (b * g - a * h) * k, (a * e - b * d) * k),
+    )
+    return det
+
+
+class BlockTriangularInverse:
+    """J⁻¹ of a 6-joint arm with a spherical wrist through its wrist-centre Jacobian (§4.1.2; Paul & Zhang).
+
+    The tool Jacobian J (rows [v; ω] in some axes) and the wrist centre's differ by the tool's lever r
+    (from the wrist centre to the tool point, in the same axes): v_tool = v_wc + ω × r, so
+    J = [I -[r]×; 0 I] J_wc with J_wc = [J11 0; J21 J22] (the wrist's joints do not move its centre), and
+
+        J⁻¹ = J_wc⁻¹ [I [r]×; 0 I],   J_wc⁻¹ = [J11⁻¹ 0; -J22⁻¹ J21 J11⁻¹ J22⁻¹],
+
+    two 3x3 inverses (by their adjugates) instead of a 6x6 factorisation; w = |det J| = |det J11 det J22|
+    is the manipulability. :meth:`update` returns False where w < ``w0``: near a singularity the caller
+    takes the singularity-robust inverse instead (:class:`InverseSupport`), so this one is exact where it
+    is used. N = I - J⁻¹ J = 0 (no redundancy). Preallocated: J_inv, N, w.
+    """
+
+    def __init__(self, w0: float = 0.01) -> None:
+        self.w0 = w0
+        self.J_inv = np.zeros((6, 6))
+        self.N = np.zeros((6, 6))
+        self.w = 0.0
+        self.lam = 0.0
+        self._S = np.zeros((3, 3))  # [r]×
+        self._J_wc_v = np.zeros((3, 6))
+        self._inv11 = np.zeros((3, 3))
+        self._inv22 = np.zeros((3, 3))
+        self._X = np.zeros((3, 3))
+        self._tmp = np.zeros((3, 3))
+
+    def update(self, J: np.ndarray, r: np.ndarray) -> bool:
+        """J⁻¹ for the 6x6 tool Jacobian J and lever r (3,) [m]; False (J_inv left as it was) when w < w0."""
+        S = self._S
+        x, y, z = r.tolist()
+        S[0, 1], S[0, 2], S[1, 0], S[1, 2], S[2, 0], S[2, 1] = -z, y, z, -x, -y, x
+        Jv, Jw = J[:3], J[3:]
+        Jwc = self._J_wc_v
+        np.matmul(S, Jw, out=Jwc)
+        np.add(Jv, Jwc, out=Jwc)  # v_wc = v_tool - ω × r = v_tool + [r]× ω
+        det11 = _inverse3(Jwc[:, :3], self._inv11)
+        det22 = _inverse3(Jw[:, 3:], self._inv22)
+        self.w = w = abs(det11 * det22)
+        if w < self.w0 or det11 == 0.0 or det22 == 0.0:
+            return False
+        X, out = self._X, self.J_inv
+        np.matmul(self._inv22, Jw[:, :3], out=self._tmp)
+        np.matmul(self._tmp, self._inv11, out=X)
+        np.negative(X, out=X)  # -J22⁻¹ J21 J11⁻¹
+        out[:3, :3] = self._inv11
+        np.matmul(self._inv11, S, out=out[:3, 3:])
+        out[3:, :3] = X
+        np.matmul(X, S, out=out[3:, 3:])
+        out[3:, 3:] += self._inv22
+        return True

@@ -21,7 +21,7 @@ from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
 from nasrem.wm.contact_wrench import ContactWrench
-from nasrem.wm.inverses import InverseSupport
+from nasrem.wm.inverses import BlockTriangularInverse, InverseSupport
 from nasrem.wm.kinematics import CzKinematics
 from nasrem.wm.nodes.common import cz_from_params
 from nasrem.wm.robot import Robot
@@ -69,6 +69,15 @@ class KinematicsNode(Node):
         self._wrench_point = np.zeros(6)
         self.damping = k = cfg.wm.kinematics
         self.inverse = InverseSupport(6, self.robot.dof, w0=k.w0, lambda_max=k.lambda_max)
+        # wm.kinematics.inverse block_triangular (a spherical wrist, checked by validation): J⁻¹ from the
+        # wrist-centre Jacobian where the arm is away from singularities, with the tool's lever r from the
+        # wrist centre (constant in the tool frame; rotated into J's axes every cycle).
+        self.block: BlockTriangularInverse | None = None
+        if k.inverse == "block_triangular":
+            self.block = BlockTriangularInverse(w0=k.w0)
+            self._lever_tool = np.zeros(3)
+            self._lever = np.zeros(3)
+            self._set_lever()
         self.active = SUPPORT_INVERSE
         self.last_src = -2
         self.rows = np.ones(6, dtype=bool)
@@ -77,6 +86,15 @@ class KinematicsNode(Node):
         # The terms at the initial configuration, before the first cycle (the executor starts with them).
         q0 = np.array(cfg.start_q, dtype=float)
         self._compute(q0, np.zeros_like(q0), None, -1)
+
+    def _set_lever(self) -> None:
+        """The tool point's offset from the wrist centre, in tool axes [m], for the tool of C_z."""
+        desc = self.robot.description
+        assert desc is not None, "validation refuses block_triangular without a spherical wrist"
+        centre = desc.wrist_centre()
+        assert centre is not None, "validation refuses block_triangular without a spherical wrist"
+        X = desc.link_in_joint(desc.dof - 1) @ self.kin.cz.T_ee
+        self._lever_tool[:] = X[:3, :3].T @ (X[:3, 3] - centre)
 
     def _set_rows(self, rows: np.ndarray) -> None:
         """The task rows TD holds (teleoperation with R_o leaving directions free): the inverse and the
@@ -94,6 +112,8 @@ class KinematicsNode(Node):
         if self.params.poll():
             self.kin.set_coordinates(cz_from_params(self.robot, self.params.value))
             self.contact.set_tool_point(self.kin.cz.T_ee)
+            if self.block is not None:
+                self._set_lever()
             self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]
             self._set_rows(self.params.value["task_rows"].astype(bool))
         if self.activation.poll():
@@ -108,6 +128,15 @@ class KinematicsNode(Node):
         self.wrist.poll()
         wrench = self._wrist.wrench if self.wrist.published and bool(self._wrist.valid) else None
         self._compute(s.q, s.qd, wrench, src)
+
+    def _block_inverse(self, kin: CzKinematics) -> bool:
+        """The block-triangular J⁻¹ into ``self.block`` (False near a singularity: the damped one then)."""
+        assert self.block is not None
+        if kin.cz.kind == "end_effector":  # J in tool axes
+            self._lever[:] = self._lever_tool
+        else:  # J in the reference frame's axes, as the tool's orientation T is
+            np.matmul(kin.T[:3, :3], self._lever_tool, out=self._lever)
+        return self.block.update(kin.J, self._lever)
 
     def _compute(self, q: np.ndarray, qd: np.ndarray, wrench_sensor: np.ndarray | None, src: int) -> None:
         """z, ż, J, the inverse and the wrench at (θ, θ̇), published for sample ``src``."""
@@ -126,15 +155,18 @@ class KinematicsNode(Node):
         v.J[...] = kin.J
         status = Status.OK
         if self.active & SUPPORT_INVERSE:
-            inv = self.inverse
-            if self.all_rows:
-                inv.update(kin.J)
+            inv: InverseSupport | BlockTriangularInverse = self.inverse
+            if self.all_rows and self.block is not None and self._block_inverse(kin):
+                inv = self.block
                 v.J_inv[...] = inv.J_inv
+            elif self.all_rows:
+                self.inverse.update(kin.J)
+                v.J_inv[...] = self.inverse.J_inv
             else:
                 np.compress(self.rows, kin.J, axis=0, out=self.J_task)
-                inv.update(self.J_task)
+                self.inverse.update(self.J_task)
                 v.J_inv[...] = 0.0
-                v.J_inv[:, self.rows] = inv.J_inv
+                v.J_inv[:, self.rows] = self.inverse.J_inv
             v.N[...] = inv.N
             v.manipulability[...] = inv.w
             v.damping[...] = inv.lam
