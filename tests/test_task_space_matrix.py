@@ -23,6 +23,7 @@ import pytest
 
 from nasrem.config.sections import run_sections
 from nasrem.config.validation import load_config
+from nasrem.description.robot_description import pose_from_xyz_rpy, xyz_rpy_from_pose
 from nasrem.errors import ConfigError
 from nasrem.initial import with_start_configuration
 from nasrem.inprocess import InProcessNodeSet
@@ -57,7 +58,18 @@ def _overrides(op: str, c_o: str, c_z: str, law: str, plan: str) -> list[str]:
         f"td.servo_algorithm={law}",
         *frames,
         *same,
+        *(_in_the_start_tool_frame(base) if c_z == "end_effector" and plan == "cartesian" else []),
     ]
+
+
+def _in_the_start_tool_frame(base: dict[str, Any]) -> list[str]:
+    """The Cartesian plan as C_z = end_effector takes it: each waypoint relative to the first, from the
+    arm standing at the first (the same path as the world plan's)."""
+    start_q = with_start_configuration(base)["start_q"]
+    poses = [pose_from_xyz_rpy(np.array(w[:3]), np.array(w[3:])) for w in base["td"]["trajectory"]["waypoints"]]
+    relative = [xyz_rpy_from_pose(np.linalg.inv(poses[0]) @ T) for T in poses]
+    waypoints = [[*xyz, *rpy] for xyz, rpy in relative]
+    return [f"plant.initial_q={list(start_q)}", f"td.trajectory.waypoints={waypoints}"]
 
 
 def _pose(p: dict[str, Any]) -> str:

@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from nasrem.config.robot_facts import RobotFacts
 from nasrem.errors import ConfigError
 from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
@@ -128,3 +130,28 @@ def _obstacle_motion(spec: Any, n_obstacles: int) -> list[dict[str, Any]]:
 
 def _is_number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def plan_in_the_start_tool_frame(cfg: dict[str, Any]) -> None:
+    """A Cartesian plan in C_z = end_effector (§4.1.2: motions along the tool's own axes): its waypoints are
+    poses relative to the tool frame where the arm starts (``plant.initial_q``). That is the world system
+    whose reference frame is that tool frame: ``td.C_z`` becomes ``{kind: world, T_w: the base in it,
+    T_ee}`` (the given one kept as ``C_z_given``), and every process plans, controls and reports in it.
+    The tool frame at the start is the description's own forward kinematics (the frames every model shares)."""
+    from nasrem.description.robot_description import RobotDescription, pose_from_xyz_rpy, xyz_rpy_from_pose
+
+    td, given_q = cfg["td"], cfg["plant"]["initial_q"]
+    if given_q is None:
+        raise ConfigError(
+            "plant.initial_q",
+            "missing: a Cartesian plan in C_z = end_effector is relative to the tool frame at the start "
+            "(td.C_z.kind), so the start configuration must be given",
+        )
+    desc = RobotDescription.load(cfg["robot"])
+    cz = td["C_z"]
+    T_ee = cz["T_ee"]
+    tool = pose_from_xyz_rpy(np.array(T_ee["xyz"]), np.array(T_ee["rpy"])) if T_ee is not None else None
+    T_start = desc.tool_pose(np.asarray(given_q, dtype=float), tool)
+    xyz, rpy = xyz_rpy_from_pose(np.linalg.inv(T_start) @ desc.T_world_base)
+    cfg["C_z_given"] = dict(cz)
+    td["C_z"] = {"kind": "world", "T_w": {"xyz": xyz, "rpy": rpy}, "T_ee": T_ee}

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from nasrem.config.combinations import check_node_sections, check_task_space
+from nasrem.config.combinations import check_node_sections, check_task_space, plan_in_the_start_tool_frame
 from nasrem.config.robot_facts import RobotFacts, _check_against_robot, robot_facts
 from nasrem.config.schema import SCHEMA, Field, _f
 from nasrem.description.environment import parse_environment
@@ -298,8 +298,13 @@ def validate(
             raise ConfigError(
                 "td.C_z.kind", f"servo algorithm {td['servo_algorithm']} needs a Cartesian C_z (world or end_effector)"
             )
+        if traj["space"] == "cartesian" and td["C_z"]["kind"] == "end_effector":
+            plan_in_the_start_tool_frame(cfg)
         if traj["space"] == "cartesian" and td["C_z"]["kind"] != "world":
-            raise ConfigError("td.trajectory.space", "Cartesian waypoints are poses in C_z = world")
+            raise ConfigError(
+                "td.trajectory.space",
+                "Cartesian waypoints are poses in C_z = world (or end_effector: relative to the tool at the start)",
+            )
         if cart and traj["space"] != "cartesian":
             raise ConfigError("td.trajectory.space", f"{td['servo_algorithm']} tracks a Cartesian trajectory")
         check_task_space(cfg)

@@ -100,6 +100,18 @@ def pose_from_xyz_rpy(xyz: np.ndarray, rpy: np.ndarray) -> np.ndarray:
     return T
 
 
+def xyz_rpy_from_pose(T: np.ndarray) -> tuple[list[float], list[float]]:
+    """Translation [m] and roll-pitch-yaw [rad] of a 4x4 pose (the inverse of :func:`pose_from_xyz_rpy`;
+    at pitch ±π/2 the roll is taken as 0)."""
+    R = T[:3, :3]
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if math.hypot(R[0, 0], R[1, 0]) < 1e-12:
+        roll, yaw = 0.0, math.atan2(-R[0, 1], R[1, 1])
+    else:
+        roll, yaw = math.atan2(R[2, 1], R[2, 2]), math.atan2(R[1, 0], R[0, 0])
+    return [float(x) for x in T[:3, 3]], [roll, pitch, yaw]
+
+
 @dataclass(frozen=True)
 class Motor:
     """An actuator on the motor side (``robot-parameters.md``): J_m [kg m²], G, B [N m s/rad], T_c [N m]."""
@@ -379,6 +391,16 @@ class RobotDescription:
         if self.convention == "standard":
             return self._dh_distal(self.links[i])
         return np.eye(4)
+
+    def tool_pose(self, q: np.ndarray, T_flange_tool: np.ndarray | None = None) -> np.ndarray:
+        """The tool frame in the world frame at joint positions ``q`` [rad | m], 4x4 (with the tool
+        ``T_flange_tool`` in the last link frame instead of the description's, when given)."""
+        T = np.eye(4)
+        for i, lk in enumerate(self.links):
+            T = T @ self.joint_placement(i)
+            T = T @ (_rot("z", float(q[i])) if lk.joint == "revolute" else _trans(0.0, 0.0, float(q[i])))
+        tool = self.T_flange_tool if T_flange_tool is None else T_flange_tool
+        return T @ self.link_in_joint(self.dof - 1) @ tool
 
     def wrist_centre(self, tol: float = 1e-9) -> np.ndarray | None:
         """Where the last three joint axes meet, in the last joint's frame [m] (a spherical wrist: the point
