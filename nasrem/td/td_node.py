@@ -32,6 +32,7 @@ from nasrem.gds.views import FieldViews, LatestValue
 from nasrem.initial import coordinate_system
 from nasrem.interfaces.vocabulary import (
     ALGORITHM_IDS,
+    CARTESIAN_ALGORITHMS,
     CZ_KINDS,
     STOP_CONTROLLED,
     STOP_NONE,
@@ -132,10 +133,12 @@ class ServoTaskDecompositionNode(Node):
         self.overload, self.drive_timeout_ticks = cfg.servo.overload, cfg.plant.command_timeout_cycles
         self.supervisor = OverloadSupervisor(self._overload_limits(td))
         # Friction is compensated at the *planned* velocity (J_inv ẋ_d for Cartesian set points): with
-        # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal. While
-        # hybrid_force presses, its Coulomb term fades in through zero speed over FRICTION_SMOOTHING_RAD_S,
-        # in position control over the tenth of it (nasrem.td.force_task says why).
-        smoothing = POSITION_FRICTION_SMOOTHING_RAD_S if td.servo_algorithm == "hybrid_force" else 0.0
+        # the sign of a measured velocity the Coulomb term chatters near rest and at every reversal. A
+        # Cartesian law's planned joint rates come through the measured J_inv, so a joint the set point
+        # leaves at rest gets a rate of ±ε: its Coulomb term fades in through zero speed over
+        # POSITION_FRICTION_SMOOTHING_RAD_S instead of flipping with ε; while hybrid_force presses, over
+        # FRICTION_SMOOTHING_RAD_S (nasrem.td.force_task says why).
+        smoothing = POSITION_FRICTION_SMOOTHING_RAD_S if td.servo_algorithm in CARTESIAN_ALGORITHMS else 0.0
         self.friction_model = FrictionModel.of(robot, smoothing)
         self.friction_pressing = FrictionModel.of(robot, FRICTION_SMOOTHING_RAD_S)
         self._qd_friction = np.zeros(n)
