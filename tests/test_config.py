@@ -436,11 +436,11 @@ def test_a_key_that_does_not_fit_a_robot_set_on_the_command_line_blames_the_comm
 @pytest.mark.parametrize(
     ("config", "overrides", "key"),
     [
-        # the reproductions: a Cartesian C_o on a joint plan (q_0 never written: 0.131 rad RMS) ...
-        ("puma.yaml", ["operator.algorithm=teleoperation", "operator.C_o.kind=world"], "operator.C_o.kind"),
-        ("puma.yaml", ["operator.algorithm=shared", "operator.C_o.kind=world"], "operator.C_o.kind"),
-        # ... a joint C_o on a Cartesian plan (3001 of 3001 cycles saturated) ...
-        ("puma_teleop.yaml", ["operator.C_o.kind=joint"], "operator.C_o.kind"),
+        # (the reproductions, a world C_o on a joint plan and a joint C_o on a Cartesian one, are
+        # mapped now: tests/test_space_mapping.py) a Cartesian C_o on a joint plan that is not world ...
+        ("puma.yaml", ["operator.algorithm=teleoperation", "operator.C_o.kind=end_effector"], "operator.C_o.kind"),
+        # ... a joint C_o under hybrid_force, whose f_0 is along C_z's axes ...
+        ("puma_force.yaml", ["operator.algorithm=teleoperation", "operator.C_o.kind=joint"], "operator.C_o.kind"),
         # ... a C_o of another kind than C_z's (a world C_o with other frames is mapped: test_operator_mapping) ...
         ("puma_teleop.yaml", ["operator.C_o.kind=end_effector"], "operator.C_o"),
         # ... and a joint-space law on a Cartesian plan (θ_d left at the start)

@@ -16,9 +16,11 @@ from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
 
 def check_task_space(cfg: dict[str, Any]) -> None:
     """Refuse what job assignment cannot map (the task-space contract): a joint-space law has no θ_d
-    for a Cartesian plan; in teleoperation and shared control C_o must be the plan's space and, for a
-    Cartesian one, of C_z's kind; world C_o and C_z may differ in T_w and T_ee (job assignment composes
-    them, nasrem.td.operator_mapping), except under hybrid_force, whose f_0 is along C_z's axes.
+    for a Cartesian plan; in teleoperation and shared control a C_o in the other space than the plan's is
+    mapped through the kinematics (nasrem.td.space_mapping; a Cartesian one must then be world, and none
+    under hybrid_force); a Cartesian C_o on a Cartesian plan must be of C_z's kind; world C_o and C_z may
+    differ in T_w and T_ee (job assignment composes them, nasrem.td.operator_mapping), except under
+    hybrid_force, whose f_0 is along C_z's axes.
     """
     try:
         _task_space_keys(cfg)
@@ -42,11 +44,20 @@ def _task_space_keys(cfg: dict[str, Any]) -> None:
     co, cz = op["C_o"], td["C_z"]
     who = f"operator.algorithm {op['algorithm']}"
     if (co["kind"] == "joint") != (space == "joint"):
-        raise ConfigError(
-            "operator.C_o.kind",
-            f"with {who} the operator's set point replaces the plan's, so C_o must be the plan's space: C_o "
-            f"{co['kind']} on a {space} plan (td.trajectory.space) cannot be mapped",
-        )
+        # mapped through the kinematics at the set point (nasrem.td.space_mapping)
+        if td["servo_algorithm"] == "hybrid_force":
+            raise ConfigError(
+                "operator.C_o.kind",
+                f"with {who} under hybrid_force the operator's f_0 is along td.C_z's axes: C_o must be Cartesian "
+                f"like the plan, not {co['kind']}",
+            )
+        if space == "joint" and co["kind"] != "world":
+            raise ConfigError(
+                "operator.C_o.kind",
+                f"with {who} on a joint plan a Cartesian C_o is followed by inverse kinematics from a world "
+                f"system: C_o {co['kind']} cannot be mapped (use world)",
+            )
+        return
     if space != "cartesian":
         return
     frames_differ = co["T_w"] != cz["T_w"] or co["T_ee"] != cz["T_ee"]

@@ -174,6 +174,8 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("active", "u4"),  # SUPPORT_* bits
                 ("healthy", "u4"),  # SUPPORT_* bits of supports whose data is fresh
                 ("obstacles", "i4"),
+                ("op_algorithm", "i4"),  # who gives the set points (OP_ALGORITHMS), from op.params (§2.2)
+                ("c_o_kind", "i4"),  # the operator's C_o (CZ_KINDS), from op.params
             ]
         ),
         "wm.kinematics": _dt(

@@ -182,7 +182,9 @@ class ServoTaskDecompositionNode(Node):
         self.op_params = LatestValue(g.reader("op.params"))
         self.op_setpoint = LatestValue(g.reader("op.setpoint"))
         self.inbox = RequestInbox(g, "td.ack", cfg.document)
-        self.jobs = JobAssignment(self.op_params, self.op_setpoint, cfg.operator, self.inputs, self.joint_space)
+        self.jobs = JobAssignment(
+            self.op_params, self.op_setpoint, cfg.operator, self.inputs, self.joint_space, robot, cfg.wm.kinematics
+        )
         self.params_out = g.writer("td.params")
         self.setpoint_out = g.writer("td.setpoint")
         self.command_out = g.writer("td.command")

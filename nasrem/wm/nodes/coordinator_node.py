@@ -1,10 +1,10 @@
 """The WM coordinator (§4, fig. 5): activates the support computations the servo algorithm needs.
 
 It reads Task Decomposition's algorithm parameters (``td.params``: Servo_algorithm, C_z) and the
-operator's (``op.params``), activates exactly the support computations that algorithm needs and
-deactivates the rest (``wm.activation``), sends Sensory Processing its requests (``wm.sp_request``,
-§2.1), and monitors the support processes: a support whose record is older than
-``wm.stale_after_periods`` of its periods is reported unhealthy.
+operator's (``op.params``: C_o and Op_algorithm, §2.2, reported in ``wm.activation``), activates exactly
+the support computations that algorithm needs and deactivates the rest (``wm.activation``), sends
+Sensory Processing its requests (``wm.sp_request``, §2.1), and monitors the support processes: a
+support whose record is older than ``wm.stale_after_periods`` of its periods is reported unhealthy.
 
 Which support serves which algorithm:
 
@@ -88,6 +88,7 @@ class CoordinatorNode(Node):
                 Input("td.params", 0),
                 Input("l2.obstacles", 0),
                 Input("sp.ack", 1, holds_back=False),  # (SP never waits for the coordinator)
+                Input("op.params", 1, holds_back=False),  # the operator's C_o and Op_algorithm (§2.2)
             ],
             watches=["cmd.request"],
             outputs=["wm.activation", "wm.sp_request", "wm.ack"],
@@ -97,6 +98,7 @@ class CoordinatorNode(Node):
         cfg: CoordinatorNodeConfig = ctx.config
         self.rate_hz = cfg.servo.rate_hz
         self.params = LatestValue(ctx.reader("td.params"))
+        self.operator = LatestValue(ctx.reader("op.params"))
         self.obstacles = LatestValue(ctx.reader("l2.obstacles"))
         self.out = ctx.writer("wm.activation")
         self.request = ctx.writer("wm.sp_request")
@@ -194,4 +196,7 @@ class CoordinatorNode(Node):
             self.cartesian_plan = int(self.params.value["space"]) != 0
         if self.obstacles.poll():
             self.n_obstacles = int(self.obstacles.value["count"])
+        if self.operator.poll():  # §2.2: the operator passes C_o and Op_algorithm to World Modeling
+            self.out.value["op_algorithm"] = self.operator.value["op_algorithm"]
+            self.out.value["c_o_kind"] = self.operator.value["c_o_kind"]
         self._publish(tick)
