@@ -25,7 +25,7 @@ from typing import Any
 from nasrem.errors import ConfigError
 from nasrem.gds.layout import Layout, RecordSpec
 from nasrem.initial import with_start_configuration
-from nasrem.interfaces.records import EXTERNAL_WRITERS, build_layout
+from nasrem.interfaces.records import build_layout, external_writers
 from nasrem.runtime.node import Node
 from nasrem.runtime.ports import Ports, check_watches, record_writers
 from nasrem.runtime.rt import RtOptions
@@ -87,7 +87,7 @@ def declared_ports(cfg: dict[str, Any]) -> dict[str, Ports]:
 
 def layout_writers(cfg: dict[str, Any]) -> dict[str, str]:
     """Record -> its one writer, from the nodes' declared outputs and the writers outside the node set."""
-    return record_writers(declared_ports(cfg), EXTERNAL_WRITERS)
+    return record_writers(declared_ports(cfg), external_writers(cfg["operator"]["input"]))
 
 
 def build_node_layout(cfg: dict[str, Any], extra_records: list[RecordSpec] | None = None) -> Layout:
@@ -137,7 +137,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
         names.insert(0, "l2")
     slow = {"l2", "operator", "prim", "coordinator", "dynamics", "avoidance"}
     ports = declared_ports(cfg)
-    check_watches(ports, record_writers(ports, EXTERNAL_WRITERS), names, gateways=GATEWAYS)
+    check_watches(ports, record_writers(ports, external_writers(cfg["operator"]["input"])), names, gateways=GATEWAYS)
     specs = []
     for n in names:
         period, phase = grid[n]

@@ -411,8 +411,9 @@ SCHEMA: dict[str, Any] = {
         "input": Field(
             "choice",
             "scripted",
-            "input device: scripted motion, or keyboard (a person drives it)",
-            choices=("scripted", "keyboard"),
+            "input device: scripted motion, keyboard (a person at nasrem teleop on this host), or remote (nasrem "
+            "teleop zenoh:<endpoint> on another host, through the run's bridge, which then writes op.device)",
+            choices=("scripted", "keyboard", "remote"),
         ),
         "script": {
             "amplitude": Field(

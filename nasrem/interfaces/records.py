@@ -28,7 +28,9 @@ record                 writer          content (§ of the note)
 ``op.params``          ``operator``    C_o, Op_algorithm, R_o, T_w, T_ee (operator → WM, §2.2, table 2)
 ``op.setpoint``        ``operator``    the input device's z_0, ż_0, z̈_0, f_0 in C_o (§2.4.1)
 ``l2.obstacles``       ``prim``        obstacle spheres and avoidance constants (WM L2 → WM L1, §2.3)
-``op.device``          ``teleop``      key displacements from a person at ``nasrem teleop`` (the live input device)
+``op.device``          ``teleop``      key displacements from a person at ``nasrem teleop`` (the live input device);
+                       or ``bridge``   ``bridge`` with ``operator.input: remote``: a remote device's (``nasrem teleop
+                                       zenoh:<endpoint>``), which the bridge disengages when its client is gone
 ``cmd.request``        ``l2``          a parameter change asked for at run time (``nasrem set``, a client's set)
 ``l2.client<k>``      a client        one client's message: a command, a set, the lease (its slot: an
                                        open-file-description lock on the segment, :mod:`nasrem.interfaces.client_slots`)
@@ -472,7 +474,8 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
 
 #: The records written from outside the node set: ``nasrem set`` (cli), ``nasrem teleop``, and the
 #: soak's fault injection and the stop requests (the supervisor). Every other record's writer is the
-#: node that declares it among its outputs (:meth:`nasrem.runtime.node.Node.declare`).
+#: node that declares it among its outputs (:meth:`nasrem.runtime.node.Node.declare`). ``op.device``'s
+#: writer depends on where the input device is (:func:`external_writers`).
 EXTERNAL_WRITERS = {
     **{f"l2.client{k}": "client" for k in range(MAX_CLIENTS)},
     "op.device": "teleop",
@@ -480,6 +483,17 @@ EXTERNAL_WRITERS = {
     "run.stop": "supervisor",
     "replay.control": "supervisor",
 }
+
+#: ``operator.input`` -> the one writer of ``op.device``: ``nasrem teleop`` on the run's host, or, for a
+#: remote input device (``nasrem teleop zenoh:<endpoint>`` on another host), the run's Zenoh bridge,
+#: which relays the device's values and disengages it when its client is gone (:mod:`nasrem.bridge.device`).
+DEVICE_WRITERS = {"scripted": "teleop", "keyboard": "teleop", "remote": "bridge"}
+
+
+def external_writers(device_input: str) -> dict[str, str]:
+    """The records written from outside the node set, with ``op.device``'s writer for ``operator.input``
+    = ``device_input``."""
+    return {**EXTERNAL_WRITERS, "op.device": DEVICE_WRITERS[device_input]}
 
 
 def build_layout(dof: int, writers: Mapping[str, str], extra_records: list[RecordSpec] | None = None) -> Layout:

@@ -14,7 +14,18 @@ z_0, ż_0, z̈_0 (and f_0) in C_o on ``op.setpoint``:
   displacements on ``op.device``; the device adds them to the initial pose, and the set point goes
   there within ``operator.max_speed`` and ``max_accel`` (joint C_o: ``operator.joint_limit_fraction``
   of the robot's joint limits), with a consistent rate and acceleration
-  (:class:`~nasrem.operator.input_shaping.InputShaper`): a key press is a move, not a jump.
+  (:class:`~nasrem.operator.input_shaping.InputShaper`): a key press is a move, not a jump;
+- ``remote``: the same device on another host (``nasrem teleop zenoh:<endpoint>``), whose values the
+  run's Zenoh bridge writes on ``op.device`` (:mod:`nasrem.bridge.device`).
+
+**Hold.** A device value with ``engaged`` 0 (the bridge's, when the remote device's client is gone or
+silent) holds the set point where it is: the shaper stops there at once (ż_0 = z̈_0 = 0; z_0 does not
+move, so there is no jump; the law brings the arm to rest on it), the press goes to zero (the force
+task lets go, ramped), and the device's offsets are ignored while it stays disengaged. Engaged again
+(the same client's next sample, or another client), the device is clutched: its offsets, which its
+writer counts from zero at the engagement (the bridge re-bases a client's values there), count from
+where the hold left the set point, so engaging moves nothing and later key presses move it by their
+own amounts.
 
 f_0, the operator's force (for ``hybrid_force``, :mod:`nasrem.td.operator_force`), is a press force
 along ``td.force.direction`` (C_z axes, which are C_o's: validation makes a Cartesian C_o equal to C_z in
@@ -122,7 +133,7 @@ class OperatorNode(Node):
         self.script = ScriptedMotion(
             np.broadcast_to(amp, (n,)).copy(), np.broadcast_to(freq, (n,)).copy(), op["script"]["ramp_s"]
         )
-        self.keyboard = op["input"] == "keyboard"
+        self.live_device = op["input"] in ("keyboard", "remote")
         self._press_script = float(op["script"]["press_n"])
         direction = np.asarray(cfg["td"]["force"]["direction"], dtype=float)
         self._press_direction = direction / np.linalg.norm(direction) if direction.any() else direction
@@ -140,6 +151,9 @@ class OperatorNode(Node):
             shaper.reset(old.pos)
         else:
             self._device_target = np.zeros(n)
+            self._clutch = np.zeros(n)  # device offset -> target, set when the device engages again
+            self._clutched = False
+            self._engaged = True  # (the device's zero offsets are where the set point starts)
         self.shaper = shaper
         p = self.params_out.value
         p["c_o_kind"] = CZ_KINDS[self.co.kind]
@@ -153,13 +167,8 @@ class OperatorNode(Node):
         """z_0, ż_0, z̈_0 at time t [s] into ``op.setpoint``."""
         sp = self.setpoint_out.value
         sp["kind"] = CZ_KINDS[self.co.kind]
-        if self.keyboard:
-            press = 0.0
-            self._device_taken = self.device.poll() or self._device_taken
-            if self.device.published:
-                k = min(6, self._device_target.size)
-                self._device_target[:k] = self.device.value["offset"][:k]
-                press = float(self.device.value["press_n"])
+        if self.live_device:
+            press = self._follow_device()
             self.shaper.step(self._device_target)
             offset, vel, acc = self.shaper.pos, self.shaper.vel, self.shaper.acc
         else:
@@ -180,6 +189,31 @@ class OperatorNode(Node):
         sp["f_0"][:3] = press * self._press_direction if press else 0.0
         sp["f_0"][3:] = 0.0
         sp["active"] = self.cfg["operator"]["algorithm"] != "autonomous"
+
+    def _follow_device(self) -> float:
+        """The live device's target for the shaper (``_device_target``) and its press [N]; a disengaged
+        device holds the set point, an engaged one after a hold is clutched (the module docstring)."""
+        new = self.device.poll()
+        self._device_taken = new or self._device_taken
+        if not self.device.published:
+            return 0.0
+        v = self.device.value
+        if not v["engaged"]:
+            if self._engaged:  # the hold: where the set point is now, at rest
+                self.shaper.reset(self.shaper.pos)
+                self._device_target[:] = self.shaper.pos
+                self._engaged = False
+            return 0.0
+        k = min(6, self._device_target.size)
+        if not self._engaged:  # engaged again: its offsets (from zero there) count from where the hold left it
+            self._clutch[:k] = self._device_target[:k]
+            self._clutched = True
+            self._engaged = True
+        if self._clutched:
+            np.add(v["offset"][:k], self._clutch[:k], out=self._device_target[:k])
+        else:
+            self._device_target[:k] = v["offset"][:k]
+        return float(v["press_n"])
 
     def cycle(self, tick: int, t_ns: int) -> None:
         def apply(new: dict[str, Any], key: str, value: Any) -> str:

@@ -70,7 +70,9 @@ class ReplaySourceNode(Node):
                 self.inputs.setdefault(at, []).append((e["record"], b64decode(e["bytes"])))
         self._teleop: GlobalDataSystem | None = None
         if any(r == "op.device" for events in self.inputs.values() for r, _ in events):
-            self._teleop = GlobalDataSystem.attach(ctx.segment, ctx.layout, process="teleop")
+            # as op.device's writer in this layout: nasrem teleop, or the bridge for a remote device
+            device_writer = ctx.layout.record("op.device").writer
+            self._teleop = GlobalDataSystem.attach(ctx.segment, ctx.layout, process=device_writer)
         # --step: ticks are published up to replay.control's allowed_tick, the supervisor moving it on.
         self.stepped = bool(cfg["replay"].get("step", False))
         self.control = ctx.reader("replay.control")
