@@ -180,10 +180,26 @@ def _register_stop(sub: argparse._SubParsersAction) -> None:
     register(sub)
 
 
+def _cmd_teleop(args: argparse.Namespace) -> int:
+    """``nasrem teleop``: the device of a run on this host, or (``zenoh:<endpoint>``) through its bridge."""
+    target = args.target or ""
+    if target.startswith("zenoh:"):
+        if args.segment is not None:
+            from nasrem.errors import UsageError
+
+            raise UsageError("teleop: give either zenoh:<endpoint> or --segment, not both")
+        from nasrem.bridge.teleop import cmd_remote_teleop
+
+        return cmd_remote_teleop(args)
+    from nasrem.operator.teleop import cmd_teleop
+
+    return cmd_teleop(args)
+
+
 def _register_teleop(sub: argparse._SubParsersAction) -> None:
     from nasrem.operator.teleop import register
 
-    register(sub)
+    register(sub).set_defaults(func=_cmd_teleop)
 
 
 def _register_soak(sub: argparse._SubParsersAction) -> None:

@@ -90,9 +90,9 @@ def _segments() -> set[str]:
 
 
 @contextmanager
-def bridged_run(port: int, *sets: str, summary: Path | None = None) -> Iterator[subprocess.Popen]:
+def bridged_run(port: int, *sets: str, summary: Path | None = None, config: Path = IDLE) -> Iterator[subprocess.Popen]:
     before = _segments()
-    args = [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", "400", "--rerun", "off",
+    args = [sys.executable, "-m", "nasrem", "run", str(config), "--lockstep", "--duration", "400", "--rerun", "off",
             "--quiet", "--bridge", "zenoh", "--set", f"bridge.listen=[tcp/127.0.0.1:{port}]"]  # fmt: skip
     if summary is not None:
         args += ["--summary", str(summary)]
@@ -103,7 +103,9 @@ def bridged_run(port: int, *sets: str, summary: Path | None = None) -> Iterator[
         yield run
     finally:
         stop_run(run)
-        assert _segments() - before == set()  # nothing left in /dev/shm: no segment, no Zenoh memory
+        # nothing left in /dev/shm: no segment of this run (its supervisor's pid names it: other runs on the
+        # host are not this test's), no Zenoh memory
+        assert {n for n in _segments() - before if n.startswith(f"nasrem_{run.pid}_")} == set()
         assert not [n for n in os.listdir("/dev/shm") if n.endswith(".zenoh")]
 
 
@@ -392,11 +394,15 @@ def test_nasrem_bridge_attaches_to_a_live_run(tmp_path: Path) -> None:
         stderr=subprocess.DEVNULL,
     )  # fmt: skip
     bridge = None
+
+    def of_this_run() -> set[str]:  # (other runs on the host are not this test's)
+        return {n for n in _segments() - before if n.startswith(f"nasrem_{run.pid}_")}
+
     try:
         deadline = time.monotonic() + 60
-        while len(_segments() - before) != 1 and time.monotonic() < deadline:
+        while len(of_this_run()) != 1 and time.monotonic() < deadline:
             time.sleep(0.1)
-        (segment,) = _segments() - before
+        (segment,) = of_this_run()
         bridge = subprocess.Popen(
             [sys.executable, "-m", "nasrem", "bridge", "--segment", segment,
              "--set", f"bridge.listen=[tcp/127.0.0.1:{port}]"],
@@ -416,7 +422,7 @@ def test_nasrem_bridge_attaches_to_a_live_run(tmp_path: Path) -> None:
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait()
-    assert _segments() - before == set()
+    assert of_this_run() == set()
 
 
 ACL = {

@@ -12,6 +12,8 @@ encoding's schema field (``application/json;nasrem.record/1``); the document car
 
   ``fields`` holds every field of the record by its name in :mod:`nasrem.interfaces.records`: numbers
   as JSON numbers (NaN as null), arrays as nested lists, byte strings as text.
+- a remote input device's value (``nasrem/<run>/device``), schema ``nasrem.device/1``: see
+  :func:`device_sample` and :mod:`nasrem.bridge.device`;
 - a command and its answer (``nasrem/<run>/query/command``), schema ``nasrem.command/1``: see
   :func:`command_request` and the bridge's :meth:`~nasrem.bridge.server.Bridge.on_command`.
 
@@ -32,6 +34,7 @@ from nasrem.gds.status import Status
 RECORD_SCHEMA = "nasrem.record/1"
 COMMAND_SCHEMA = "nasrem.command/1"
 INFO_SCHEMA = "nasrem.info/1"
+DEVICE_SCHEMA = "nasrem.device/1"
 
 
 class SchemaMismatch(ValueError):
@@ -100,3 +103,17 @@ def command_request(client: str, kind: str, **args: Any) -> dict:
     ``move_waypoints``, ``hold``, ``resume``, ``abort``, ``take_lease``, ``release``, ``set``, ``status``
     (``id``: a command's status now), with its arguments (arrays as lists)."""
     return {"schema": COMMAND_SCHEMA, "client": client, "kind": kind, "args": _plain(args)}
+
+
+def device_sample(client: str, seq: int, offset: Any, press_n: float, engaged: bool = True) -> dict:
+    """A remote input device's value for ``nasrem/<run>/device``: ``offset`` the 6 displacements from where
+    the device was engaged in C_o [m, rad], ``press_n`` the press force [N], ``seq`` the value's number
+    (a heartbeat repeats it)."""
+    return {
+        "schema": DEVICE_SCHEMA,
+        "client": client,
+        "seq": int(seq),
+        "offset": _plain(np.asarray(offset, dtype=float)),
+        "press_n": float(press_n),
+        "engaged": bool(engaged),
+    }

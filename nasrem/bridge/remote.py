@@ -16,7 +16,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import zenoh
@@ -33,6 +33,9 @@ from nasrem.bridge.payload import (
 from nasrem.bridge.settings import client_config
 from nasrem.client.local import ANSWER_TIMEOUT_S, ArmState, ClientError
 from nasrem.interfaces.vocabulary import STATUS_NAMES, CommandStatus
+
+if TYPE_CHECKING:
+    from nasrem.bridge.remote_device import RemoteInputDevice
 
 #: How long [s] a query waits for the bridge (a command's answer waits for the run's checks).
 QUERY_TIMEOUT_S = 5.0
@@ -307,6 +310,13 @@ class RemoteArm:
         text = value if isinstance(value, str) else json.dumps(value)
         a = self._command("set", key=key, value=text, timeout=timeout)
         return f"{a['status']}: {a['message']}"
+
+    def input_device(self) -> RemoteInputDevice:
+        """Take the run's input device (``operator.input: remote``): :mod:`nasrem.bridge.remote_device`.
+        Raises :class:`~nasrem.bridge.remote_device.DeviceRefused` with the bridge's reason."""
+        from nasrem.bridge.remote_device import RemoteInputDevice
+
+        return RemoteInputDevice(self)
 
     # ---- teardown -----------------------------------------------------------------------------------
     def close(self) -> None:

@@ -12,7 +12,9 @@ key expression                         kind         what
 ``nasrem/<run>/query/info``            queryable    the run id, DOF, records published, schema versions, commands on
 ``nasrem/<run>/query/get/<record>``    queryable    any record's newest value
 ``nasrem/<run>/query/inspect``         queryable    ``nasrem inspect``'s text
-``nasrem/<run>/query/command``         queryable    a command, set or lease (refused unless ``bridge.commands``)
+``nasrem/<run>/query/command``         queryable    a command, set or lease, or the remote input device's
+                                                    (``take_device``; refused unless ``bridge.commands``)
+``nasrem/<run>/device``                subscriber   the remote input device's values (:mod:`nasrem.bridge.device`)
 ``nasrem/<run>/alive/<node>``          liveliness   one token per running node of the run (and ``bridge``)
 ``nasrem/<run>/client/<name>``         liveliness   declared by each remote client; when it vanishes, its
                                                     slot and lease are given back
@@ -20,7 +22,10 @@ key expression                         kind         what
 
 Payloads: :mod:`nasrem.bridge.payload`. A remote client commands through a local client slot the
 bridge holds for it (:class:`nasrem.client.local.Arm`), so its commands get the same checks, statuses
-and lease as a local program's.
+and lease as a local program's. With ``operator.input: remote`` the bridge is the one writer of
+``op.device`` and relays one remote input device (:class:`~nasrem.bridge.device.RemoteDevice`): it is
+the only record the bridge writes that a node reads, and the operator node watches it as it watches a
+local ``nasrem teleop``'s.
 """
 
 from __future__ import annotations
@@ -34,8 +39,10 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from nasrem.bridge.device import RemoteDevice
 from nasrem.bridge.payload import (
     COMMAND_SCHEMA,
+    DEVICE_SCHEMA,
     INFO_SCHEMA,
     RECORD_SCHEMA,
     SchemaMismatch,
@@ -53,7 +60,9 @@ from nasrem.interfaces.vocabulary import FINAL_STATUSES, STATUS_NAMES, CommandSt
 
 #: How often [s] the liveliness tokens of the run's nodes are brought up to date.
 TOKEN_REFRESH_S = 0.5
-READ_ONLY = "the bridge is read-only (bridge.commands: false): commands and sets over Zenoh are refused"
+READ_ONLY = (
+    "the bridge is read-only (bridge.commands: false): commands, sets and a remote input device over Zenoh are refused"
+)
 
 
 class Bridge:
@@ -84,6 +93,8 @@ class Bridge:
         self._command_queries = s.declare_queryable(f"{self.prefix}/query/command")
         self._command_thread = threading.Thread(target=self._serve_commands, name="bridge-commands", daemon=True)
         self._command_thread.start()
+        self.device = RemoteDevice(self.gds, float(bridge["device_timeout_s"]), log)
+        self._device_sub = s.declare_subscriber(f"{self.prefix}/device", self._on_device_sample)
         self._client_watch = s.liveliness().declare_subscriber(f"{self.prefix}/client/**", self._on_client_liveliness)
         self._tokens: dict[str, Any] = {"bridge": s.liveliness().declare_token(f"{self.prefix}/alive/bridge")}
         # Every command's status events as they come (hist.l2): a remote client waits on them, not by polling.
@@ -96,6 +107,7 @@ class Bridge:
     def step(self, now: float | None = None) -> None:
         """Publish every record that is due and changed; keep the nodes' tokens current."""
         now = time.monotonic() if now is None else now
+        self.device.check()
         for feed in self._feeds:
             if feed.listened and now >= feed.due:
                 feed.due = max(feed.due + feed.period, now)
@@ -178,6 +190,9 @@ class Bridge:
             return self._status(client, int(args.get("id", 0)))
         if not self.commands_on:
             return {"status": "rejected", "id": 0, "message": READ_ONLY}
+        if kind in ("take_device", "release_device"):
+            status, message = self.device.take(client) if kind == "take_device" else self.device.release(client)
+            return {"status": status, "id": 0, "message": message}
         try:
             arm = self._arm_of(client)
         except ClientError as exc:
@@ -226,11 +241,20 @@ class Bridge:
         if sample.kind != zenoh.SampleKind.DELETE:
             return
         client = str(sample.key_expr).rsplit("/client/", 1)[-1]
+        self.device.on_client_gone(client)  # first: a remote device holds within the callback
         with self._lock:
             arm = self.clients.pop(client, None)
         if arm is not None:
             self.log(f"bridge: client {client} gone: its slot and lease are given back")
             arm.close()
+
+    def _on_device_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            doc = loads(sample.payload.to_bytes(), DEVICE_SCHEMA)
+        except SchemaMismatch:
+            return  # not a device value of this version: nothing is written
+        if self.commands_on:
+            self.device.on_sample(doc)
 
     # ---- the process ------------------------------------------------------------------------------------
     def serve(self, stop: Callable[[], bool], rate_hz: float) -> None:
@@ -247,6 +271,8 @@ class Bridge:
                 next_t = time.monotonic()
 
     def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.device.close()
         with self._lock:
             arms = list(self.clients.values())
             self.clients.clear()

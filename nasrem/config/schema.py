@@ -496,6 +496,13 @@ SCHEMA: dict[str, Any] = {
         ),
         "rate_hz": _f(100.0, "the bridge's publishing loop [Hz] (a record's own rate is at most this)", 1.0, 2000.0),
         "nice": Field("int", 10, "the bridge process's niceness: it yields the cores to the servo chain", 0, 19),
+        "device_timeout_s": _f(
+            0.25,
+            "operator.input: remote: a remote input device silent this long is held (its client sends a "
+            "heartbeat every 50 ms; a vanished liveliness token holds it at once) [s]",
+            0.1,
+            10.0,
+        ),
         "auth": {
             "dictionary_file": Field(
                 "str", None, "Zenoh user-password authentication: user:password lines", nullable=True
