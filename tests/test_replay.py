@@ -172,10 +172,12 @@ def test_a_nasrem_set_during_the_run_is_replayed_at_its_tick(tmp_path: Path) -> 
     assert r["identical"], r["first_difference"]
 
 
-def test_a_keyboard_teleoperation_run_replays_input_by_input(tmp_path: Path) -> None:
+@pytest.mark.parametrize("device", ["keyboard", "remote"])
+def test_a_keyboard_teleoperation_run_replays_input_by_input(tmp_path: Path, device: str) -> None:
     """Key presses written on op.device while a lockstep run goes on (the supervisor's polls land them at
     ticks nobody chose): the operator logs each value it took with its tick, the recording keeps them,
-    and the replay publishes them again for the same ticks, so the run replays bit for bit."""
+    and the replay publishes them again for the same ticks, so the run replays bit for bit. A remote
+    device's values are the bridge's (op.device's writer with operator.input: remote), its last one a hold."""
     from nasrem.gds.global_data_system import GlobalDataSystem
     from nasrem.gds.status import Status
 
@@ -183,16 +185,16 @@ def test_a_keyboard_teleoperation_run_replays_input_by_input(tmp_path: Path) -> 
 
     def press(sup: Any, mon: Any, health: Any) -> None:
         if len(presses) < 3 and mon.last_tick > 200 * (len(presses) + 1):
-            dev = GlobalDataSystem.attach(sup.gds.name, sup.gds.layout, "teleop")
+            dev = GlobalDataSystem.attach(sup.gds.name, sup.gds.layout, sup.gds.layout.record("op.device").writer)
             w = dev.writer("op.device")
-            w.value["seq"], w.value["engaged"] = len(presses) + 1, True
+            w.value["seq"], w.value["engaged"] = len(presses) + 1, not (device == "remote" and len(presses) == 2)
             w.value["offset"][:] = 0.0
             w.value["offset"][len(presses)] = 0.01
             w.publish(len(presses) + 1, Status.OK)
             dev.close()
             presses.append(mon.last_tick)
 
-    cfg = load_config(ROOT / "configs" / "puma_teleop.yaml", ["operator.input=keyboard"])
+    cfg = load_config(ROOT / "configs" / "puma_teleop.yaml", [f"operator.input={device}"])
     cfg["clock"] = "lockstep"
     path = tmp_path / "teleop.arrow"
     recorded = run(cfg, 1.5, quiet=True, record=path, on_poll=press)

@@ -178,6 +178,24 @@ def test_a_run_whose_device_is_local_refuses_a_remote_one() -> None:
         owner.close()
 
 
+@pytest.mark.parametrize(
+    ("extra", "says"),
+    [([], "stdin is not one: run it in a terminal"), (["--segment", "nasrem_x"], "not both")],
+)
+def test_remote_teleop_mistakes_exit_2_with_one_line(extra: list[str], says: str) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "nasrem", "teleop", "zenoh:tcp/127.0.0.1:1", *extra],
+        cwd=ROOT,
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("nasrem: error: ") and line.endswith(says), line
+
+
 # ---- two processes on loopback: the run with its bridge, and nasrem teleop zenoh:... -----------------------------
 #: The set point's speed limit in these runs [m/s]: slow, so that the device is still moving when it is killed.
 SLOW = "operator.max_speed=[0.02, 0.5]"
