@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from test_bridge import CONNECT, bridged_run, free_port, remote
+from test_operator import stepped_with_request
 
 from nasrem.bridge.device import RemoteDevice
 from nasrem.config import load_config
@@ -102,6 +103,15 @@ def test_a_disengaged_device_holds_the_set_point_where_it_is_and_engages_again_c
     np.testing.assert_allclose(x0[-1], held + np.array([0.02, 0, 0]), atol=1e-12)
     assert saturated == 0  # the rate's stop at the hold asks no saturated torque
     assert tool_speed.max() < 1e-3, tool_speed.max()  # the arm came to rest on the set point
+
+
+def test_operator_input_cannot_move_to_or_from_remote_while_running() -> None:
+    """op.device's writer is the layout's, fixed at the start: the change is refused by the operator."""
+    cfg = load_config(TELEOP, REMOTE)
+    cfg["clock"] = "lockstep"
+    _, answer = stepped_with_request(cfg, 30, "operator.input", "keyboard", at_tick=5, ack="op.ack")
+    assert answer is not None and answer[1] == Status.ERROR, answer
+    assert answer[2].startswith("operator.input: remote -> keyboard changes op.device's writer"), answer
 
 
 # ---- the bridge's rules: one client, token loss, silence ------------------------------------------------------

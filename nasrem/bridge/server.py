@@ -83,6 +83,7 @@ class Bridge:
         self.commands: dict[tuple[str, int], Command] = {}
         self.published = 0
         self._feeds = [_Feed(self, record, float(rate)) for record, rate in bridge["records"].items()]
+        self.device = RemoteDevice(self.gds, float(bridge["device_timeout_s"]), log)  # (before any query comes)
         s = self.session
         self._queryables = [
             s.declare_queryable(f"{self.prefix}/query/info", self._on_info),
@@ -93,7 +94,6 @@ class Bridge:
         self._command_queries = s.declare_queryable(f"{self.prefix}/query/command")
         self._command_thread = threading.Thread(target=self._serve_commands, name="bridge-commands", daemon=True)
         self._command_thread.start()
-        self.device = RemoteDevice(self.gds, float(bridge["device_timeout_s"]), log)
         self._device_sub = s.declare_subscriber(f"{self.prefix}/device", self._on_device_sample)
         self._client_watch = s.liveliness().declare_subscriber(f"{self.prefix}/client/**", self._on_client_liveliness)
         self._tokens: dict[str, Any] = {"bridge": s.liveliness().declare_token(f"{self.prefix}/alive/bridge")}

@@ -223,6 +223,13 @@ class OperatorNode(Node):
                     "fixed in a run that started under hybrid_force (the executor's force machine is "
                     "the autonomous task's or the operator's from the start); restart the run",
                 )
+            was, now = self.cfg["operator"]["input"], new["operator"]["input"]
+            if (was == "remote") != (now == "remote"):
+                raise ConfigError(
+                    "operator.input",
+                    f"{was} -> {now} changes op.device's writer (the bridge for remote, nasrem teleop otherwise), "
+                    "which the run's layout fixed at its start; restart the run",
+                )
             self._apply(new)
             self.params_out.publish(tick, Status.OK)
             return f"{key} = {value!r} applied"
