@@ -367,6 +367,74 @@ def test_a_remote_teleop_moves_the_set_point_and_killed_it_holds_within_100_ms_a
     assert run.returncode == 0, run.stdout.read() if run.stdout else ""
 
 
+TAKE = (
+    CONNECT
+    + """
+from nasrem.bridge.remote_device import DeviceRefused
+arm = connect(name="third-hand")
+try:
+    arm.input_device().close()
+    print("taken")
+except DeviceRefused as exc:
+    print(exc)
+"""
+)
+
+
+@pytest.mark.slow
+def test_a_silent_client_is_held_after_the_device_timeout_and_engages_again_clutched() -> None:
+    """A client that stops (SIGSTOP: its session and token stay, as on a network that dropped without a
+    word) is held once bridge.device_timeout_s passes without a sample, and keeps the device; heard
+    again (SIGCONT), it engages again, clutched: the set point does not move until a key does."""
+    port = free_port()
+    with bridged_run(port, "operator.input=remote", "bridge.commands=true", SLOW, config=TELEOP) as run:
+        gds = GlobalDataSystem.attach_any(_wait_for_bridge(port, run))
+        try:
+            servo = Servo(gds)
+            with teleop_terminal(port, "hand") as (hand, keys):
+                assert _held_line(hand).startswith("nasrem teleop: hand holds the input device")
+                start = servo.poll()[-1]["x_d"].copy()
+                os.write(keys, b"ww")
+                deadline = time.monotonic() + 120
+                while time.monotonic() < deadline and servo.poll()[-1]["x_d"][0] - start[0] < 0.005:
+                    time.sleep(0.01)
+                t_stop = time.monotonic_ns()
+                hand.send_signal(signal.SIGSTOP)
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline and _device(gds)[0]["engaged"]:
+                    time.sleep(0.005)
+                value, hold_tick, t_hold = _device(gds)
+                assert not value["engaged"]
+                print(f"SIGSTOP to the bridge's hold: {(t_hold - t_stop) / 1e6:.0f} ms (bridge.device_timeout_s 250)")
+                # the silence rule, not a token's loss (7-28 ms): its last heartbeat came up to 50 ms (more on a
+                # loaded machine) before the stop; the upper bound is a liveness one
+                assert 0.1e9 < t_hold - t_stop < 5e9
+                taken = remote(TAKE, port)  # its token is still there: the device is still its
+                assert taken.stdout.strip().endswith("busy: the input device is held by hand (zenoh)"), taken
+                while servo.poll()[-1]["tick"] < hold_tick + 100:
+                    time.sleep(0.01)
+                held = servo.poll()[-1]["x_d"].copy()
+                assert 0.005 <= held[0] - start[0] < 0.02  # stopped short of the 2 cm it was going to
+                hand.send_signal(signal.SIGCONT)
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline and not _device(gds)[0]["engaged"]:
+                    time.sleep(0.005)
+                value, engaged_tick, _ = _device(gds)
+                assert value["engaged"] and not value["offset"].any()  # from zero at the engagement
+                while servo.poll()[-1]["tick"] < engaged_tick + 300:
+                    time.sleep(0.01)
+                s = servo.all()
+                after = s["x_d"][s["tick"] >= hold_tick + 20]
+                np.testing.assert_array_equal(after, np.broadcast_to(held, after.shape))
+                os.write(keys, b"a")  # 1 cm along +y, from where it was held
+                deadline = time.monotonic() + 120
+                while time.monotonic() < deadline and servo.poll()[-1]["x_d"][1] - held[1] < 0.01 - 1e-9:
+                    time.sleep(0.01)
+                np.testing.assert_allclose(servo.poll()[-1]["x_d"], held + np.array([0.0, 0.01, 0.0]), atol=1e-9)
+        finally:
+            gds.close()
+
+
 READ_ONLY_DEVICE = (
     CONNECT
     + """
