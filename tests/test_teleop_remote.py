@@ -163,6 +163,17 @@ def test_the_bridge_lets_one_client_hold_the_device_and_holds_it_when_the_client
         assert dev.take("bob")[0] == "ok"
         assert log[-1] == "bridge: bob holds the remote input device"
         dev.on_sample(sample("bob", 7, 0.0))
+        # A second bridge on the run (another process) serves it, but not its device: one writer.
+        second = subprocess.run(
+            [sys.executable, "-c", "import sys\nfrom nasrem.bridge.device import RemoteDevice\n"
+             "from nasrem.gds.global_data_system import GlobalDataSystem\n"
+             "g = GlobalDataSystem.attach_any(sys.argv[1], process='bridge')\n"
+             "print(RemoteDevice(g, 0.25, print).take('carol'))", owner.name],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        refused = "('rejected', \"another bridge relays this run's input device ("
+        assert second.stdout.strip().startswith(refused), second
+        assert f"live writer, pid {os.getpid()}" in second.stdout
         # A bridge that starts (its predecessor killed) and finds the device engaged holds it at once.
         again = RemoteDevice(bridge, timeout_s=0.25, log=log.append, clock=clock)
         r.read(v)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from nasrem.errors import GdsError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 
@@ -69,9 +70,16 @@ class RemoteDevice:
         # The bridge reads the run read-only; op.device is written through a handle of its own.
         self._handle: GlobalDataSystem | None = None
         self.out = None
+        self._busy: str | None = None  # another bridge relays the device of this run
         if self.writer_of_record == WRITER:
             self._handle = GlobalDataSystem.attach(gds.name, gds.layout, process=WRITER)
-            self.out = self._handle.writer("op.device")
+            try:
+                self.out = self._handle.writer("op.device")
+            except GdsError as exc:  # a second bridge on the run: it serves everything but the device
+                self._busy = str(exc)
+                self._handle.close()
+                self._handle = None
+        if self._handle is not None and self.out is not None:
             current = self._handle.reader("op.device")
             value = current.new_value()
             if current.read(value).seq:
@@ -83,6 +91,8 @@ class RemoteDevice:
     @property
     def refusal(self) -> str | None:
         """Why this run takes no remote device (None: it does)."""
+        if self._busy is not None:
+            return f"another bridge relays this run's input device ({self._busy})"
         if self.out is None:
             return (
                 f"this run's input device is not remote (op.device is written by {self.writer_of_record}): "
