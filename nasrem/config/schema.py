@@ -431,8 +431,9 @@ SCHEMA: dict[str, Any] = {
         "input": Field(
             "choice",
             "scripted",
-            "input device: scripted motion, or keyboard (a person drives it)",
-            choices=("scripted", "keyboard"),
+            "input device: scripted motion, keyboard (a person at nasrem teleop on this host), or remote (nasrem "
+            "teleop zenoh:<endpoint> on another host, through the run's bridge, which then writes op.device)",
+            choices=("scripted", "keyboard", "remote"),
         ),
         "script": {
             "amplitude": Field(
@@ -515,6 +516,13 @@ SCHEMA: dict[str, Any] = {
         ),
         "rate_hz": _f(100.0, "the bridge's publishing loop [Hz] (a record's own rate is at most this)", 1.0, 2000.0),
         "nice": Field("int", 10, "the bridge process's niceness: it yields the cores to the servo chain", 0, 19),
+        "device_timeout_s": _f(
+            0.25,
+            "operator.input: remote: a remote input device silent this long is held (its client sends a "
+            "heartbeat every 50 ms; a vanished liveliness token holds it at once) [s]",
+            0.1,
+            10.0,
+        ),
         "auth": {
             "dictionary_file": Field(
                 "str", None, "Zenoh user-password authentication: user:password lines", nullable=True
