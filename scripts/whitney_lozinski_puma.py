@@ -13,6 +13,7 @@ checks the result against the DH PUMA (FK, Jacobian, dynamics, the plant).
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,9 @@ def pose(T: np.ndarray) -> str:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(OUT), help="the YAML to write (default: %(default)s)")
+    out = Path(parser.parse_args().out)
     dh = RobotDescription.load("puma560")
     to_f, from_f = rx(np.pi / 2), rx(-np.pi / 2)
     lines = [
@@ -83,9 +87,9 @@ def main() -> None:
         for key in ("velocity_limit", "acceleration_limit"):
             if getattr(lk, key) is not None:
                 lines.append(f"    {key}: {getattr(lk, key)!r}")
-    OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text("\n".join(lines) + "\n")
-    print(f"wrote {OUT.relative_to(ROOT)}")
+    out.parent.mkdir(exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -48,12 +48,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from nasrem.description.robot_description import (
-    Link,
-    Motor,
-    RobotDescription,
-    _Validator,
-)
+from nasrem.description.description_reader import DescriptionReader
+from nasrem.description.robot_description import Link, Motor, RobotDescription
 from nasrem.errors import ConfigError
 
 #: Suffixes of the robot files Pinocchio and MuJoCo read.
@@ -96,7 +92,7 @@ def is_robot_file(path: Path) -> bool:
 
 def spec_from_mapping(data: dict[str, Any], folder: Path, source: str, key: str = "robot") -> RobotFileSpec:
     """A :class:`RobotFileSpec` from a ``robot:`` mapping or an overlay YAML (paths relative to ``folder``)."""
-    v = _Validator(source)
+    v = DescriptionReader(source)
     allowed = {"name", "file", "base_link", "tip_link", "tool", "locked", "joints", "sensors"}
     v.allowed_keys(key, data, allowed)
     if "file" not in data:
@@ -336,7 +332,7 @@ def load_file_description(spec: RobotFileSpec, source: str, key: str = "robot") 
         raise ConfigError(
             f"{key}.joints", f"not joints of the chain: {', '.join(unknown)}; the chain: {', '.join(names)}"
         )
-    v = _Validator(source)
+    v = DescriptionReader(source)
     links: list[Link] = []
     R_prev = np.eye(3)
     defaulted: dict[str, list[str]] = {}  # "what value" -> the joints that got it by default
