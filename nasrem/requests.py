@@ -81,7 +81,7 @@ class RequestInbox:
     against it as a whole, and the node is handed the typed sections of the result.
     """
 
-    def __init__(self, opener: RecordOpener, ack_record: str, document: dict[str, Any] | None = None) -> None:
+    def __init__(self, opener: RecordOpener, ack_record: str, document: dict[str, Any]) -> None:
         self.requests = LatestValue(opener.reader("cmd.request"))
         self.ack = opener.writer(ack_record)
         self.ack_record = ack_record
@@ -118,8 +118,6 @@ class RequestInbox:
         req = self.poll()
         if req is None:
             return None
-        if self.document is None:
-            raise ValueError("RequestInbox.serve needs the run document (RequestInbox(..., document))")
         rid, key, value = req
         try:
             new = revalidate(self.document, key, value)

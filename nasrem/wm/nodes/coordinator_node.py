@@ -177,7 +177,6 @@ class CoordinatorNode(Node):
             return
         rid, key, value = req
         try:
-            assert self.inbox.document is not None
             new = revalidate(self.inbox.document, key, value)
             sp = run_sections(new).sp
         except ConfigError as exc:
