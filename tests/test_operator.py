@@ -315,6 +315,17 @@ def test_keyboard_input_device_publishes_key_displacements() -> None:
         owner.close()
 
 
+def test_teleop_takes_the_runs_keyboard_step() -> None:
+    """``operator.keyboard_step`` reaches ``nasrem teleop`` through op.params (its default without --step)."""
+    from nasrem.inprocess import InProcessNodeSet
+    from nasrem.operator.teleop import DEFAULT_STEP, run_keyboard_step
+
+    cfg = load_config(CONFIGS / "puma_teleop.yaml", ["clock=lockstep", "operator.keyboard_step=0.025"])
+    with InProcessNodeSet(cfg, "lockstep", names=("operator",)) as ns:
+        assert run_keyboard_step(ns.gds) == 0.025
+    assert DEFAULT_STEP == 0.01
+
+
 def test_scripted_master_motion_is_smooth_and_consistent() -> None:
     """The input device's z_0, ż_0, z̈_0 agree with each other (finite differences) through the fade-in."""
     from nasrem.operator.operator_node import ScriptedMotion

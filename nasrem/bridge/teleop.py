@@ -12,7 +12,7 @@ import os
 import sys
 
 from nasrem.bridge.remote import RemoteArm
-from nasrem.operator.teleop import KeyboardDevice, drive, require_terminal
+from nasrem.operator.teleop import DEFAULT_STEP, KeyboardDevice, drive, require_terminal
 
 
 def cmd_remote_teleop(args: argparse.Namespace) -> int:
@@ -22,7 +22,7 @@ def cmd_remote_teleop(args: argparse.Namespace) -> int:
     with RemoteArm(endpoint, name=name, user=args.user, password=args.password) as arm, arm.input_device() as device:
         print(f"nasrem teleop: {name} holds the input device of run {arm.run} at {endpoint}", file=sys.stderr)
         drive(
-            KeyboardDevice(device, args.step, args.force_step),
+            KeyboardDevice(device, args.step if args.step is not None else DEFAULT_STEP, args.force_step),
             lambda: "let go of the input device: the set point holds where it is (stop the run on its host)",
         )
     return 0

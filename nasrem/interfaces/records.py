@@ -274,6 +274,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("T_ee", "f8", (4, 4)),
                 ("R_o", "f8", (6, 6)),  # selection of the C_o directions the operator commands
                 ("shared_weight", "f8"),  # shared control: the operator's weight against the planner's
+                ("keyboard_step", "f8"),  # operator.keyboard_step: a key press's displacement [m | rad]
             ]
         ),
         "op.setpoint": _dt(

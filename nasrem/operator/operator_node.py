@@ -157,6 +157,7 @@ class OperatorNode(Node):
         p["T_ee"][:] = self.co.T_ee
         p["R_o"][:] = np.diag(op.R_o)
         p["shared_weight"] = op.shared_weight
+        p["keyboard_step"] = op.keyboard_step  # (nasrem teleop's step unless it is given --step)
 
     def _sample(self, t: float) -> None:
         """z_0, ż_0, z̈_0 at time t [s] into ``op.setpoint``."""

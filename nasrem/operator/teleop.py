@@ -134,6 +134,19 @@ def drive(device: KeyboardDevice, on_stop: Callable[[], str]) -> None:
         sys.stderr.write("\n")
 
 
+#: A key press's displacement when neither --step nor the run says [m | rad].
+DEFAULT_STEP = 0.01
+
+
+def run_keyboard_step(gds: GlobalDataSystem) -> float:
+    """The run's ``operator.keyboard_step`` [m | rad], from the operator's parameters (``op.params``)."""
+    reader = gds.reader("op.params")
+    value = reader.new_value()
+    meta = reader.read(value)
+    step = float(value["keyboard_step"]) if meta.seq and meta.consistent else 0.0
+    return step if step > 0.0 else DEFAULT_STEP
+
+
 def cmd_teleop(args: argparse.Namespace) -> int:
     """``nasrem teleop [SEGMENT]``: the device of a run on this host (``zenoh:<endpoint>``: the bridge's
     client, :func:`nasrem.bridge.teleop.cmd_remote_teleop`, dispatched by the command line)."""
@@ -149,7 +162,8 @@ def cmd_teleop(args: argparse.Namespace) -> int:
         )
     gds = attach_as(segment, "teleop")
     try:
-        drive(KeyboardDevice(gds, args.step, args.force_step), lambda: request_stop(segment))
+        step = args.step if args.step is not None else run_keyboard_step(gds)
+        drive(KeyboardDevice(gds, step, args.force_step), lambda: request_stop(segment))
     finally:
         gds.close()
     return 0
@@ -167,7 +181,13 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "host (operator.input: remote, bridge.commands: true)",
     )
     p.add_argument("--segment", help="the run's segment (as TARGET)")
-    p.add_argument("--step", type=float, default=0.01, metavar="M", help="displacement per key press [m or rad]")
+    p.add_argument(
+        "--step",
+        type=float,
+        default=None,
+        metavar="M",
+        help="displacement per key press [m or rad] (default: the run's operator.keyboard_step; 0.01 over zenoh)",
+    )
     p.add_argument(
         "--force-step", type=float, default=5.0, metavar="N", help="press force per + or - (hybrid_force) [N]"
     )
