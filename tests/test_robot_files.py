@@ -134,6 +134,15 @@ def test_shipped_robots_pass_their_self_test_and_stanford_its_kinematics() -> No
     assert "kinematics only" in checks["dynamics"].detail
 
 
+def test_a_tool_with_a_mass_and_no_inertia_passes_the_self_test() -> None:
+    """The model and the plant give such a tool the same near point-mass inertia (it failed 'inertia A'
+    at 1.4e-6 relative, the plant's MuJoCo body having one and the model none)."""
+    tool = {"xyz": [0, 0, 0.103], "rpy": [0, 0, -0.7853981633974483], "mass": 2.0, "com": [0, 0, 0.05]}
+    desc = RobotDescription.load({"description": "panda", "tool": tool})
+    failed = [c.name for c in run_checks(desc) if not c.ok]
+    assert failed == []
+
+
 def test_robot_check_command(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["robot", "check", str(ARM6), "--tip-link", "tool0"]) == 0
     out = capsys.readouterr().out

@@ -61,7 +61,7 @@ def tool_body_inertial(desc: RobotDescription, opt: MjcfOptions) -> tuple[float,
     if mass <= 0.0:
         return 0.0, c_p, np.zeros((3, 3))
     com = (m_t * c_t + m_p * c_p) / mass
-    inertia = tool.inertia_matrix + np.eye(3) * 1e-6 * (m_p + (m_t if not any(tool.inertia) else 0.0))
+    inertia = tool.body_inertia + np.eye(3) * 1e-6 * m_p
     for m, c in ((m_t, c_t), (m_p, c_p)):  # parallel axes to the common centre of mass
         r = c - com
         inertia = inertia + m * (float(r @ r) * np.eye(3) - np.outer(r, r))

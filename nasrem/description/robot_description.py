@@ -140,6 +140,13 @@ class ToolInertial:
         """3x3 inertia about the centre of mass, tool axes [kg m²]."""
         return _inertia_matrix(self.inertia)
 
+    @property
+    def body_inertia(self) -> np.ndarray:
+        """The inertia the tool's body has in the model and the plant alike [kg m²]: the given one, or for a
+        tool given a mass and no inertia a near point mass of 1e-6 m kg m² on each axis (MuJoCo needs a
+        positive inertia for a body with mass)."""
+        return self.inertia_matrix if any(self.inertia) else np.eye(3) * 1e-6 * self.mass
+
 
 def _inertia_matrix(v: tuple[float, ...]) -> np.ndarray:
     ixx, iyy, izz, ixy, iyz, ixz = v
@@ -444,7 +451,7 @@ class RobotDescription:
     def tool_inertia_in_last_joint(self) -> np.ndarray:
         """The tool body's inertia about its centre of mass with the last joint's axes [kg m²]."""
         R = self.tool_in_last_joint()[:3, :3]
-        return R @ self.tool_inertial.inertia_matrix @ R.T
+        return R @ self.tool_inertial.body_inertia @ R.T
 
     def com_in_joint(self, i: int) -> np.ndarray:
         """Centre of mass of link i in joint i's frame [m]."""
