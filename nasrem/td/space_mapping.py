@@ -78,6 +78,7 @@ class CartesianToJoint:
         self.kin = CzKinematics(robot, co)
         self.bias = _Bias(self.kin)
         self.inverse = InverseSupport(6, robot.dof, w0=w0, lambda_max=lambda_max)
+        self._plan = JointToCartesian(robot, co)  # the plan's set point in ``co``
         n = robot.dof
         self.q = np.zeros(n)
         self.qd = np.zeros(n)
@@ -87,18 +88,11 @@ class CartesianToJoint:
         self._x = np.zeros(6)
         #: The plan's pose, twist and acceleration in ``co`` at the last :meth:`plan_in_co` (a baseline
         #: for the directions the operator leaves free).
-        self.T_plan = np.eye(4)
-        self.xd_plan = np.zeros(6)
-        self.xdd_plan = np.zeros(6)
+        self.T_plan, self.xd_plan, self.xdd_plan = self._plan.T, self._plan.xd, self._plan.xdd
 
     def plan_in_co(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
         """The plan's joint set point as a pose, twist and acceleration in ``co`` (the baseline)."""
-        k = self.kin
-        k.update(q, qd)
-        self.T_plan[:] = k.T
-        self.xd_plan[:] = k.z_dot
-        np.dot(k.J, qdd, out=self.xdd_plan)
-        self.xdd_plan += self.bias.compute(q, qd)
+        self._plan.map(q, qd, qdd)
         if not self.started:  # the first mapping starts where the plan is
             self.q[:] = q
             self.started = True
