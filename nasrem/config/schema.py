@@ -210,6 +210,28 @@ SCHEMA: dict[str, Any] = {
             ),
             "residual_floor": _f(0.05, "gauge comparator: the residual always allowed [gauge units]", 0.0, 1e3),
         },
+        # A change of SP's setting from Task Decomposition's feedback (§2.1): World Modeling asks SP for a
+        # quieter joint filter while TD reports its plan still and the arm is at rest, and for the
+        # configured one (sp.filter) as soon as either moves.
+        "retune": {
+            "enabled": Field(
+                "bool",
+                False,
+                "World Modeling retunes SP's joint filter from TD's feedback (fixed for a run: it adds the "
+                "coordinator's inputs td.setpoint and sp.joint_state)",
+            ),
+            "still_accel_std_rad_s2": _f(
+                2.0, "the filter's process noise while TD's plan is still and the arm at rest [rad/s²]", 1e-6, 1e4
+            ),
+            "still_after_s": _f(0.05, "TD's plan still and the arm at rest this long before the retune [s]", 0.0, 10.0),
+            "max_rest_speed_rad_s": _f(
+                0.02,
+                "the arm is at rest while every joint's estimated speed is below this [rad/s]; faster (a push, "
+                "a contact) brings the configured filter back",
+                1e-6,
+                10.0,
+            ),
+        },
     },
     "wm": {
         "kinematics": {

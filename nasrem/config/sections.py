@@ -119,6 +119,16 @@ class WristConfig:
 
 
 @dataclass(frozen=True)
+class RetuneConfig:
+    """``sp.retune``: World Modeling's change of SP's filter from TD's feedback (§2.1)."""
+
+    enabled: bool
+    still_accel_std_rad_s2: float  # [rad/s²]
+    still_after_s: float  # [s]
+    max_rest_speed_rad_s: float  # [rad/s]
+
+
+@dataclass(frozen=True)
 class SPConfig:
     """``sp``: Level-1 Sensory Processing."""
 
@@ -126,6 +136,7 @@ class SPConfig:
     filter: FilterConfig
     comparator: ComparatorConfig
     wrist: WristConfig
+    retune: RetuneConfig
 
 
 @dataclass(frozen=True)

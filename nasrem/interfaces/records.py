@@ -167,6 +167,8 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("max_velocity_rad_s", "f8"),
                 ("fault_after_cycles", "i4"),
                 ("wrist_window", "i4"),
+                ("origin", "u1"),  # REQUEST_FROM_*: the run's config, a nasrem set, or TD's feedback
+                ("sent", "i4", (3,)),  # requests sent so far, by origin (REQUEST_FROM_* index)
             ]
         ),
         "wm.activation": _dt(

@@ -150,6 +150,13 @@ STOP_CONTROLLED = 1  # decelerate along the plan within its own peak acceleratio
 STOP_NOW = 2  # hold at once (gravity compensation with damping: the arm brakes within its torque limits)
 
 
+# wm.sp_request origin: what made World Modeling send SP this request (§2.1).
+REQUEST_FROM_CONFIG = 0  # the run's configuration (sp.*), at start
+REQUEST_FROM_SET = 1  # a nasrem set sp.*
+REQUEST_FROM_FEEDBACK = 2  # Task Decomposition's feedback (sp.retune): its plan still or moving again
+REQUEST_ORIGINS = {REQUEST_FROM_CONFIG: "config", REQUEST_FROM_SET: "set", REQUEST_FROM_FEEDBACK: "td_feedback"}
+
+
 # td.command / hist.servo overload bits: what the latency supervisor found exceeded.
 OVERLOAD_MISS_RATE = 1 << 0  # samples without a command in time, over the window
 OVERLOAD_CONSECUTIVE = 1 << 1  # samples in a row without a command in time

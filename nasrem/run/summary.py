@@ -13,6 +13,7 @@ import numpy as np
 
 from nasrem.errors import ConfigError
 from nasrem.gds.global_data_system import GlobalDataSystem
+from nasrem.interfaces.vocabulary import REQUEST_ORIGINS
 from nasrem.run.goals import EXIT_DIVERGED, judge_goals
 from nasrem.run.monitor import RunMonitor
 from nasrem.runtime.stats import stats_record_name, summarize
@@ -48,6 +49,15 @@ def _sp_rejections(gds: GlobalDataSystem) -> int:
     v = r.new_value()
     r.read(v)
     return int(v["rejections_total"])
+
+
+def _sp_requests(gds: GlobalDataSystem) -> dict[str, int]:
+    """How many requests World Modeling sent SP in the run (§2.1), by why: the config, a ``nasrem set``,
+    TD's feedback (``sp.retune``)."""
+    r = gds.reader("wm.sp_request")
+    v = r.new_value()
+    r.read(v)
+    return {name: int(v["sent"][origin]) for origin, name in REQUEST_ORIGINS.items()}
 
 
 def _payload_summary(gds: GlobalDataSystem, cfg: dict[str, Any]) -> dict[str, Any] | None:
@@ -144,6 +154,7 @@ def build_summary(
             "min_clearance_m": _round(mon.min_clearance_m) if mon.clearance else None,
         },
         "payload": _payload_summary(sup.gds, cfg),
+        "sp_requests": _sp_requests(sup.gds),
         "force": mon.force.summary() if mon.force is not None else None,
         "samples_lost": mon.lost,
         "servo_digest": mon.servo_digest.hexdigest(),

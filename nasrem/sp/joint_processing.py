@@ -27,6 +27,7 @@ The classes here hold no process code: :mod:`nasrem.sp.sp_node` runs them on the
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
@@ -186,10 +187,11 @@ class JointSensoryProcessing:
         self._bad = np.zeros(n, dtype=bool)
         self._bad_v = np.zeros(n, dtype=bool)
         self._counts_finite = np.zeros(n, dtype=bool)
+        self._designs: dict[tuple[str, float | None, float, float], Any] = {}
         self.set_parameters(params)
 
     def set_parameters(self, params: FilterParameters) -> None:
-        """Apply a new WM request (outside the cycle's hot path: it designs the gain)."""
+        """Apply a new WM request (outside the cycle's hot path: it designs the gain unless prepared)."""
         self.params = params
         self._lo_m = self.lower - params.limit_margin_rad
         self._hi_m = self.upper + params.limit_margin_rad
@@ -199,23 +201,33 @@ class JointSensoryProcessing:
         self._low[1], self._high[1] = self._lo_m, self._hi_m
         self._low[2], self._high[2] = -params.max_velocity_rad_s, params.max_velocity_rad_s
         self._low[3], self._high[3] = -big, big
-        # Per-joint gains (the encoder resolution differs per joint: gear ratios), per gap [periods].
-        if params.position_std_rad is None:
-            stds = np.abs(2 * np.pi / (self.cpr * self.transmission.gear_ratios)) / np.sqrt(12.0)
-        else:
-            stds = np.full(self.n, params.position_std_rad)
-        gaps = np.arange(1, self.max_gap + 1)
-        if params.kind == "kalman":
-            K = steady_state_gains(gaps * self.dt, params, stds)  # [gap - 1, joint, 2, 2]
-        else:
-            K = np.broadcast_to(np.eye(2), (len(gaps), self.n, 2, 2))
         #: Rows K00, K01, K10, K11 of each joint's 2x2 gain, per gap - 1 (K_by_gap[0]: one period).
-        self.K_by_gap = np.ascontiguousarray(K.reshape(len(gaps), self.n, 4).transpose(0, 2, 1))
+        self.K_by_gap, self._gains_q, self._gains_qd = self.prepare(params)
         self.K = self.K_by_gap[0]
-        # What ν_θ adds to [θ; θ̇] ([K00; K10]) and what ν_θ̇ adds ([K01; K11]), per gap - 1.
-        self._gains_q = [np.ascontiguousarray(k[[0, 2]]) for k in self.K_by_gap]
-        self._gains_qd = [np.ascontiguousarray(k[[1, 3]]) for k in self.K_by_gap]
         self._use_gap(1)
+
+    def prepare(self, params: FilterParameters) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+        """The gains of ``params``' filter design, designed once and kept: a design takes milliseconds, so
+        settings World Modeling switches between at run time (``sp.retune``) are prepared at start and
+        applied within a servo cycle. Returns K by gap and what ν_θ and ν_θ̇ add to [θ; θ̇], by gap."""
+        design = (params.kind, params.position_std_rad, params.velocity_std_rad_s, params.accel_std_rad_s2)
+        if design not in self._designs:
+            # Per-joint gains (the encoder resolution differs per joint: gear ratios), per gap [periods].
+            if params.position_std_rad is None:
+                stds = np.abs(2 * np.pi / (self.cpr * self.transmission.gear_ratios)) / np.sqrt(12.0)
+            else:
+                stds = np.full(self.n, params.position_std_rad)
+            gaps = np.arange(1, self.max_gap + 1)
+            if params.kind == "kalman":
+                K = steady_state_gains(gaps * self.dt, params, stds)  # [gap - 1, joint, 2, 2]
+            else:
+                K = np.broadcast_to(np.eye(2), (len(gaps), self.n, 2, 2))
+            K_by_gap = np.ascontiguousarray(K.reshape(len(gaps), self.n, 4).transpose(0, 2, 1))
+            # What ν_θ adds to [θ; θ̇] ([K00; K10]) and what ν_θ̇ adds ([K01; K11]), per gap - 1.
+            gains_q = [np.ascontiguousarray(k[[0, 2]]) for k in K_by_gap]
+            gains_qd = [np.ascontiguousarray(k[[1, 3]]) for k in K_by_gap]
+            self._designs[design] = (K_by_gap, gains_q, gains_qd)
+        return self._designs[design]
 
     def _use_gap(self, gap: int) -> None:
         """The gains for a sample ``gap`` periods after the last processed one (no copy: references)."""

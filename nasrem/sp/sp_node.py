@@ -4,7 +4,8 @@ Each servo tick: read the arm's sample (``hw.sensors``), run the comparators and
 (:class:`~nasrem.sp.joint_processing.JointSensoryProcessing`) and the wrist's temporal integration,
 publish ``sp.joint_state`` and ``sp.wrist`` and append both to the ``hist.sp`` history. SP obeys the
 world model's requests (``wm.sp_request``: start/end criteria, update rate, filter and comparator
-parameters); with none it runs the continuous default mode of §2.1.
+parameters); with none it runs the continuous default mode of §2.1. The filter designs World Modeling
+switches between from TD's feedback (``sp.retune``) are designed at start, so a switch costs a cycle nothing.
 
 Status: ``OK``; ``ERROR`` when a joint's readings have been rejected ``fault_after_cycles`` times in a
 row (the executor then holds); wrist ``STALE`` when no good gauge reading arrived for
@@ -14,6 +15,7 @@ row (the executor then holds); wrist ``STALE`` when no good gauge reading arrive
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -93,6 +95,8 @@ class SensoryProcessingNode(Node):
             hi,
             FilterParameters.from_config(cfg.sp),
         )
+        if cfg.sp.retune.enabled:  # the quieter filter World Modeling will ask for: designed now, not mid-run
+            self.joints.prepare(replace(self.joints.params, accel_std_rad_s2=cfg.sp.retune.still_accel_std_rad_s2))
         # The wrist's calibration R_w from the robot's sensor data sheet (the plant reads the same sheet
         # with its own model of the sensor).
         w = cfg.sp.wrist

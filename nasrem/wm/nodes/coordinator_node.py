@@ -5,6 +5,7 @@ operator's (``op.params``: C_o and Op_algorithm, §2.2, reported in ``wm.activat
 the support computations that algorithm needs and deactivates the rest (``wm.activation``), sends
 Sensory Processing its requests (``wm.sp_request``, §2.1), and monitors the support processes: a
 support whose record is older than ``wm.stale_after_periods`` of its periods is reported unhealthy.
+With ``sp.retune`` it also changes SP's filter from TD's feedback (:mod:`nasrem.wm.sp_retune`).
 
 Which support serves which algorithm:
 
@@ -31,13 +32,16 @@ from __future__ import annotations
 from typing import Any
 
 from nasrem.config.nodes import CoordinatorNodeConfig
-from nasrem.config.sections import SPConfig, run_sections
+from nasrem.config.sections import RetuneConfig, SPConfig, run_sections, section_of
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.interfaces.vocabulary import (
     ALGORITHM_IDS,
     ALGORITHM_NAMES,
+    REQUEST_FROM_CONFIG,
+    REQUEST_FROM_FEEDBACK,
+    REQUEST_FROM_SET,
     SUPPORT_AVOIDANCE,
     SUPPORT_DYNAMICS,
     SUPPORT_KINEMATICS,
@@ -48,15 +52,22 @@ from nasrem.requests import RequestInbox, revalidate
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
+from nasrem.wm.sp_retune import FilterRetune
 
 #: SP answers a request within a servo cycle or two; without an answer in this long the set is refused.
 SP_ACK_TIMEOUT_S = 1.0
 
 
-def sp_request_from_config(req: Any, sp: SPConfig, rate_hz: float, request_id: int) -> None:
+def sp_request_from_config(
+    req: Any, sp: SPConfig, rate_hz: float, request_id: int, origin: int = REQUEST_FROM_CONFIG, quiet: bool = False
+) -> None:
     """Fill a ``wm.sp_request`` value from ``sp.*`` at servo rate ``rate_hz`` [Hz]: start and end criteria
-    (run time [s] in servo ticks; no end: continuous), the update rate, the filter and the comparators."""
+    (run time [s] in servo ticks; no end: continuous), the update rate, the filter and the comparators;
+    ``quiet``: the filter's process noise at rest (``sp.retune.still_accel_std_rad_s2``). ``origin``
+    (REQUEST_FROM_*) says why it is sent, and is counted in ``sent``."""
     f, c, when = sp.filter, sp.comparator, sp.request
+    req["origin"] = origin
+    req["sent"][origin] += 1
     req["request_id"] = request_id
     req["start_tick"] = round(when.start_s * rate_hz)
     req["end_tick"] = -1 if when.end_s is None else round(when.end_s * rate_hz)
@@ -64,7 +75,7 @@ def sp_request_from_config(req: Any, sp: SPConfig, rate_hz: float, request_id: i
     req["filter_kind"] = 1 if f.kind == "kalman" else 0
     req["position_std_rad"] = f.position_std_rad or 0.0
     req["velocity_std_rad_s"] = f.velocity_std_rad_s
-    req["accel_std_rad_s2"] = f.accel_std_rad_s2
+    req["accel_std_rad_s2"] = sp.retune.still_accel_std_rad_s2 if quiet else f.accel_std_rad_s2
     req["max_jump_rad"] = c.max_jump_rad
     req["limit_margin_rad"] = c.limit_margin_rad
     req["max_velocity_rad_s"] = c.max_velocity_rad_s
@@ -79,9 +90,12 @@ class CoordinatorNode(Node):
     @classmethod
     def declare(cls, config: CoordinatorNodeConfig) -> Ports:
         """It monitors the supports at its own tick (not ahead of them) and follows TD's parameters and
-        Level 2's obstacles of that tick; ``nasrem set sp.*`` requests come from outside."""
+        Level 2's obstacles of that tick; ``nasrem set sp.*`` requests come from outside. With
+        ``sp.retune`` it also reads TD's set point and SP's joint state of its tick (TD's feedback)."""
+        feedback = [Input("td.setpoint", 0), Input("sp.joint_state", 0)] if config.sp.retune.enabled else []
         return Ports(
             inputs=[
+                *feedback,
                 Input("wm.kinematics", 0),
                 Input("wm.dynamics", 0),
                 Input("wm.avoidance", 0),
@@ -123,6 +137,14 @@ class CoordinatorNode(Node):
         self.n_obstacles = len(cfg.obstacles)
         self.inbox = RequestInbox(ctx, "wm.ack", cfg.document)
         self.request_id = 1
+        self.sp = cfg.sp  # the sp section in force (what SP acknowledged)
+        # TD's feedback (sp.retune): whether the quieter filter was last asked for.
+        self.retune: FilterRetune | None = None
+        self.quiet = False
+        if cfg.sp.retune.enabled:
+            self.retune = FilterRetune(cfg.sp.retune, self.rate_hz)
+            self.feedback_setpoint = LatestValue(ctx.reader("td.setpoint"))
+            self.feedback_joints = LatestValue(ctx.reader("sp.joint_state"))
         self._publish(-1)
 
     @staticmethod
@@ -162,6 +184,7 @@ class CoordinatorNode(Node):
                 said = bytes(ack["message"]).decode("utf-8", "replace")
                 if status == Status.OK:
                     self.inbox.document = new
+                    self.sp = section_of(SPConfig, new["sp"])
                     message = f"{key} = {value!r} applied by SP at tick {int(ack['tick'])} (request {sp_id})"
                 else:
                     message = f"{key} = {value!r} refused by SP: {said}"
@@ -182,13 +205,48 @@ class CoordinatorNode(Node):
         except ConfigError as exc:
             self.inbox.answer(rid, Status.ERROR, str(exc), tick)
             return
+        if key.startswith("sp.retune"):  # World Modeling's own parameters: applied here
+            self._retune_set(rid, key, value, new, sp.retune, tick)
+            return
         self.request_id += 1
-        sp_request_from_config(self.request.value, sp, self.rate_hz, self.request_id)
+        sp_request_from_config(self.request.value, sp, self.rate_hz, self.request_id, REQUEST_FROM_SET)
         self.request.publish(tick, Status.OK)
+        self.quiet = False  # the request carries sp.filter as configured; TD's feedback may quieten it again
         self.pending = (rid, key, value, new, self.request_id, tick + self.ack_within_ticks)
+
+    def _retune_set(self, rid: int, key: str, value: Any, new: dict[str, Any], retune: RetuneConfig, tick: int) -> None:
+        """``nasrem set sp.retune.*``: its thresholds change at once; switching it on or off needs a
+        restart (it changes the coordinator's lockstep inputs)."""
+        if retune.enabled != (self.retune is not None):
+            self.inbox.answer(rid, Status.ERROR, f"{key}: sp.retune.enabled is fixed for a run; restart it", tick)
+            return
+        if self.retune is not None:
+            self.retune.configure(retune, self.rate_hz)
+        self.inbox.document = new
+        self.sp = section_of(SPConfig, new["sp"])
+        self.inbox.answer(rid, Status.OK, f"{key} = {value!r} applied by World Modeling at tick {tick}", tick)
+
+    def _follow_feedback(self, tick: int) -> None:
+        """TD's feedback (``sp.retune``): ask SP for the quieter filter while TD's plan is still and the
+        arm at rest, and for the configured one once either moves. Not while a set awaits SP's answer
+        (one request in flight at a time); the Kalman filter only (``none`` has no process noise)."""
+        if self.retune is None or self.pending is not None or self.sp.filter.kind != "kalman":
+            return
+        self.feedback_setpoint.poll()
+        self.feedback_joints.poll()
+        if not (self.feedback_setpoint.published and self.feedback_joints.published):
+            return
+        quiet = self.retune.update(tick, self.feedback_setpoint.value, self.feedback_joints.value)
+        if quiet == self.quiet:
+            return
+        self.quiet = quiet
+        self.request_id += 1
+        sp_request_from_config(self.request.value, self.sp, self.rate_hz, self.request_id, REQUEST_FROM_FEEDBACK, quiet)
+        self.request.publish(tick, Status.OK)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self._serve_request(tick)
+        self._follow_feedback(tick)
         if self.params.poll():
             self.algorithm = ALGORITHM_NAMES[int(self.params.value["algorithm"])]
             self.out.value["cz_kind"] = self.params.value["cz_kind"]
