@@ -161,6 +161,9 @@ print("bad", bad.status, flush=True)
 time.sleep(0.5)
 print("still", float(np.abs(arm.state().q - (q + 0.2)).max()), flush=True)
 print("inspect", "sp.joint_state" in arm.inspect(), flush=True)
+first = arm.move_joints(q + 0.2 + [0.1, 0.1, -0.1, 0.1, 0.1, 0.1], duration=1.0, blend=True)
+joined = "joins command" in arm.move_joints(q + 0.2 + [0.2, 0.2, -0.2, 0.2, 0.2, 0.2], duration=1.0).message
+print("blend", joined, first.wait(timeout=120), flush=True)
 arm.close()
 """
 )
@@ -198,6 +201,7 @@ def test_a_remote_client_moves_the_idle_arm_over_zenoh() -> None:
         assert float(lines["error"]) < 5e-3
         assert lines["bad"].startswith("rejected: the goal: joint 1 at 3.5 is outside its limits")
         assert float(lines["still"]) < 5e-3 and lines["inspect"] == "True"
+        assert lines["blend"] == "True done"  # blend travels over Zenoh
         # A program that is not nasrem decodes a record with Zenoh and a JSON parser.
         plain = remote(PLAIN_ZENOH, port)
         assert plain.returncode == 0, plain.stderr

@@ -104,6 +104,35 @@ def test_a_command_is_appended_to_the_plan_without_a_step() -> None:
     assert steps < 0.3 * 1.875 / 1.0 * 0.01 + 1e-9  # no jump: at most the peak speed times the spacing
 
 
+def test_a_blended_command_overlaps_the_one_before_without_a_stop() -> None:
+    """A command blended in starts half a segment before the one before ends and the two are
+    superposed: the set point keeps moving through the corner (never below 0.37 rad/s where a stop
+    was), with no step in position, velocity or acceleration, and ends at the second goal half a
+    segment sooner; one that comes after that start runs from rest after the first."""
+    a, b = Q0 + 0.2, Q0 + 0.4
+    plan = CommandPlan([Q0.tolist()], [1.0], 0.0)
+    plan.append(1, np.vstack([Q0, a]), np.array([1.0]), s_now=2.0)
+    t1 = plan.append(2, np.vstack([a, b]), np.array([1.0]), s_now=2.1, blend_in=True)
+    assert t1 == 2.5 and plan.end_time == 3.5 and plan.blended_after(0) is not None
+    ts = np.arange(1.9, 3.8, 0.001)
+    rows = []
+    for t in ts:
+        plan.sample(float(t))
+        rows.append(np.stack([plan.pos, plan.vel, plan.acc]).copy())
+    pos, vel, acc = np.array(rows).transpose(1, 0, 2)
+    corner = (ts >= 2.5) & (ts <= 3.0)  # the overlap, where the first alone would stop
+    assert np.abs(vel[corner]).min() > 0.37 and np.abs(vel).max() <= 0.375 * 1.125 + 1e-9
+    # Steps between 1 ms samples: at most the peak rate times the spacing (no jump).
+    assert np.abs(np.diff(pos, axis=0)).max() < 0.43e-3
+    assert np.abs(np.diff(vel, axis=0)).max() < 1.2e-3 and np.abs(np.diff(acc, axis=0)).max() < 0.02
+    assert np.allclose(plan.positions(ts), pos, atol=1e-12) and np.allclose(pos[-1], b)
+    # Too late: the plan is already past where the second would have started.
+    late = CommandPlan([Q0.tolist()], [1.0], 0.0)
+    late.append(1, np.vstack([Q0, a]), np.array([1.0]), s_now=2.0)
+    assert late.append(2, np.vstack([a, b]), np.array([1.0]), s_now=2.6, blend_in=True) == 3.0
+    assert late.blended_after(0) is None and late.end_time == 4.0
+
+
 def test_the_plan_clock_brakes_to_rest_with_the_law_running_and_releases_again() -> None:
     pc = PlanClock(0.001, 6)
     for k in range(100):
@@ -256,6 +285,35 @@ def test_commands_queue_and_follow_one_another_smoothly() -> None:
         # No step in the set point where one command hands over to the next (peak speed 0.375 rad/s).
         assert np.abs(np.diff(q_d, axis=0)).max() < 0.6e-3
         assert np.abs(q_d[-1] - start).max() < 1e-9
+
+
+def test_a_client_blends_one_move_into_the_next_and_a_blend_over_the_limits_runs_from_rest() -> None:
+    with stepped(idle_config()) as ns, Arm(ns.gds.name) as arm:
+        assert until(lambda: arm.state().mode == "running")
+        start = arm.state().q
+        hist = ns.gds.ring_reader("hist.servo", start="now")
+        d = np.array([0.2, 0.15, -0.2, 0.2, -0.2, 0.2])  # [rad] within the limits from the idle start
+        first = arm.move_joints(start + d, duration=1.0, blend=True)
+        second = arm.move_joints(start + 2 * d, duration=1.0)
+        assert first.status == "accepted" and "joins command" in second.message, second.message
+        assert [first.wait(60), second.wait(60)] == ["done", "done"]
+        buf = hist.new_buffer(1 << 15)
+        n, lost = hist.read_new(buf)
+        moving = np.flatnonzero(np.abs(buf["qd_d"][:n, 0]) > 1e-9)
+        qd_d = buf["qd_d"][moving[0] : moving[-1] + 1, 0]
+        # One motion of 1.5 s instead of two of 1 s with a stop between.
+        assert lost == 0 and abs(len(qd_d) - 1500) <= 2 and qd_d[400:-400].min() > 0.34
+        assert np.abs(arm.state().q - (start + 2 * d)).max() < 5e-3
+        # Near the velocity limit (the wrist's last joint at 2.85 of its 3 rad/s) the overlap would need
+        # 1.125 times as much: the next move is accepted from rest, and says why.
+        wrist = np.array([0, 0, 0, 0, 0, 0.76])
+        here = arm.state().q
+        fast = arm.move_joints(here + wrist, duration=0.5, blend=True)
+        back = arm.move_joints(here + 2 * wrist, duration=0.5)
+        assert (
+            fast.status in ("accepted", "active") and "not blended" in back.message and "velocity limit" in back.message
+        )
+        assert [fast.wait(60), back.wait(60)] == ["done", "done"]
 
 
 def test_a_second_client_is_busy_until_it_takes_over_and_a_closed_clients_lease_is_freed() -> None:

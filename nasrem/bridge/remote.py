@@ -265,25 +265,27 @@ class RemoteArm:
             raise ClientError(f"the bridge refused the query: {_error_text(reply)}")
         raise ClientError(f"no answer from the bridge at {self.endpoint} within {ANSWER_TIMEOUT_S:g} s")
 
-    def move_joints(self, q: Any, duration: float | None = None, speed: float | None = None) -> RemoteCommand:
-        return RemoteCommand(
-            self, self._command("move_joints", q=np.asarray(q, dtype=float), duration=duration, speed=speed)
-        )
+    def move_joints(
+        self, q: Any, duration: float | None = None, speed: float | None = None, blend: bool = False
+    ) -> RemoteCommand:
+        q = np.asarray(q, dtype=float)
+        return RemoteCommand(self, self._command("move_joints", q=q, duration=duration, speed=speed, blend=blend))
 
     def move_pose(
-        self, T: Any, duration: float | None = None, frame: str = "world", speed: float | None = None
+        self,
+        T: Any,
+        duration: float | None = None,
+        frame: str = "world",
+        speed: float | None = None,
+        blend: bool = False,
     ) -> RemoteCommand:
-        return RemoteCommand(
-            self, self._command("move_pose", T=np.asarray(T, dtype=float), duration=duration, frame=frame, speed=speed)
-        )
+        T = np.asarray(T, dtype=float)
+        args = {"T": T, "duration": duration, "frame": frame, "speed": speed, "blend": blend}
+        return RemoteCommand(self, self._command("move_pose", **args))
 
-    def move_waypoints(self, points: Any, durations: Any) -> RemoteCommand:
-        return RemoteCommand(
-            self,
-            self._command(
-                "move_waypoints", points=np.asarray(points, dtype=float), durations=np.asarray(durations, dtype=float)
-            ),
-        )
+    def move_waypoints(self, points: Any, durations: Any, blend: bool = False) -> RemoteCommand:
+        points, durations = np.asarray(points, dtype=float), np.asarray(durations, dtype=float)
+        return RemoteCommand(self, self._command("move_waypoints", points=points, durations=durations, blend=blend))
 
     def _simple(self, kind: str, **args: Any) -> str:
         a = self._command(kind, **args)

@@ -204,14 +204,15 @@ class Bridge:
             method = getattr(arm, kind)
             text = method(bool(args.get("take_over", False))) if kind == "take_lease" else method()
             return {"status": text.split(":", 1)[0], "id": 0, "message": text}
-        duration, speed = args.get("duration"), args.get("speed")
+        duration, speed, blend = args.get("duration"), args.get("speed"), bool(args.get("blend", False))
         if kind == "move_joints":
-            cmd = arm.move_joints(np.asarray(args["q"], dtype=float), duration, speed)
+            cmd = arm.move_joints(np.asarray(args["q"], dtype=float), duration, speed, blend)
         elif kind == "move_pose":
-            cmd = arm.move_pose(np.asarray(args["T"], dtype=float), duration, str(args.get("frame", "world")), speed)
+            frame = str(args.get("frame", "world"))
+            cmd = arm.move_pose(np.asarray(args["T"], dtype=float), duration, frame, speed, blend)
         elif kind == "move_waypoints":
             points, durations = np.asarray(args["points"], dtype=float), np.asarray(args["durations"], dtype=float)
-            cmd = arm.move_waypoints(points, durations)
+            cmd = arm.move_waypoints(points, durations, blend)
         else:
             return {"status": "rejected", "id": 0, "message": f"unknown command kind {kind!r}"}
         with self._lock:

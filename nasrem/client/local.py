@@ -229,33 +229,51 @@ class Arm:
         out[: len(p)] = p
         return out
 
-    def move_joints(self, q: Any, duration: float | None = None, speed: float | None = None) -> Command:
+    def move_joints(
+        self, q: Any, duration: float | None = None, speed: float | None = None, blend: bool = False
+    ) -> Command:
         """To joint positions ``q`` in ``duration`` [s], or at ``speed`` (a share of the joints' velocity
-        and acceleration limits; default 0.5), at rest at both ends."""
+        and acceleration limits; default 0.5), at rest at both ends; with ``blend``, through ``q``
+        without stopping if the next motion is sent before this one's last segment starts (the joined
+        path is checked like any; if it fails, or comes late, the next starts from rest)."""
         return self._command(
-            CommandKind.MOVE_JOINTS, n_points=1, points=self._points(q), duration_s=duration or 0.0, speed=speed or 0.0
+            CommandKind.MOVE_JOINTS,
+            n_points=1,
+            points=self._points(q),
+            duration_s=duration or 0.0,
+            speed=speed or 0.0,
+            blend=blend,
         )
 
     def move_pose(
-        self, T: Any, duration: float | None = None, frame: str = "world", speed: float | None = None
+        self,
+        T: Any,
+        duration: float | None = None,
+        frame: str = "world",
+        speed: float | None = None,
+        blend: bool = False,
     ) -> Command:
         """The tool along the straight line to pose ``T`` (4x4) in ``frame``: ``world``, or ``tool``
-        (relative to the tool's pose when the move starts: ``T`` with a z offset moves along the tool's z)."""
+        (relative to the tool's pose when the move starts: ``T`` with a z offset moves along the tool's z).
+        ``blend``: as for :meth:`move_joints` (the corner is rounded in joint space)."""
         return self._command(
             CommandKind.MOVE_POSE,
             T=np.asarray(T, dtype=float),
             frame=frame.encode(),
             duration_s=duration or 0.0,
             speed=speed or 0.0,
+            blend=blend,
         )
 
-    def move_waypoints(self, points: Any, durations: Any) -> Command:
-        """Through joint waypoints, ``durations[i]`` [s] the segment to waypoint i."""
+    def move_waypoints(self, points: Any, durations: Any, blend: bool = False) -> Command:
+        """Through joint waypoints, ``durations[i]`` [s] the segment to waypoint i (``blend``: as for
+        :meth:`move_joints`, at the last waypoint)."""
         p = self._points(points)
         d = np.zeros(MAX_COMMAND_POINTS)
         dur = np.atleast_1d(np.asarray(durations, dtype=float))
         d[: len(dur)] = dur
-        return self._command(CommandKind.WAYPOINTS, n_points=len(np.atleast_2d(points)), points=p, durations=d)
+        n = len(np.atleast_2d(points))
+        return self._command(CommandKind.WAYPOINTS, n_points=n, points=p, durations=d, blend=blend)
 
     def hold(self) -> str:
         """Decelerate along the path and stand (the active command stays active until resume)."""

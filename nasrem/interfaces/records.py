@@ -98,6 +98,7 @@ def _l2_client(n: int) -> np.dtype:
             ("speed", "f8"),  # MOVE_*: share of the joints' velocity and acceleration limits (0: default)
             ("T", "f8", (4, 4)),  # MOVE_POSE: the tool pose goal
             ("frame", "S16"),  # MOVE_POSE: "world" (C_z = world) or "tool" (relative to the tool now)
+            ("blend", "u1"),  # MOVE_* / WAYPOINTS: pass through the goal if the next motion comes in time
             ("key", f"S{KEY_BYTES}"),  # SET
             ("value", f"S{VALUE_BYTES}"),  # SET: YAML text
         ]
@@ -347,6 +348,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("n_points", "i4"),  # points[0] is where the plan will be when the command starts
                 ("points", "f8", (MAX_COMMAND_POINTS, n)),  # joint positions [rad | m]
                 ("durations", "f8", (MAX_COMMAND_POINTS,)),  # [s] of each segment (n_points - 1)
+                ("blend_in", "u1"),  # may join the command before without a stop (the joined path was checked)
             ]
         ),
         "td.progress": _dt(

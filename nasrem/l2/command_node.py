@@ -75,6 +75,8 @@ class _Command:
     kind: CommandKind
     status: CommandStatus
     checked: Checked | None = None
+    blend: bool = False  # the client asked to pass through its goal into the next motion
+    blend_in: bool = False  # it may join the motion before without a stop (the join was checked)
 
 
 class CommandInterfaceNode(Node):
@@ -134,6 +136,7 @@ class CommandInterfaceNode(Node):
         self._pending_set: tuple[int, str, int, float] | None = None  # (slot, ack record, request id, sent)
         self.commands: dict[int, _Command] = {}
         self.queue: list[_Command] = []
+        self.last_motion: _Command | None = None  # the newest accepted motion (a next one may blend in)
         self.sent_id = 0  # the newest l2.command published
         self.last_id = 0
         self.lease_slot = NO_SLOT
@@ -302,12 +305,33 @@ class CommandInterfaceNode(Node):
             self._reply(k, v, 0, CommandStatus.REJECTED, str(exc))
             return
         cid = self._new_id()
-        cmd = _Command(cid, k, kind, CommandStatus.ACCEPTED, checked)
+        cmd = _Command(cid, k, kind, CommandStatus.ACCEPTED, checked, bool(v["blend"]))
+        blended = self._blend(cmd)
         self.commands[cid] = cmd
         self.queue.append(cmd)
         T = float(checked.durations.sum())
-        self._reply(k, v, cid, CommandStatus.ACCEPTED, f"accepted: {T:.3g} s, {len(checked.points) - 1} segments")
-        self._log(cid, k, kind, CommandStatus.ACCEPTED, f"{T:.3g} s")
+        said = f"accepted: {T:.3g} s, {len(checked.points) - 1} segments{blended}"
+        self._reply(k, v, cid, CommandStatus.ACCEPTED, said)
+        self._log(cid, k, kind, CommandStatus.ACCEPTED, f"{T:.3g} s{blended}")
+
+    def _blend(self, cmd: _Command) -> str:
+        """Whether ``cmd`` may join the motion before it without a stop: that one asked to pass through
+        its goal (``blend``), has not finished, ends where ``cmd`` starts, and the joined path passes
+        every check (else ``cmd`` runs from rest, as checked). Returns what the reply adds."""
+        before = self.last_motion
+        self.last_motion = cmd
+        if before is None or not before.blend or before.checked is None or cmd.checked is None:
+            return ""
+        if before.status not in (CommandStatus.ACCEPTED, CommandStatus.ACTIVE):
+            return ""
+        if np.abs(before.checked.points[-1] - cmd.checked.points[0]).max() > 1e-12:
+            return ""
+        try:
+            self.validator.check_blend(before.checked, cmd.checked)
+        except Rejected as exc:
+            return f"; from rest after command {before.command_id}, not blended ({exc})"
+        cmd.blend_in = True
+        return f"; joins command {before.command_id} without a stop (if the plan has not reached the blend yet)"
 
     def _hold_resume_abort(self, k: int, v: np.ndarray, kind: CommandKind) -> None:
         cid = self._new_id()
@@ -362,6 +386,7 @@ class CommandInterfaceNode(Node):
         out = self.command_out.value
         out["command_id"] = cmd.command_id
         out["kind"] = int(cmd.kind)
+        out["blend_in"] = cmd.blend_in
         if cmd.checked is not None:
             pts, durs = cmd.checked.points, cmd.checked.durations
             out["n_points"] = len(pts)

@@ -33,7 +33,7 @@ from nasrem.config.sections import L2Config, PlantConfig, RobotSource
 from nasrem.description.mjcf import MjcfOptions, load_plant
 from nasrem.errors import KinematicsError
 from nasrem.interfaces.vocabulary import MAX_COMMAND_POINTS
-from nasrem.td.planner import JointTrajectory
+from nasrem.td.planner import Overlap, _PiecewiseQuintic, blend_overlap_s
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics, solve_ik
 from nasrem.wm.representations import so3_exp, so3_log
 from nasrem.wm.robot import Robot
@@ -154,11 +154,26 @@ class CommandValidator:
         checked against every limit and for collision; the Checked path, or Rejected."""
         if len(points) > MAX_COMMAND_POINTS:
             raise Rejected(f"{len(points)} points: at most {MAX_COMMAND_POINTS}")
-        traj = JointTrajectory(points.tolist(), durations.tolist())
-        for t in np.arange(0.0, float(durations.sum()) + SAMPLE_S, SAMPLE_S):
-            traj.sample(float(t))
-            q, qd, qdd = traj.pos, traj.vel, traj.acc
-            when = f"at {t:.2f} s of the move"
+        self._check_samples(_PiecewiseQuintic(points, durations, 0.0), "of the move")
+        return Checked(points, durations)
+
+    def check_blend(self, before: Checked, after: Checked) -> None:
+        """The join of ``after`` to ``before`` without a stop at ``before``'s goal, as the executor plans
+        it (:class:`~nasrem.td.planner.Overlap`), checked like a move (each was checked from and to rest:
+        only the overlap differs); Rejected says why not."""
+        first = _PiecewiseQuintic(before.points, before.durations, 0.0)
+        t0 = float(first.t_knots[-1]) - blend_overlap_s(first, after.durations)
+        overlap = Overlap(first, _PiecewiseQuintic(after.points, after.durations, t0))
+        self._check_samples(overlap, "of the blend", t0)
+
+    def _check_samples(self, path: _PiecewiseQuintic | Overlap, what: str, t_from: float = 0.0) -> None:
+        """Every limit and collision along ``path`` sampled every SAMPLE_S from plan time ``t_from`` [s]
+        (the times in the messages) to its end."""
+        out = np.zeros((4, self.dof))
+        q, qd, qdd = out[0], out[1], out[2]
+        for t in np.arange(float(path.t_knots[0]), float(path.t_knots[-1]) + SAMPLE_S, SAMPLE_S):
+            path.eval(float(t), *out)
+            when = f"at {t - t_from:.2f} s {what}"
             self._in_limits(q, when)
             over = np.flatnonzero(np.abs(qd) > self.v_max * (1 + 1e-9))
             if over.size:
@@ -185,7 +200,6 @@ class CommandValidator:
                 hit = self._collision.first_contact(q)
                 if hit is not None:
                     raise Rejected(f"{when}: {hit}")
-        return Checked(points, durations)
 
 
 class _CollisionModel:

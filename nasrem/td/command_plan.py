@@ -5,7 +5,10 @@ A command arrives as joint points (its first is where the plan then ends) with s
 (:mod:`nasrem.l2`, which validated them). It is appended after the last one, or at the plan's present
 time when the plan already rests at its end, as quintic segments through the points
 (:mod:`nasrem.td.planner`'s scheme: velocities at the inner points, at rest at both ends), so one
-command follows the next without a step in position, velocity or acceleration. The plan's time is the
+command follows the next without a step in position, velocity or acceleration. A command Level 2
+lets blend in (``blend_in``: the one before asked to pass through its goal, and the join was checked)
+that arrives before it would start joins the previous one without a stop: it starts before that
+one ends and the two are superposed while both run (:class:`~nasrem.td.planner.Overlap`). The plan's time is the
 executor's (:mod:`nasrem.td.plan_clock`), so a hold of the executor pauses the commands as it pauses
 the configured plan, and a commanded hold (``brake``) slows it to rest along the path.
 
@@ -22,7 +25,7 @@ import numpy as np
 
 from nasrem.gds.views import LatestValue
 from nasrem.interfaces.vocabulary import HELD_ABORTING, HELD_HOLD, HELD_NONE, CommandKind
-from nasrem.td.planner import JointTrajectory, _PiecewiseQuintic
+from nasrem.td.planner import JointTrajectory, Overlap, _PiecewiseQuintic, blend_overlap_s, piece_peak_rates
 
 #: How far [rad | m] a command's first point may be from the plan's end for it to be taken.
 START_MATCH_TOLERANCE = 1e-9
@@ -38,6 +41,8 @@ class CommandPlan(JointTrajectory):
         self.ids: list[int] = []
         self.end_time = float(self._pq.t_knots[-1])
         self.end = self._pq.points[-1].copy()
+        #: The blend after command i (append order), where the next was blended in.
+        self._blends: dict[int, Overlap] = {}
 
     @property
     def commands(self) -> int:
@@ -48,16 +53,35 @@ class CommandPlan(JointTrajectory):
         k = self._pieces[i].t_knots
         return float(k[0]), float(k[-1])
 
-    def append(self, command_id: int, points: np.ndarray, durations: np.ndarray, s_now: float) -> float:
-        """Append a command (``points[0]`` must be :attr:`end`); returns the plan time it starts at."""
+    def append(
+        self, command_id: int, points: np.ndarray, durations: np.ndarray, s_now: float, blend_in: bool = False
+    ) -> float:
+        """Append a command (``points[0]`` must be :attr:`end`) at plan time ``s_now`` [s]; returns the
+        plan time it starts at. ``blend_in``: joined to the command before without a stop if the plan
+        has not reached that blend's window yet (:meth:`blended_after` then says so)."""
+        points, durations = np.array(points, dtype=float), np.array(durations, dtype=float)
         t0 = max(s_now, self.end_time)
-        piece = _PiecewiseQuintic(np.array(points, dtype=float), np.array(durations, dtype=float), t0)
+        before = self._pieces[-1] if self._pieces and self.ids[-1] != 0 else None
+        overlap = None
+        if blend_in and before is not None and len(durations):
+            t_blend = self.end_time - blend_overlap_s(before, durations)
+            if s_now < t_blend:
+                t0 = t_blend
+                overlap = len(self._pieces) - 1
+        piece = _PiecewiseQuintic(points, durations, t0)
+        if overlap is not None:
+            assert before is not None
+            self._blends[overlap] = Overlap(before, piece)
         self._pieces.append(piece)
         self._starts.append(t0)
         self.ids.append(command_id)
         self.end_time = float(piece.t_knots[-1])
         self.end[:] = piece.points[-1]
         return t0
+
+    def blended_after(self, i: int) -> Overlap | None:
+        """The blend that joins command ``i`` (append order) to the next, if it was blended in."""
+        return self._blends.get(i)
 
     def end_of(self, i: int) -> np.ndarray:
         """The goal of command ``i`` (append order)."""
@@ -72,6 +96,7 @@ class CommandPlan(JointTrajectory):
         self._pieces.clear()
         self._starts.clear()
         self.ids.clear()
+        self._blends.clear()
         rest = _PiecewiseQuintic(np.vstack([here, here]), np.array([1e-3]), s)
         self._pieces.append(rest)
         self._starts.append(s)
@@ -84,7 +109,12 @@ class CommandPlan(JointTrajectory):
             self._pq.eval(t, self.pos, self.vel, self.acc, self.jerk)
             return
         i = bisect.bisect_right(self._starts, t) - 1
-        self._pieces[i].eval(t, self.pos, self.vel, self.acc, self.jerk)
+        piece: _PiecewiseQuintic | Overlap = self._pieces[i]
+        if self._blends:  # command i started while command i - 1 still ran: their sum
+            overlap = self._blends.get(i - 1)
+            if overlap is not None and t < overlap.t_knots[-1]:
+                piece = overlap
+        piece.eval(t, self.pos, self.vel, self.acc, self.jerk)
 
     def positions(self, t: np.ndarray) -> np.ndarray:
         out = self._pq.positions(t)
@@ -92,6 +122,10 @@ class CommandPlan(JointTrajectory):
             later = t >= t0
             if later.any():
                 out[later] = piece.positions(t[later])
+        for blend in self._blends.values():
+            inside = (t >= blend.t_knots[0]) & (t < blend.t_knots[-1])
+            if inside.any():
+                out[inside] = blend.positions(t[inside])
         return out
 
 
@@ -179,9 +213,14 @@ class CommandFollower:
             if self._abort_pending or np.abs(points[0] - plan.end).max() > START_MATCH_TOLERANCE:
                 p["rejected_id"] = cid  # the plan's end moved since it was validated (an abort)
             else:
-                plan.append(cid, points, v["durations"][: m - 1], pc.s)
+                plan.append(cid, points, v["durations"][: m - 1], pc.s, bool(v["blend_in"]))
                 traj = JointTrajectory(points.tolist(), v["durations"][: m - 1].tolist())
-                ramp = stop_ramp_ticks(*traj.peak_rates(100), self.dt)
+                peak_v, peak_a = traj.peak_rates(100)
+                blend = plan.blended_after(plan.commands - 2)
+                if blend is not None:  # a hold in the blend stops from its rates
+                    bv, ba = piece_peak_rates(blend, 100)
+                    peak_v, peak_a = np.maximum(peak_v, bv), np.maximum(peak_a, ba)
+                ramp = stop_ramp_ticks(peak_v, peak_a, self.dt)
                 self._ramps.append(ramp)
                 self.stop_ticks = max(self.stop_ticks, ramp)
                 p["taken_id"] = cid
@@ -231,7 +270,8 @@ class CommandFollower:
         if self._done_since < 0.0:
             self._done_since = s
         err = float(np.abs(q - plan.end_of(self._next)).max())
-        if err <= DONE_TOLERANCE or s - self._done_since >= DONE_SETTLE_S:
+        passed = plan.blended_after(self._next) is not None  # blended through: done as the plan passes it
+        if passed or err <= DONE_TOLERANCE or s - self._done_since >= DONE_SETTLE_S:
             p["done_id"] = cid
             p["done_error"] = err
             p["active_id"] = 0

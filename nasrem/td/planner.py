@@ -54,8 +54,12 @@ def _quintic_coefficients(p0: np.ndarray, p1: np.ndarray, v0: np.ndarray, v1: np
 
 
 class _PiecewiseQuintic:
+    """Quintic segments through ``points`` with ``durations`` [s] from plan time ``t0``, at rest at both
+    ends with the velocities of :func:`_knot_velocities` at the inner points."""
+
     def __init__(self, points: np.ndarray, durations: np.ndarray, t0: float) -> None:
         self.points = points
+        self.durations = np.asarray(durations, dtype=float)
         self.t_knots = t0 + np.concatenate([[0.0], np.cumsum(durations)])
         v = _knot_velocities(points, durations)
         self.coeffs = [
@@ -114,6 +118,46 @@ class _PiecewiseQuintic:
         return out
 
 
+#: Two blended motions overlap by this share of the shorter of the first's last segment and the
+#: second's first.
+BLEND_SHARE = 0.5
+
+
+def blend_overlap_s(before: _PiecewiseQuintic, after_durations: np.ndarray) -> float:
+    """How long [s] motion ``before`` and the one blended after it (segment durations
+    ``after_durations``) overlap."""
+    return BLEND_SHARE * min(float(before.durations[-1]), float(after_durations[0]))
+
+
+class Overlap:
+    """Two motions blended without a stop between them, by superposition: the second starts
+    :func:`blend_overlap_s` before the first ends, and while both run the set point is the first's plus
+    the second's displacement from its start, θ(t) = θ₁(t) + θ₂(t) - θ₂(t₂), and the same for each
+    derivative. Both rest-to-rest motions are C² at their ends, so the sum joins each of them without a
+    step in position, velocity or acceleration; it passes near, not through, the goal between them.
+    ``t_knots``: the overlap's start and end (plan time [s])."""
+
+    def __init__(self, first: _PiecewiseQuintic, second: _PiecewiseQuintic) -> None:
+        self.first, self.second = first, second
+        self.t_knots = np.array([second.t_knots[0], first.t_knots[-1]])
+        self.points = np.vstack([first.points[-1], first.points[-1]])
+        self.durations = np.array([self.t_knots[1] - self.t_knots[0]])
+        self._b = np.zeros((4, first.points.shape[1]))
+
+    def eval(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
+        self.first.eval(t, pos, vel, acc, jerk)
+        b = self._b
+        self.second.eval(t, b[0], b[1], b[2], b[3])
+        pos += b[0] - self.second.points[0]
+        vel += b[1]
+        acc += b[2]
+        jerk += b[3]
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """Positions at many times at once (allocates: for monitors)."""
+        return self.first.positions(t) + self.second.positions(t) - self.second.points[0]
+
+
 def _sample_times(t_knots: np.ndarray, per_segment: int) -> np.ndarray:
     """Times [s] ``per_segment`` per segment over the moving part of a plan (for its peak rates)."""
     return np.concatenate([np.linspace(a, b, per_segment, endpoint=False) for a, b in itertools.pairwise(t_knots)])
@@ -157,13 +201,21 @@ class JointTrajectory:
 
     def peak_rates(self, per_segment: int = 500) -> tuple[np.ndarray, np.ndarray]:
         """Per joint the plan's peak |θ̇_d| [rad/s or m/s] and |θ̈_d| [/s²], sampled ``per_segment``
-        times per segment (not for the cycle: it overwrites the sample arrays)."""
-        v, a = np.zeros(self.dof), np.zeros(self.dof)
-        for t in _sample_times(self._pq.t_knots, per_segment):
-            self.sample(float(t))
-            np.maximum(v, np.abs(self.vel), out=v)
-            np.maximum(a, np.abs(self.acc), out=a)
-        return v, a
+        times per segment (not for the cycle: it allocates)."""
+        return piece_peak_rates(self._pq, per_segment)
+
+
+def piece_peak_rates(piece: _PiecewiseQuintic | Overlap, per_segment: int = 500) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint the peak |velocity| and |acceleration| of quintic segments, sampled ``per_segment``
+    times per segment."""
+    dof = piece.points.shape[1]
+    v, a = np.zeros(dof), np.zeros(dof)
+    out = np.zeros((4, dof))
+    for t in _sample_times(piece.t_knots, per_segment):
+        piece.eval(float(t), *out)
+        np.maximum(v, np.abs(out[1]), out=v)
+        np.maximum(a, np.abs(out[2]), out=a)
+    return v, a
 
 
 class CartesianTrajectory:
