@@ -139,8 +139,8 @@ def test_the_viewer_shows_the_recording_beside_the_replay(tmp_path: Path) -> Non
     assert replayed["replay"]["identical"]
     rows, _, _, _ = read_rows(out)
     for i in range(6):
-        assert rows[f"/{bp.joint(i)}/torque/recorded"] == recorded["servo_cycles"]
-        assert rows[f"/{bp.joint(i)}/position/recorded"] == recorded["servo_cycles"]
+        for plot in ("position", "velocity", "error", "torque"):
+            assert rows[f"/{bp.joint(i)}/{plot}/recorded"] == recorded["servo_cycles"]
         assert rows[f"/{bp.joint(i)}/torque"] == replayed["servo_cycles"]
 
 

@@ -436,9 +436,9 @@ class Recorder:
             self._series(bp.FORCE_PHASE, ["phase"], [C_DEMAND])
 
     def log_recorded(self, rec: Recording) -> None:
-        """A replay's recording beside it (``nasrem replay --rerun``): the recorded θ and τ of every joint
-        as series of their own under each joint's position and torque plots, on the servo_cycle and
-        sim_time timelines, so recorded and replayed show on one timeline."""
+        """A replay's recording beside it (``nasrem replay --rerun``): the recorded θ, θ̇, θ_d − θ and τ of
+        every joint as series of their own under each joint's position, velocity, error and torque
+        plots, on the servo_cycle and sim_time timelines, so recorded and replayed show on one timeline."""
         have = rec.present["servo"]
         b = rec.streams["servo"][have]
         if not len(b):
@@ -449,12 +449,17 @@ class Recorder:
             rr.TimeColumn("servo_cycle", sequence=ticks),
             rr.TimeColumn("sim_time", duration=sim.astype(np.int64).astype("timedelta64[ns]")),
         ]
+        series = {
+            "position": ("θ recorded", b["q"]),
+            "velocity": ("θ̇ recorded", b["qd"]),
+            "error": ("θ_d − θ recorded", b["q_d"] - b["q"]),
+            "torque": ("τ recorded", b["tau"]),
+        }
         for i in range(self.dof):
             j = bp.joint(i)
-            self._series(f"{j}/position/recorded", ["θ recorded"], [C_RAW])
-            self._series(f"{j}/torque/recorded", ["τ recorded"], [C_RAW])
-            self.rec.send_columns(f"{j}/position/recorded", times, _scalars(b["q"][:, i]))
-            self.rec.send_columns(f"{j}/torque/recorded", times, _scalars(b["tau"][:, i]))
+            for plot, (name, values) in series.items():
+                self._series(f"{j}/{plot}/recorded", [name], [C_RAW])
+                self.rec.send_columns(f"{j}/{plot}/recorded", times, _scalars(values[:, i]))
 
     # -- C_z ---------------------------------------------------------------------------------------
     def _log_cz_transform(self) -> None:
