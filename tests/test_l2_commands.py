@@ -292,18 +292,24 @@ def test_a_client_blends_one_move_into_the_next_and_a_blend_over_the_limits_runs
         assert until(lambda: arm.state().mode == "running")
         start = arm.state().q
         hist = ns.gds.ring_reader("hist.servo", start="now")
-        d = np.array([0.2, 0.15, -0.2, 0.2, -0.2, 0.2])  # [rad] within the limits from the idle start
-        first = arm.move_joints(start + d, duration=1.0, blend=True)
-        second = arm.move_joints(start + 2 * d, duration=1.0)
-        assert first.status == "accepted" and "joins command" in second.message, second.message
-        assert [first.wait(60), second.wait(60)] == ["done", "done"]
+        d = np.array([0.1, 0.1, -0.1, 0.1, -0.1, 0.1])  # [rad] within the limits from the idle start
+        # A slow move first, so that the blended pair is queued well before the plan reaches it
+        # (however fast the node set is stepped against this thread).
+        away = arm.move_joints(start - d, duration=4.0)
+        first = arm.move_joints(start, duration=1.0, blend=True)
+        second = arm.move_joints(start + d, duration=1.0)
+        assert first.status in ("accepted", "active") and "joins command" in second.message, second.message
+        assert [away.wait(60), first.wait(60), second.wait(60)] == ["done"] * 3
         buf = hist.new_buffer(1 << 15)
         n, lost = hist.read_new(buf)
-        moving = np.flatnonzero(np.abs(buf["qd_d"][:n, 0]) > 1e-9)
-        qd_d = buf["qd_d"][moving[0] : moving[-1] + 1, 0]
-        # One motion of 1.5 s instead of two of 1 s with a stop between.
-        assert lost == 0 and abs(len(qd_d) - 1500) <= 2 and qd_d[400:-400].min() > 0.34
-        assert np.abs(arm.state().q - (start + 2 * d)).max() < 5e-3
+        forward = np.abs(buf["qd_d"][:n, 0]) > 1e-9
+        forward &= buf["qd_d"][:n, 0] > 0  # the pair (the first move goes the other way)
+        ticks = np.flatnonzero(forward)
+        qd_d = buf["qd_d"][ticks[0] : ticks[-1] + 1, 0]
+        # One motion of 1.5 s instead of two of 1 s with a stop between (peak 1.875 x 0.1 rad/s).
+        assert lost == 0 and forward[ticks[0] : ticks[-1] + 1].all() and abs(len(qd_d) - 1500) <= 2
+        assert qd_d[400:-400].min() > 0.17
+        assert np.abs(arm.state().q - (start + d)).max() < 5e-3
         # Near the velocity limit (the wrist's last joint at 2.85 of its 3 rad/s) the overlap would need
         # 1.125 times as much: the next move is accepted from rest, and says why.
         wrist = np.array([0, 0, 0, 0, 0, 0.76])

@@ -1,9 +1,11 @@
 """The body of every node process: set up, attach, configure, wait for the start, cycle, shut down.
 
-:func:`run_node` is the target the supervisor starts in a fresh interpreter (``multiprocessing``
-``spawn``). The process dies with the supervisor: ``PR_SET_PDEATHSIG`` delivers SIGTERM when the
-supervisor dies (even by ``kill -9``), and, as a second line, the loop compares ``os.getppid()`` with
-the supervisor's pid every :data:`PPID_CHECK_NS` and while waiting. SIGTERM sets a stop flag; every
+:func:`run_node` is the target the supervisor starts from its fork server (``multiprocessing``
+``forkserver``, :mod:`nasrem.runtime.fork_server`: a fresh interpreter with the node modules
+imported, which dies with the supervisor). The process dies with its parent, the fork server:
+``PR_SET_PDEATHSIG`` delivers SIGTERM when it dies (the supervisor's death, even by ``kill -9``, kills
+it), and, as a second line, the loop compares ``os.getppid()`` with the fork server's pid every
+:data:`PPID_CHECK_NS` and while waiting. SIGTERM sets a stop flag; every
 wait in the clocks returns on it within one period or one heartbeat interval. SIGINT is ignored:
 Ctrl-C in a terminal reaches the whole process group, and the supervisor stops the nodes in order.
 
@@ -64,7 +66,10 @@ class ChildParams:
         layout: the full layout (with stats and supervisor records).
         clock: ``"realtime"`` or ``"lockstep"``.
         base_period_ns: the run's base tick [ns].
-        supervisor_pid: pid of the parent; a different parent means the supervisor died.
+        parent_pid: pid of the parent, the fork server (:mod:`nasrem.runtime.fork_server`), which dies
+            with the supervisor; a different parent means the supervisor died.
+        cwd, sys_path, env: the supervisor's working directory, ``sys.path`` and environment when it
+            started the node (a fork server's children inherit its own, from when it started).
         restarts: times this node was restarted before.
         plan: the node's lockstep plan (lockstep only).
         heartbeat_interval_s: heartbeat while blocked (lockstep, start) [s].
@@ -74,7 +79,10 @@ class ChildParams:
     layout: Layout
     clock: str
     base_period_ns: int
-    supervisor_pid: int
+    parent_pid: int
+    cwd: str
+    sys_path: tuple[str, ...]
+    env: tuple[tuple[str, str], ...]
     restarts: int = 0
     plan: NodePlan | None = None
     heartbeat_interval_s: float = 0.1
@@ -101,11 +109,15 @@ def _run(spec: NodeSpec, params: ChildParams) -> int:
     signal.signal(signal.SIGTERM, _on_sigterm)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     rt.set_process_name(spec.name)
-    report = rt.setup_process(spec.rt)
+    report = rt.setup_process(spec.rt)  # (arms the parent-death signal)
     if report.problems and (spec.rt.priority is not None or spec.rt.cpus is not None):
         _say(spec.name, "real-time set-up: " + report.summary())
-    if os.getppid() != params.supervisor_pid:
-        return EXIT_OK  # the supervisor died before the death signal was armed
+    if os.getppid() != params.parent_pid:
+        return EXIT_OK  # the supervisor (and with it the fork server) died before the signal was armed
+    os.chdir(params.cwd)
+    sys.path[:] = params.sys_path
+    os.environ.clear()
+    os.environ.update(params.env)
     try:
         gds = GlobalDataSystem.attach(params.gds_name, params.layout, spec.name)
     except NasremError as exc:
@@ -119,7 +131,7 @@ def _run(spec: NodeSpec, params: ChildParams) -> int:
 
 def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, report: rt.RtReport) -> int:
     lockstep = params.clock == "lockstep"
-    sup_pid = params.supervisor_pid
+    sup_pid = params.parent_pid
     stats_name = stats_record_name(spec.name)
     prev_reader = gds.reader(stats_name)
     prev = prev_reader.new_value()

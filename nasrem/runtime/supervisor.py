@@ -5,15 +5,17 @@
     ... read results through sup.gds ...
     sup.close()                                                          # unlinks the segment
 
-Process model: ``multiprocessing`` with the ``spawn`` start method. Each node gets a fresh
-interpreter (no ``fork`` of a parent that may hold Pinocchio/MuJoCo/Rerun threads or locks), the
-:class:`NodeSpec` travels pickled (the node itself is built in the child from its ``"module:callable"``
-factory), ``sys.path`` and the working directory are carried over by ``spawn`` itself (so tests and
-scripts can use their own node modules), and each process has a sentinel the supervisor waits on.
-Children start with ``OMP/OPENBLAS/MKL_NUM_THREADS=1`` (unless set): one thread per node process, so
-signals reach the main thread and the 2 cores are shared only by the node set; lockstep children
-also get ``PYTHONHASHSEED=0``. The processes are daemonic (``multiprocessing`` terminates them if
-the supervisor's interpreter exits), so a node cannot itself start ``multiprocessing`` children.
+Process model: ``multiprocessing`` with the ``forkserver`` start method (:mod:`nasrem.runtime.fork_server`):
+one fresh interpreter imports the node modules once and forks each node from itself (no ``fork`` of
+a parent that may hold Pinocchio/MuJoCo/Rerun threads or locks; a node starts with its imports done).
+The :class:`NodeSpec` travels pickled (the node itself is built in the child from its
+``"module:callable"`` factory); ``sys.path``, the working directory and the environment of the moment
+travel with it (so tests and scripts can use their own node modules), and each process has a
+sentinel the supervisor waits on. Children run with ``OMP/OPENBLAS/MKL_NUM_THREADS=1`` (unless set):
+one thread per node process, so signals reach the main thread and the 2 cores are shared only by the
+node set; and ``PYTHONHASHSEED=0`` (lockstep runs need it). The processes are daemonic
+(``multiprocessing`` terminates them if the supervisor's interpreter exits), so a node cannot itself
+start ``multiprocessing`` children.
 
 Watching: every ``poll()`` checks each process (alive? exit code?) and the heartbeat in its stats
 record. A dead process, or a RUNNING one whose heartbeat is older than its policy's hang timeout
@@ -41,7 +43,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from types import FrameType, TracebackType
 from typing import Any
@@ -54,12 +56,12 @@ from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.layout import Layout
 from nasrem.gds.record import RecordReader, RecordWriter
 from nasrem.runtime.control import SUPERVISOR_RECORD, RunState, supervisor_record_spec
+from nasrem.runtime.fork_server import SERVER_ENV, fork_server_context
 from nasrem.runtime.lockstep import LockstepPlan, last_due
 from nasrem.runtime.runner import ChildParams, run_node
 from nasrem.runtime.spec import NodeSpec
 from nasrem.runtime.stats import NodeState, percentiles_from_histogram, stats_record_name, stats_record_spec
 
-_CHILD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Lead time between the start signal and the first real-time deadline [ns].
 START_LEAD_NS = 20_000_000
 
@@ -126,21 +128,6 @@ class _Handle:
 
 def _default_log(message: str) -> None:
     print(f"nasrem supervisor: {message}", file=sys.stderr, flush=True)
-
-
-@contextlib.contextmanager
-def _child_environment(extra: dict[str, str]) -> Iterator[None]:
-    saved = {k: os.environ.get(k) for k in extra}
-    for k, v in extra.items():
-        os.environ.setdefault(k, v)
-    try:
-        yield
-    finally:
-        for k, old in saved.items():
-            if old is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = old
 
 
 class Supervisor:
@@ -217,7 +204,8 @@ class Supervisor:
         self._on_created = on_created
         self._handles = [_Handle(s, i) for i, s in enumerate(specs)]
         self._by_name = {h.spec.name: h for h in self._handles}
-        self._ctx = multiprocessing.get_context("spawn")
+        self._ctx: Any = None  # the fork server's context and pid (at the first start of a node)
+        self._parent_pid = 0
         self._gds: GlobalDataSystem | None = None
         self._sup_writer: RecordWriter | None = None
         self._started = False
@@ -319,21 +307,22 @@ class Supervisor:
         )
 
     def _spawn(self, h: _Handle) -> None:
+        # (Started at the first node; started again, with the same set-up, if it has died.)
+        self._ctx, self._parent_pid = fork_server_context([spec.factory.partition(":")[0] for spec in self.specs])
         params = ChildParams(
             gds_name=self.gds.name,
             layout=self.layout,
             clock=self.clock,
             base_period_ns=self.base_period_ns,
-            supervisor_pid=os.getpid(),
+            parent_pid=self._parent_pid,
+            cwd=os.getcwd(),
+            sys_path=tuple(sys.path),
+            env=tuple({**SERVER_ENV, **os.environ}.items()),
             restarts=h.restarts,
             plan=None if self.plan is None else self.plan.nodes[h.spec.name],
         )
-        env = dict(_CHILD_ENV)
-        if self.clock == "lockstep":
-            env["PYTHONHASHSEED"] = "0"
         p = self._ctx.Process(target=run_node, args=(h.spec, params), name=f"nasrem-{h.spec.name}", daemon=True)
-        with _child_environment(env):
-            p.start()
+        p.start()
         h.process = p
         h.started_ns = time.monotonic_ns()
         h.restart_at_ns = None
