@@ -78,3 +78,25 @@ def test_five_centimetres_along_the_tools_z_from_a_turned_start() -> None:
     assert lateral.max() < 1e-3
     turn = max(np.arccos(np.clip((np.trace(T0[:3, :3].T @ T[:3, :3]) - 1) / 2, -1, 1)) for T in poses)
     assert turn < 2e-3  # the orientation stays the start's (1.03 mrad measured)
+
+
+# ---- a configured Cartesian plan is followed by inverse kinematics before any process starts ----------
+def _check(*overrides: str) -> None:
+    from nasrem.run.robot_check import check_before_the_first_torque
+
+    cfg = load_config(ROOT / "configs" / "puma_cartesian.yaml", list(overrides))
+    check_before_the_first_torque({**cfg, "robot_check": False})
+
+
+def test_a_cartesian_plan_through_a_singularity_or_too_fast_is_refused_naming_its_waypoints() -> None:
+    """From puma_cartesian.yaml's own start (elbow bent to -1.9 rad, wrist flipped) 5 cm along the
+    tool's z runs the elbow straight: refused (it ran with 7 mm RMS tool error before); from the turned
+    start Q0 the same line is accepted; the shipped plan twenty times faster needs joint speeds beyond
+    the PUMA's limits."""
+    along_z = ["td.C_z.kind=end_effector", "td.trajectory.waypoints=[[0, 0, 0, 0, 0, 0], [0, 0, 0.05, 0, 0, 0]]"]
+    with pytest.raises(ConfigError, match=r"td\.trajectory\.waypoints.*at 1\.\d\d s .*singularity"):
+        _check(*along_z)
+    _check(*along_z, f"plant.initial_q={Q0}")
+    _check()
+    with pytest.raises(ConfigError, match=r"td\.trajectory\.waypoints: at \d\.\d\d s the plan needs joint"):
+        _check("td.trajectory.segment_s=[0.1]")

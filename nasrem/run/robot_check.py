@@ -35,9 +35,10 @@ import numpy as np
 from nasrem.config.sections import run_sections
 from nasrem.description.mjcf import WRIST_SITE, load_plant
 from nasrem.description.robot_description import RobotDescription
-from nasrem.errors import ConfigError
-from nasrem.initial import with_start_configuration
-from nasrem.td.planner import make_trajectory
+from nasrem.errors import ConfigError, KinematicsError
+from nasrem.initial import coordinate_system, with_start_configuration
+from nasrem.td.planner import CartesianTrajectory, make_trajectory
+from nasrem.wm.kinematics import CzKinematics, solve_ik
 from nasrem.wm.representations import so3_log
 from nasrem.wm.robot import JACOBIAN_FRAMES, Robot
 
@@ -190,11 +191,68 @@ def check_plan_rates(cfg: dict[str, Any], desc: RobotDescription) -> None:
             )
 
 
+#: A Cartesian plan is followed by inverse kinematics every this long [s] of it.
+CARTESIAN_PLAN_STEP_S = 0.02
+
+
+def check_cartesian_plan(cfg: dict[str, Any], desc: RobotDescription) -> None:
+    """A Cartesian plan followed by the arm: its pose every :data:`CARTESIAN_PLAN_STEP_S` solved by
+    inverse kinematics, each seeded by the last from the start configuration. Each pose must be
+    reachable, the joints within their limits, and the joint speeds and accelerations the path needs
+    (finite differences of the solutions) within the description's limits: a path through or near a
+    singularity needs joint speeds beyond them, and the control laws would chase it at their torque
+    limits. ConfigError naming ``td.trajectory.waypoints`` otherwise. (For a redundant arm the
+    solutions are one way of following the path; the executor's posture task may choose another.)"""
+    sections = run_sections(cfg)
+    traj = make_trajectory(sections.td.trajectory)
+    if not isinstance(traj, CartesianTrajectory):
+        return
+    robot = Robot.load(cfg["robot"])
+    kin = CzKinematics(robot, coordinate_system(robot, sections.td.C_z))
+    q = np.asarray(with_start_configuration(cfg)["start_q"], dtype=float)
+    lo, hi = desc.position_limits()
+    names = desc.joint_names()
+    dt = CARTESIAN_PLAN_STEP_S
+    times = np.arange(0.0, traj.duration_s + dt, dt)
+    path = np.zeros((len(times), desc.dof))
+    key = "td.trajectory.waypoints"
+    for k, t in enumerate(times):
+        traj.sample(float(t))
+        try:
+            q = solve_ik(kin, traj.T, q, tol=1e-9)
+        except KinematicsError:
+            raise ConfigError(
+                key,
+                f"the plan's pose at {t:.2f} s is out of {desc.name}'s reach "
+                "(or at a singularity, where its inverse kinematics does not converge)",
+            ) from None
+        out = np.flatnonzero((q < lo) | (q > hi))
+        if out.size:
+            i = int(out[0])
+            raise ConfigError(key, f"at {t:.2f} s the plan takes {names[i]} to {q[i]:.3g}, outside its limits")
+        path[k] = q
+    v = np.diff(path, axis=0) / dt
+    a = np.diff(v, axis=0) / dt
+    for what, rates, limits, unit in (
+        ("speed", v, desc.velocity_limits(), "/s"),
+        ("acceleration", a, desc.acceleration_limits(), "/s²"),
+    ):
+        over = np.argwhere(np.abs(rates) > limits * (1 + 1e-9))
+        if over.size:
+            k, i = (int(x) for x in over[0])
+            raise ConfigError(
+                key,
+                f"at {times[k]:.2f} s the plan needs {names[i]} at {abs(rates[k, i]):.3g}{unit} of {what}, beyond "
+                f"its limit {limits[i]:.3g}{unit}: the path passes a singularity, or it is too fast",
+            )
+
+
 def check_before_the_first_torque(cfg: dict[str, Any], desc: RobotDescription | None = None) -> None:
-    """The plan against the robot's rate limits, then the robot's self-test (ConfigError, exit 2, on the
-    first failed check)."""
+    """The plan against the robot's rate limits (a Cartesian plan through the arm's inverse kinematics),
+    then the robot's self-test (ConfigError, exit 2, on the first failed check)."""
     desc = desc or RobotDescription.load(cfg["robot"])
     check_plan_rates(cfg, desc)
+    check_cartesian_plan(cfg, desc)
     if not cfg.get("robot_check", True):
         return
     q0 = np.asarray(with_start_configuration(cfg)["start_q"], dtype=float)
