@@ -132,7 +132,13 @@ def test_realtime_bench_measures_the_executor_next_to_its_references() -> None:
 def test_goals_say_met_missed_and_how_far_off() -> None:
     spread = {"median": 0.01}
     report = {
-        "ratios": {"wm_kinematics_vs_pinocchio": 3.0, "gds_handoff_vs_pipe": 0.2, "lateness_p99_vs_cyclictest": 4.0},
+        "ratios": {
+            "wm_kinematics_vs_pinocchio": 3.0,
+            "gds_handoff_vs_pipe": 0.2,
+            "lateness_p99_vs_cyclictest": 4.0,
+            "lockstep_vs_inprocess": 0.4,
+            "lockstep_cycles_x_probe_ns": 500_000,
+        },
         "lockstep_cycles_per_s": 2500.0,
         "realtime": {
             "executor_miss_rate": spread,
@@ -152,6 +158,16 @@ def test_goals_say_met_missed_and_how_far_off() -> None:
     assert goals["lockstep_cycles_per_s"]["off_by"] == pytest.approx(2.0)
     assert goals["realtime.executor_miss_rate"]["met"] is False
     assert goals["realtime.executor_max_consecutive_misses"]["met"] is True
+    assert goals["ratios.lockstep_vs_inprocess"]["met"] is False
+    assert goals["ratios.lockstep_vs_inprocess"]["off_by"] == pytest.approx(2.0)
+    assert goals["ratios.lockstep_cycles_x_probe_ns"]["met"] is True
+
+
+def test_the_interpreter_probe_times_a_bare_loop() -> None:
+    from nasrem.bench.machine import interpreter_probe_ns
+
+    ns = interpreter_probe_ns(20_000, 3)
+    assert 0.1 < ns < 10_000  # [ns per iteration]: any host, however loaded
 
 
 @pytest.mark.parametrize(

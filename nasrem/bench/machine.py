@@ -12,8 +12,33 @@ from typing import Any
 
 import numpy as np
 
-
 # -- helpers ---------------------------------------------------------------------------------------
+#: The probe: a bare loop at module level, as ``python -c`` runs it (globals; in a function, with
+#: locals, the same loop takes about half as long).
+_PROBE = """
+t0 = perf_counter_ns()
+x = 0
+for _ in range(n):
+    x += 1
+ns = (perf_counter_ns() - t0) / n
+"""
+
+
+def interpreter_probe_ns(iterations: int = 2_000_000, repeats: int = 5) -> float:
+    """This host's interpreter speed now: ns per iteration of a bare ``x += 1`` loop (:data:`_PROBE`),
+    the fastest of ``repeats`` (the same interpreter has run it 3-8x slower from one hour to the next
+    here, so absolute figures are printed beside it)."""
+    import time
+
+    code = compile(_PROBE, "<interpreter probe>", "exec")
+    best = math.inf
+    for _ in range(repeats):
+        scope: dict[str, Any] = {"perf_counter_ns": time.perf_counter_ns, "n": iterations}
+        exec(code, scope)  # a fixed string: module-level code is what is measured
+        best = min(best, float(scope["ns"]))
+    return round(best, 2)
+
+
 def machine_description() -> dict[str, Any]:
     """Where the numbers were measured: CPU, cores, kernel, Python, load, and ``lscpu``'s key lines."""
     from nasrem.gds.bench import machine_info

@@ -83,6 +83,15 @@ def format_report(r: dict[str, Any]) -> str:
         f"[{_f(cps['min'], '.0f')}..{_f(cps['max'], '.0f')}] "
         f"(start-up excluded; {ls['duration_s']} s simulated per repeat)",
     ]
+    probe = r["machine"].get("interpreter_probe_ns")
+    if probe and "lockstep_vs_inprocess" in r.get("ratios", {}):
+        lines.append(
+            f"  {r['ratios']['lockstep_vs_inprocess']:.2f} of the same nodes stepped in one process "
+            f"({ls['one_process_ticks_per_s']['before']:.0f} / {ls['one_process_ticks_per_s']['after']:.0f} ticks/s, "
+            f"before / after); cycles/s × the interpreter probe ({probe['before_lockstep']:g} / "
+            f"{probe['after_lockstep']:g} ns per x += 1, before / after): "
+            f"{r['ratios']['lockstep_cycles_x_probe_ns']:.0f}"
+        )
     rt_ = r["realtime"]
     ref = rt_["reference"]
     lines += [

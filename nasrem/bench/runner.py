@@ -13,13 +13,18 @@ from nasrem.bench.goals import SERVO_CHAIN, BenchPlan, evaluate_goals
 from nasrem.bench.handoff import bench_gds
 from nasrem.bench.kinematics import bench_inverses, bench_kinematics
 from nasrem.bench.lockstep import bench_lockstep
-from nasrem.bench.machine import machine_description
+from nasrem.bench.machine import interpreter_probe_ns, machine_description
 from nasrem.bench.node_cycles import bench_node_cycles
 from nasrem.bench.realtime import bench_realtime
 from nasrem.bench.viewer import bench_viewer
 
 
 # -- the whole bench -------------------------------------------------------------------------------
+def _one_process_ticks_per_s(cfg: dict[str, Any], ticks: int) -> float:
+    """The run's nodes stepped in this process (:func:`bench_node_cycles`): ticks per second."""
+    return float(bench_node_cycles(cfg, max(200, ticks // 2))["one_process_ticks_per_s"])
+
+
 def run_bench(
     cfg: dict[str, Any],
     plan: BenchPlan,
@@ -48,7 +53,14 @@ def run_bench(
     report["inverses"] = timed("inverses", lambda: bench_inverses(plan.kin_rounds, 4 * plan.kin_inner))
     report["node_cycles"] = timed("node_cycles", lambda: bench_node_cycles(cfg, plan.node_ticks))
     report["gds"] = timed("gds", lambda: bench_gds(plan.handoff_n, plan.repeats))
+    # The host's speed moves: the interpreter probe and the same nodes stepped in one process are taken
+    # just before and just after the lockstep runs, and the lockstep figures are set against their means.
+    probes, one_process = [interpreter_probe_ns()], [_one_process_ticks_per_s(cfg, plan.node_ticks)]
     report["lockstep"] = timed("lockstep", lambda: bench_lockstep(cfg, plan.lockstep_s, plan.repeats))
+    probes.append(interpreter_probe_ns())
+    one_process.append(_one_process_ticks_per_s(cfg, plan.node_ticks))
+    report["machine"]["interpreter_probe_ns"] = {"before_lockstep": probes[0], "after_lockstep": probes[1]}
+    report["lockstep"]["one_process_ticks_per_s"] = {"before": one_process[0], "after": one_process[1]}
     report["realtime"] = timed("realtime", lambda: bench_realtime(cfg, plan.realtime_s, plan.repeats, with_cyclictest))
     from nasrem.wm.bench import measure_world_model
 
@@ -68,7 +80,11 @@ def run_bench(
         "lateness_p99_vs_cyclictest": round(rt_["ratio_lateness_p99"]["median"], 3),
         "block_triangular_vs_sr": report["inverses"]["ratio"],
     }
-    report["lockstep_cycles_per_s"] = report["lockstep"]["cycles_per_s"]["median"]
+    report["lockstep_cycles_per_s"] = cps = report["lockstep"]["cycles_per_s"]["median"]
+    # The process split's cost: the multi-process lockstep run against the same nodes stepped in one
+    # process (node_cycles, this run); and the lockstep rate against the interpreter's speed.
+    report["ratios"]["lockstep_vs_inprocess"] = round(cps / (0.5 * (one_process[0] + one_process[1])), 3)
+    report["ratios"]["lockstep_cycles_x_probe_ns"] = round(cps * 0.5 * (probes[0] + probes[1]))
     report["latency_us"] = {
         "sensor_to_torque_p50": rt_["sensor_to_torque_p50_us"]["median"],
         "sensor_to_torque_p99": rt_["sensor_to_torque_p99_us"]["median"],
