@@ -55,6 +55,18 @@ def test_a_lockstep_recording_replays_bit_for_bit(tmp_path: Path, config: str) -
     assert replayed["servo_digest"] == recorded["servo_digest"]
 
 
+def test_a_run_whose_sp_filter_follows_tds_feedback_replays_bit_for_bit(tmp_path: Path) -> None:
+    """sp.retune adds lockstep inputs to the coordinator (TD's set point, SP's state): its requests to
+    SP come at the same ticks in the replay (the quiet filter from 0.05 s into the first dwell, the
+    configured one at the motion's start), so the replay is identical."""
+    path = tmp_path / "run.arrow"
+    recorded = _record("puma.yaml", path, ["sp.retune.enabled=true"], duration=0.7)
+    assert recorded["sp_requests"] == {"config": 1, "set": 0, "td_feedback": 2}
+    replayed = run_replay(str(path))
+    assert replayed["replay"]["identical"], replayed["replay"]["first_difference"]
+    assert replayed["sp_requests"] == recorded["sp_requests"]
+
+
 def test_changed_gains_differ_and_say_where(tmp_path: Path) -> None:
     path = tmp_path / "run.arrow"
     _record("puma.yaml", path)
