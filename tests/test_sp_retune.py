@@ -229,3 +229,20 @@ def test_the_retune_values_are_checked_like_any_key() -> None:
         load_config(PUMA, ["sp.retune.still_after_s=-1"])
     with pytest.raises(ConfigError, match=r"sp\.retune\.max_rest_speed_rad_s"):
         load_config(PUMA, ["sp.retune.max_rest_speed_rad_s=0"])
+
+
+@pytest.mark.slow
+def test_a_run_with_the_retune_says_how_many_requests_came_from_tds_feedback() -> None:
+    import subprocess
+    import sys
+
+    args = ["run", str(PUMA), "--lockstep", "--duration", "0.6", "--rerun", "off", "--quiet"]
+    out = subprocess.run(
+        [sys.executable, "-m", "nasrem", *args, "--set", "sp.retune.enabled=true"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=PUMA.parents[1],
+    )
+    assert out.returncode == 0, out.stderr
+    assert "SP requests (§2.1): 1 from the config, 0 from nasrem set, 2 from TD's feedback" in out.stdout

@@ -199,6 +199,13 @@ def print_summary_table(s: dict[str, Any], out: Any = sys.stdout) -> None:
         f"restarts {s['restarts']}",
         file=out,
     )
+    req = s.get("sp_requests") or {}
+    if req.get("set") or req.get("td_feedback"):  # (the config's one request is the default mode)
+        print(
+            f"  SP requests (§2.1): {req.get('config', 0)} from the config, {req.get('set', 0)} from nasrem set, "
+            f"{req.get('td_feedback', 0)} from TD's feedback (sp.retune)",
+            file=out,
+        )
     if sf["degraded"]:
         print(
             f"  DEGRADED: {sf['overload_events']} overload holds (the servo chain was starved); "
