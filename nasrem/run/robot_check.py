@@ -251,11 +251,12 @@ def check_before_the_first_torque(cfg: dict[str, Any], desc: RobotDescription | 
     """The plan against the robot's rate limits (a Cartesian plan through the arm's inverse kinematics),
     then the robot's self-test (ConfigError, exit 2, on the first failed check)."""
     desc = desc or RobotDescription.load(cfg["robot"])
+    cfg = with_start_configuration(cfg)  # (once: for a Cartesian plan an inverse-kinematics solve)
     check_plan_rates(cfg, desc)
     check_cartesian_plan(cfg, desc)
     if not cfg.get("robot_check", True):
         return
-    q0 = np.asarray(with_start_configuration(cfg)["start_q"], dtype=float)
+    q0 = np.asarray(cfg["start_q"], dtype=float)
     failed = [c for c in run_checks(desc, q0) if not c.ok]
     if failed:
         c = failed[0]

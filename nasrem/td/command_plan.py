@@ -79,6 +79,16 @@ class CommandPlan(JointTrajectory):
         self.end[:] = piece.points[-1]
         return t0
 
+    def last_peak_rates(self, per_segment: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per joint the peak |velocity| and |acceleration| of the last appended command, and of its
+        overlap with the one before if it was blended in (a hold there stops from those rates)."""
+        v, a = piece_peak_rates(self._pieces[-1], per_segment)
+        overlap = self._blends.get(len(self._pieces) - 2)
+        if overlap is not None:
+            ov, oa = piece_peak_rates(overlap, per_segment)
+            v, a = np.maximum(v, ov), np.maximum(a, oa)
+        return v, a
+
     def blended_after(self, i: int) -> Overlap | None:
         """The blend that joins command ``i`` (append order) to the next, if it was blended in."""
         return self._blends.get(i)
@@ -214,13 +224,7 @@ class CommandFollower:
                 p["rejected_id"] = cid  # the plan's end moved since it was validated (an abort)
             else:
                 plan.append(cid, points, v["durations"][: m - 1], pc.s, bool(v["blend_in"]))
-                traj = JointTrajectory(points.tolist(), v["durations"][: m - 1].tolist())
-                peak_v, peak_a = traj.peak_rates(100)
-                blend = plan.blended_after(plan.commands - 2)
-                if blend is not None:  # a hold in the blend stops from its rates
-                    bv, ba = piece_peak_rates(blend, 100)
-                    peak_v, peak_a = np.maximum(peak_v, bv), np.maximum(peak_a, ba)
-                ramp = stop_ramp_ticks(peak_v, peak_a, self.dt)
+                ramp = stop_ramp_ticks(*plan.last_peak_rates(100), self.dt)
                 self._ramps.append(ramp)
                 self.stop_ticks = max(self.stop_ticks, ramp)
                 p["taken_id"] = cid

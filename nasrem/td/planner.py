@@ -140,8 +140,7 @@ class Overlap:
     def __init__(self, first: _PiecewiseQuintic, second: _PiecewiseQuintic) -> None:
         self.first, self.second = first, second
         self.t_knots = np.array([second.t_knots[0], first.t_knots[-1]])
-        self.points = np.vstack([first.points[-1], first.points[-1]])
-        self.durations = np.array([self.t_knots[1] - self.t_knots[0]])
+        self.points = np.vstack([first.points[-1], first.points[-1]])  # (its shape: the dof)
         self._b = np.zeros((4, first.points.shape[1]))
 
     def eval(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:

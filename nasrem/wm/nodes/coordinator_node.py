@@ -32,7 +32,7 @@ from __future__ import annotations
 from typing import Any
 
 from nasrem.config.nodes import CoordinatorNodeConfig
-from nasrem.config.sections import RetuneConfig, SPConfig, run_sections, section_of
+from nasrem.config.sections import SPConfig, run_sections
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
@@ -120,8 +120,8 @@ class CoordinatorNode(Node):
         self.request.publish(-1, Status.OK)
         self.sp_ack = LatestValue(ctx.reader("sp.ack"))
         # A nasrem set sp.* waiting for SP's acknowledgement: (request id, key, value, the run document
-        # it makes, SP request id, the tick by which SP must have answered).
-        self.pending: tuple[int, str, Any, dict[str, Any], int, int] | None = None
+        # it makes and its sp section, SP request id, the tick by which SP must have answered).
+        self.pending: tuple[int, str, Any, dict[str, Any], SPConfig, int, int] | None = None
         self.ack_within_ticks = round(SP_ACK_TIMEOUT_S * self.rate_hz)
         # Ages in base ticks (every record carries its producer's tick): the same test in real time and
         # in lockstep, where wall-clock ages mean nothing.
@@ -175,7 +175,7 @@ class CoordinatorNode(Node):
         (§2: each request receives a status report; its status is SP's), or after ``SP_ACK_TIMEOUT_S``
         without one. One at a time: the next is read once this one is answered."""
         if self.pending is not None:
-            rid, key, value, new, sp_id, by_tick = self.pending
+            rid, key, value, new, sp, sp_id, by_tick = self.pending
             self.sp_ack.poll()
             ack = self.sp_ack.value
             if self.sp_ack.published and int(ack["request_id"]) == sp_id:
@@ -183,8 +183,7 @@ class CoordinatorNode(Node):
                 status = int(ack["status"])
                 said = bytes(ack["message"]).decode("utf-8", "replace")
                 if status == Status.OK:
-                    self.inbox.document = new
-                    self.sp = section_of(SPConfig, new["sp"])
+                    self.inbox.document, self.sp = new, sp
                     message = f"{key} = {value!r} applied by SP at tick {int(ack['tick'])} (request {sp_id})"
                 else:
                     message = f"{key} = {value!r} refused by SP: {said}"
@@ -206,24 +205,29 @@ class CoordinatorNode(Node):
             self.inbox.answer(rid, Status.ERROR, str(exc), tick)
             return
         if key.startswith("sp.retune"):  # World Modeling's own parameters: applied here
-            self._retune_set(rid, key, value, new, sp.retune, tick)
+            self._retune_set(rid, key, value, new, sp, tick)
             return
-        self.request_id += 1
-        sp_request_from_config(self.request.value, sp, self.rate_hz, self.request_id, REQUEST_FROM_SET)
-        self.request.publish(tick, Status.OK)
-        self.quiet = False  # the request carries sp.filter as configured; TD's feedback may quieten it again
-        self.pending = (rid, key, value, new, self.request_id, tick + self.ack_within_ticks)
+        # sp.filter as configured (not quiet): TD's feedback may quieten it again once SP has answered
+        self._send_request(sp, REQUEST_FROM_SET, False, tick)
+        self.pending = (rid, key, value, new, sp, self.request_id, tick + self.ack_within_ticks)
 
-    def _retune_set(self, rid: int, key: str, value: Any, new: dict[str, Any], retune: RetuneConfig, tick: int) -> None:
+    def _send_request(self, sp: SPConfig, origin: int, quiet: bool, tick: int) -> None:
+        """A new ``wm.sp_request`` from ``sp`` (``quiet``: with the filter's process noise at rest)."""
+        self.request_id += 1
+        sp_request_from_config(self.request.value, sp, self.rate_hz, self.request_id, origin, quiet)
+        self.request.publish(tick, Status.OK)
+        self.quiet = quiet
+
+    def _retune_set(self, rid: int, key: str, value: Any, new: dict[str, Any], sp: SPConfig, tick: int) -> None:
         """``nasrem set sp.retune.*``: its thresholds change at once; switching it on or off needs a
         restart (it changes the coordinator's lockstep inputs)."""
+        retune = sp.retune
         if retune.enabled != (self.retune is not None):
             self.inbox.answer(rid, Status.ERROR, f"{key}: sp.retune.enabled is fixed for a run; restart it", tick)
             return
         if self.retune is not None:
             self.retune.configure(retune, self.rate_hz)
-        self.inbox.document = new
-        self.sp = section_of(SPConfig, new["sp"])
+        self.inbox.document, self.sp = new, sp
         self.inbox.answer(rid, Status.OK, f"{key} = {value!r} applied by World Modeling at tick {tick}", tick)
 
     def _follow_feedback(self, tick: int) -> None:
@@ -237,12 +241,8 @@ class CoordinatorNode(Node):
         if not (self.feedback_setpoint.published and self.feedback_joints.published):
             return
         quiet = self.retune.update(tick, self.feedback_setpoint.value, self.feedback_joints.value)
-        if quiet == self.quiet:
-            return
-        self.quiet = quiet
-        self.request_id += 1
-        sp_request_from_config(self.request.value, self.sp, self.rate_hz, self.request_id, REQUEST_FROM_FEEDBACK, quiet)
-        self.request.publish(tick, Status.OK)
+        if quiet != self.quiet:
+            self._send_request(self.sp, REQUEST_FROM_FEEDBACK, quiet, tick)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self._serve_request(tick)
