@@ -13,10 +13,10 @@ from nasrem.runtime.testing import chain_layout, chain_specs
 TICKS = 1500
 
 
-def run_chain(slow_period_ticks: int = 4) -> dict[str, np.ndarray]:
+def run_chain(slow_period_ticks: int = 4, release_on_publish: bool = False) -> dict[str, np.ndarray]:
     sup = Supervisor(
         chain_layout(history_capacity=TICKS),
-        chain_specs(slow_period_ticks=slow_period_ticks),
+        chain_specs(slow_period_ticks=slow_period_ticks, release_on_publish=release_on_publish),
         clock="lockstep",
         max_ticks=TICKS,
         log=None,
@@ -65,3 +65,42 @@ def test_two_lockstep_runs_are_bit_identical() -> None:
     # A different slow period changes the outputs: the comparison above is not vacuous.
     c = run_chain(slow_period_ticks=5)
     assert c["history"].tobytes() != hist.tobytes()
+
+
+@pytest.mark.slow
+def test_readers_started_on_a_released_record_compute_the_same_run() -> None:
+    # Each stage starts on its upstream record's publication instead of the upstream's end of cycle
+    # (futex_waitv where the kernel has it): the same values, tick by tick, as the completion-only run.
+    a = run_chain()
+    b = run_chain(release_on_publish=True)
+    for key in a:
+        assert a[key].tobytes() == b[key].tobytes(), f"{key} differs with early release"
+
+
+@pytest.mark.slow
+def test_a_released_record_published_twice_in_a_cycle_fails_the_node() -> None:
+    # Its readers start on the first publish; a second one in the same cycle would race with them.
+    from nasrem.gds import Layout, RecordSpec
+    from nasrem.runtime import NodeSpec, RestartPolicy, Schedule
+    from nasrem.runtime.ports import Ports
+    from nasrem.runtime.testing import VEC
+
+    spec = NodeSpec(
+        "twice",
+        "nasrem.runtime.testing:TickCounter",
+        {"record": "twice.tick", "publishes": 2},
+        Schedule(1_000_000),
+        RestartPolicy(max_restarts=0),
+        ports=Ports(outputs=["twice.tick"], release_on_publish=["twice.tick"]),
+    )
+    sup = Supervisor(
+        Layout(records=[RecordSpec("twice.tick", VEC, "twice")]), [spec], clock="lockstep", max_ticks=50, log=None
+    )
+    try:
+        assert sup.run(duration_s=60.0) == 1
+        r = sup.gds.reader("stats.twice")
+        v = r.new_value()
+        r.read(v)
+        assert "twice.tick published 2 times in the cycle of tick 0" in v["error"].item().decode()
+    finally:
+        sup.close()

@@ -247,7 +247,7 @@ def test_lockstep_clock_waits_on_stats_cycles() -> None:
             {"up": Schedule(MS), "me": Schedule(2 * MS, inputs=[Input("up.x", 0)])},
             MS,
         )
-        deps = [(d, gds.reader(f"stats.{d.node}")) for d in plan.nodes["me"].deps if d.node == "up"]
+        deps = [(d, gds.reader(f"stats.{d.node}"), None) for d in plan.nodes["me"].deps if d.node == "up"]
         beat = threading.Event()
         beats = []
 

@@ -28,6 +28,11 @@ made only for records that have a blocking reader. A reader counts itself from i
 until it is closed, not around each wait: each ``ctypes`` system call costs 1.5-2 µs, and taking two of
 them out of every wait takes them off the hand-off latency. A reader killed without closing leaves
 the count too high, which only costs needless wake calls.
+
+Waiting for *any* of several words (:class:`AnyOf`) is one ``futex_waitv`` system call (Linux 5.16 and
+later): the waiter blocks on every word at once and returns when one of them changes, so a wait for
+"this record, or else its producer's end of cycle" needs no polling. Where the call is missing
+(:data:`FUTEX_WAITV_AVAILABLE` False) callers keep to single-word waits.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ import time
 _SYS_FUTEX = {"x86_64": 202, "amd64": 202, "aarch64": 98, "arm64": 98}.get(platform.machine().lower())
 
 FUTEX_WAIT_BITSET = 9
+FUTEX_WAKE_BITSET = 10
 FUTEX_WAKE = 1
 FUTEX_WAKE_OP = 5
 FUTEX_BITSET_MATCH_ANY = 0xFFFFFFFF
@@ -83,6 +89,52 @@ def _probe() -> bool:
 
 #: Whether futexes work here; without them waits poll with short sleeps.
 FUTEX_AVAILABLE = _probe()
+
+_SYS_FUTEX_WAITV = {"x86_64": 449, "amd64": 449, "aarch64": 449, "arm64": 449}.get(platform.machine().lower())
+_FUTEX2_SIZE_U32 = 0x02  # (no FUTEX2_PRIVATE: the words are in shared memory, keyed by their page)
+_CLOCK_MONOTONIC = 1
+
+
+class _WaitV(ctypes.Structure):
+    """``struct futex_waitv``: the expected value, the word's address, its size flags."""
+
+    _fields_ = [
+        ("val", ctypes.c_uint64),
+        ("uaddr", ctypes.c_uint64),
+        ("flags", ctypes.c_uint32),
+        ("rsv", ctypes.c_uint32),
+    ]
+
+
+# A function object of its own (``[]`` does not share the cached ``_libc.syscall``, whose argument
+# types are the futex call's).
+_syscall_waitv = _libc["syscall"]
+_syscall_waitv.restype = ctypes.c_long
+_syscall_waitv.argtypes = [ctypes.c_long, ctypes.c_void_p, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p, ctypes.c_int]
+
+
+def _waitv(waiters: ctypes.Array[_WaitV], n: int, ts: Timespec) -> int:
+    """One ``futex_waitv`` with an absolute CLOCK_MONOTONIC deadline: the index of the word that
+    woke us, or ``-errno``."""
+    r = _syscall_waitv(_SYS_FUTEX_WAITV, ctypes.addressof(waiters), n, 0, ctypes.addressof(ts), _CLOCK_MONOTONIC)
+    return r if r >= 0 else -ctypes.get_errno()
+
+
+def _probe_waitv() -> bool:
+    if not FUTEX_AVAILABLE or _SYS_FUTEX_WAITV is None:
+        return False
+    word = ctypes.c_uint32(0)
+    arr = (_WaitV * 1)()
+    arr[0].val, arr[0].uaddr, arr[0].flags = 1, ctypes.addressof(word), _FUTEX2_SIZE_U32
+    try:
+        r = _waitv(arr, 1, Timespec(0, 0))  # the word is 0, not 1: returns at once with EAGAIN
+    except (OSError, AttributeError):
+        return False
+    return r == -errno.EAGAIN
+
+
+#: Whether ``futex_waitv`` works here (Linux >= 5.16): :class:`AnyOf` needs it.
+FUTEX_WAITV_AVAILABLE = _probe_waitv()
 #: Poll interval used when futexes are unavailable or the mapping is read-only [s].
 POLL_INTERVAL_S = 50e-6
 
@@ -95,8 +147,17 @@ def full_fence() -> None:
     _fence_lock.release()
 
 
-def wait_until(addr: int, expected: int, deadline_ns: int, ts: Timespec) -> int:
-    """Block while the 32-bit word at ``addr`` equals ``expected``, until ``deadline_ns`` (monotonic).
+def cycle_bits(cycle: int) -> int:
+    """The wake bitset of a publish stamped ``cycle``: one of 31 bits by the cycle (every bit for a
+    negative cycle). A waiter for exactly that cycle waits on that bit alone (:func:`wait_until`'s
+    ``bits``), so a producer's publishes of other cycles do not wake it; a waiter for any publish
+    waits on every bit (``FUTEX_BITSET_MATCH_ANY``) and is woken by all."""
+    return FUTEX_BITSET_MATCH_ANY if cycle < 0 else 1 << (cycle % 31)
+
+
+def wait_until(addr: int, expected: int, deadline_ns: int, ts: Timespec, bits: int = FUTEX_BITSET_MATCH_ANY) -> int:
+    """Block while the 32-bit word at ``addr`` equals ``expected``, until ``deadline_ns`` (monotonic);
+    ``bits``: the wakes to answer (:func:`cycle_bits`; default: every one).
 
     Returns 0 when woken or when the word already differed, ``errno.ETIMEDOUT`` at the deadline,
     ``errno.EINTR`` when a signal interrupted the wait. Spurious returns are possible: callers
@@ -112,19 +173,19 @@ def wait_until(addr: int, expected: int, deadline_ns: int, ts: Timespec) -> int:
         deadline_ns = 0
     ts.tv_sec = deadline_ns // 1_000_000_000
     ts.tv_nsec = deadline_ns % 1_000_000_000
-    r = _syscall(
-        _SYS_FUTEX, addr, FUTEX_WAIT_BITSET, expected & LOW32, ctypes.addressof(ts), None, FUTEX_BITSET_MATCH_ANY
-    )
+    r = _syscall(_SYS_FUTEX, addr, FUTEX_WAIT_BITSET, expected & LOW32, ctypes.addressof(ts), None, bits)
     if r == 0:
         return 0
     e = ctypes.get_errno()
     return 0 if e == errno.EAGAIN else e
 
 
-def wake_all(addr: int) -> None:
-    """Wake every process blocked on the futex word at ``addr``."""
-    if FUTEX_AVAILABLE:
-        _syscall(_SYS_FUTEX, addr, FUTEX_WAKE, _INT_MAX, None, None, 0)
+def wake_all(addr: int, bits: int = FUTEX_BITSET_MATCH_ANY) -> int:
+    """Wake every process blocked on the futex word at ``addr`` whose wait answers ``bits``
+    (default: all of them); returns how many were woken (0 without futex support)."""
+    if not FUTEX_AVAILABLE:
+        return 0
+    return max(0, int(_syscall(_SYS_FUTEX, addr, FUTEX_WAKE_BITSET, _INT_MAX, None, None, bits)))
 
 
 def atomic_add(scratch_addr: int, addr: int, delta: int) -> bool:
@@ -139,3 +200,41 @@ def atomic_add(scratch_addr: int, addr: int, delta: int) -> bool:
     op = (_FUTEX_OP_ADD << 28) | ((delta & 0xFFF) << 12)
     r = _syscall(_SYS_FUTEX, scratch_addr, FUTEX_WAKE_OP, 0, None, addr, op)
     return r >= 0
+
+
+class AnyOf:
+    """A wait on several 32-bit futex words at once (``futex_waitv``); built once, reused per wait.
+
+    Args:
+        addrs: the words' addresses (in writable shared mappings, as for :func:`wait_until`).
+    """
+
+    def __init__(self, addrs: list[int]) -> None:
+        if not FUTEX_WAITV_AVAILABLE:
+            raise OSError(errno.ENOSYS, "futex_waitv is not available on this kernel")
+        if not 1 <= len(addrs) <= 128:
+            raise ValueError(f"futex_waitv takes 1 to 128 words, got {len(addrs)}")
+        self._n = len(addrs)
+        self._w = (_WaitV * self._n)()
+        for i, a in enumerate(addrs):
+            self._w[i].uaddr = a
+            self._w[i].flags = _FUTEX2_SIZE_U32
+        self._ts = Timespec()
+
+    def wait_until(self, expected: list[int], deadline_ns: int) -> int:
+        """Block while every word ``i`` equals ``expected[i]`` (low 32 bits), until ``deadline_ns``.
+
+        Returns 0 when woken or when a word already differed, ``errno.ETIMEDOUT`` at the deadline,
+        ``errno.EINTR`` on a signal. Callers re-check their condition (spurious returns are possible).
+        """
+        w = self._w
+        for i in range(self._n):
+            w[i].val = expected[i] & LOW32
+        if deadline_ns < 0:
+            deadline_ns = 0
+        self._ts.tv_sec = deadline_ns // 1_000_000_000
+        self._ts.tv_nsec = deadline_ns % 1_000_000_000
+        r = _waitv(w, self._n, self._ts)
+        if r >= 0 or r == -errno.EAGAIN:
+            return 0
+        return -r

@@ -55,7 +55,7 @@ import os
 import platform
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -109,10 +109,12 @@ def wait_word(
     ts: futex.Timespec,
     can_block: bool,
     seqlock: bool,
+    bits: int = futex.FUTEX_BITSET_MATCH_ANY,
 ) -> int:
     """Block until word ``index`` of ``cb`` is > ``threshold`` or the deadline [ns, monotonic].
 
     With ``seqlock`` the word is a sequence number and odd values (write in progress) do not count.
+    ``bits``: the publishes that wake the wait (:func:`~nasrem.gds.futex.cycle_bits`; default: all).
     Returns the last value seen. With ``can_block`` False (read-only mapping or no futex support) it
     polls with short sleeps.
     """
@@ -135,7 +137,7 @@ def wait_word(
         v = q[index]
         if v > threshold and not v & odd_mask:
             return v
-        r = futex.wait_until(cb.addr + 8 * index, v, deadline_ns, ts)
+        r = futex.wait_until(cb.addr + 8 * index, v, deadline_ns, ts, bits)
         if r == errno.ETIMEDOUT or r == errno.EINTR:
             return q[index]
         if r:  # an unexpected futex error: degrade to polling rather than spin
@@ -203,7 +205,7 @@ class RecordWriter:
         self._seq = s
         futex.full_fence()
         if self._u32[0]:
-            futex.wake_all(self._seq_addr)
+            futex.wake_all(self._seq_addr, futex.cycle_bits(cycle))
         return s
 
     def close(self) -> None:
@@ -389,8 +391,15 @@ class RecordReader:
         v = wait_word(self._cb, _SEQ, seq, deadline_ns, self._ts, self._can_block, True)
         return v - (v & 1)
 
-    def wait_cycle_until(self, cycle: int, deadline_ns: int) -> int:
-        """Block until the published cycle is >= ``cycle`` or the deadline [ns]; returns the cycle seen."""
+    def wait_cycle_until(self, cycle: int, deadline_ns: int, exact: bool = False) -> int:
+        """Block until the published cycle is >= ``cycle`` or the deadline [ns]; returns the cycle seen.
+
+        ``exact``: the producer publishes ``cycle`` itself on its way (its cycles are consecutive on a
+        grid that ``cycle`` is on, as a lockstep node's completed ticks): the wait is then woken by that
+        publish only, not by every earlier one (a slow node waiting on the servo chain sleeps through
+        the ticks in between). Else every publish wakes it to look.
+        """
+        bits = futex.cycle_bits(cycle) if exact else futex.FUTEX_BITSET_MATCH_ANY
         while True:
             s = self._q[_SEQ]
             c = self.cycle()
@@ -398,7 +407,7 @@ class RecordReader:
                 return c
             if time.monotonic_ns() >= deadline_ns:
                 return c
-            v = wait_word(self._cb, _SEQ, s - (s & 1), deadline_ns, self._ts, self._can_block, True)
+            v = wait_word(self._cb, _SEQ, s - (s & 1), deadline_ns, self._ts, self._can_block, True, bits)
             if v <= s:  # timed out or interrupted
                 c = self.cycle()
                 return c
@@ -411,3 +420,42 @@ class RecordReader:
             self._out_mv = None
             self._out = None
         self._cb.release()
+
+
+class AnyPublish:
+    """A wait for the next publish of any of several records: one ``futex_waitv`` on their sequence
+    words (:class:`nasrem.gds.futex.AnyOf`), so a reader can block until "this record, or that one"
+    without polling. Needs blocking readers and ``futex_waitv`` (:meth:`available`).
+
+    Use::
+
+        seqs = group.snapshot()          # before checking the condition
+        if not condition():
+            group.wait_until(seqs, deadline_ns)
+    """
+
+    def __init__(self, readers: Sequence[RecordReader]) -> None:
+        if not self.available(readers):
+            raise GdsError("a wait on several records needs blocking readers and futex_waitv")
+        for r in readers:
+            r._cb.register_waiter()
+        self._q = [r._cb.q for r in readers]
+        self._seqs = [0] * len(readers)
+        self._any = futex.AnyOf([r._cb.addr for r in readers])
+
+    @staticmethod
+    def available(readers: Sequence[RecordReader]) -> bool:
+        """Whether these readers can wait together here (writable mappings, ``futex_waitv``)."""
+        return futex.FUTEX_WAITV_AVAILABLE and bool(readers) and all(r._can_block for r in readers)
+
+    def snapshot(self) -> list[int]:
+        """The records' sequence numbers now (a list reused by every call)."""
+        seqs = self._seqs
+        for i, q in enumerate(self._q):
+            seqs[i] = q[_SEQ]
+        return seqs
+
+    def wait_until(self, seqs: list[int], deadline_ns: int) -> None:
+        """Block until one record's sequence number differs from ``seqs`` or the deadline [ns]
+        (returns early on a signal, too)."""
+        self._any.wait_until(seqs, deadline_ns)

@@ -78,6 +78,7 @@ class ArmNode(Node):
             inputs=[Input("td.command", 1)],
             watches=["fault.sensor"],
             outputs=["hw.sensors", "hist.hw", "hist.sensors"],
+            release_on_publish=["hw.sensors"],
         )
 
     def configure(self, ctx: NodeContext) -> None:

@@ -39,6 +39,7 @@ class ReplaySourceNode(Node):
             inputs=[Input("td.command", 1)],
             watches=["fault.sensor", "replay.control"],  # (the control: --step)
             outputs=["hw.sensors", "hist.hw", "hist.sensors"],
+            release_on_publish=["hw.sensors"],
         )
 
     def configure(self, ctx: NodeContext) -> None:

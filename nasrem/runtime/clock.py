@@ -19,7 +19,7 @@ import errno
 import time
 from collections.abc import Callable, Sequence
 
-from nasrem.gds.record import RecordReader
+from nasrem.gds.record import AnyPublish, RecordReader
 from nasrem.runtime import rt
 from nasrem.runtime.lockstep import Dependency, NodePlan
 from nasrem.runtime.schedule import Schedule
@@ -175,7 +175,11 @@ class LockstepClock:
     """The simulated arm's tick drives every node: wait for the dependencies of tick k, then run it.
 
     ``deps`` pairs each :class:`Dependency` of the node's :class:`NodePlan` with a reader of the
-    ``stats.<node>`` record of the node it depends on. While blocked, the clock calls ``heartbeat``
+    ``stats.<node>`` record of the node it depends on, and for a dependency ``via`` a record its
+    producer releases on publish, a reader of that record too (None: wait for the completion only,
+    also where ``futex_waitv`` is missing). Such a dependency is met when the record carries the tick
+    required or the producer completed it, whichever comes first: one wait on both records
+    (:class:`~nasrem.gds.record.AnyPublish`). While blocked, the clock calls ``heartbeat``
     every ``heartbeat_interval_ns`` so the supervisor can tell waiting from hanging. ``lateness_ns``
     here is the time spent waiting for the dependencies. No deadlines, no misses.
     """
@@ -185,7 +189,7 @@ class LockstepClock:
     def __init__(
         self,
         plan: NodePlan,
-        deps: Sequence[tuple[Dependency, RecordReader]],
+        deps: Sequence[tuple[Dependency, RecordReader, RecordReader | None]],
         base_period_ns: int,
         start_tick: int = 0,
         end_tick: int | None = None,
@@ -196,7 +200,14 @@ class LockstepClock:
         self.plan = plan
         self.period_ns = plan.period * base_period_ns
         self.base_period_ns = base_period_ns
-        self._deps = list(deps)
+        self._deps: list[tuple[Dependency, RecordReader, RecordReader | None, AnyPublish | None]] = []
+        for dep, done, via in deps:
+            # Early release where the producer runs no faster than this node: a wait on two records
+            # is woken by each of their publishes, and a slow node would wake at every servo tick
+            # for nothing; it waits for the completion alone, woken by that tick's publish only.
+            use = via is not None and dep.period >= plan.period and AnyPublish.available([done, via])
+            group = AnyPublish([done, via]) if use and via is not None else None
+            self._deps.append((dep, done, via if group is not None else None, group))
         self._start_tick = start_tick
         #: First tick not to run (exclusive); None = run until stopped.
         self.end_tick = end_tick
@@ -224,18 +235,25 @@ class LockstepClock:
             return False
         t0 = time.monotonic_ns()
         last_hb = t0
-        for dep, r in self._deps:
+        for dep, r, via, group in self._deps:
             need = dep.required(k)
             if need < 0:
                 continue
             while r.cycle() < need:
+                if via is not None and group is not None:
+                    seqs = group.snapshot()
+                    if via.cycle() >= need or r.cycle() >= need:
+                        break
                 if self._stop():
                     return False
                 now = time.monotonic_ns()
                 if now - last_hb >= self._hb_ns:
                     self._heartbeat()
                     last_hb = now
-                r.wait_cycle_until(need, last_hb + self._hb_ns)
+                if via is not None and group is not None:
+                    group.wait_until(seqs, last_hb + self._hb_ns)
+                else:
+                    r.wait_cycle_until(need, last_hb + self._hb_ns, exact=True)
         if self._stop():
             return False
         self.lateness_ns = time.monotonic_ns() - t0

@@ -14,7 +14,15 @@ Two kinds of dependency make the run deterministic:
   to run tick k, so M waits for C with offset ``1 - L``.
 
 With both, every read returns exactly the value of the producer's tick the reader asked for, whatever
-the scheduling, so two runs of the same configuration are bit-identical. :meth:`LockstepPlan.check`
+the scheduling, so two runs of the same configuration are bit-identical.
+
+An input record its producer *releases on publish* (:attr:`~nasrem.runtime.ports.Ports.release_on_publish`:
+published at most once per cycle, stamped with the cycle's tick) gives a dependency of its own, met
+as soon as the record carries the tick needed, or else when the producer completes it (a cycle that
+publishes nothing, such as SP without a new sample): the reader starts while the producer finishes
+the rest of its cycle (its history rings, its statistics), which on the servo chain is where a
+quarter of a tick went. The read is still of exactly the tick asked for: the producer publishes the
+record once in that cycle and back-pressure holds its next one. :meth:`LockstepPlan.check`
 simulates the plan over a few hyper-periods and raises :class:`ConfigError` naming the nodes of a
 dependency cycle (a deadlock) before any process starts.
 """
@@ -22,7 +30,7 @@ dependency cycle (a deadlock) before any process starts.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 
 from nasrem.errors import ConfigError
@@ -46,6 +54,9 @@ class Dependency:
     phase: int
     offset: int
     why: str
+    #: A record the producer releases on publish: the dependency is also met once that record
+    #: carries the tick required ("" = only the producer's completion meets it).
+    via: str = ""
 
     def required(self, k: int) -> int:
         """The tick of ``node`` that must be complete before tick ``k`` runs (-1: none)."""
@@ -80,8 +91,17 @@ class LockstepPlan:
     nodes: Mapping[str, NodePlan]
 
     @classmethod
-    def build(cls, layout: Layout, schedules: Mapping[str, Schedule], base_period_ns: int) -> LockstepPlan:
-        """Derive input and back-pressure dependencies from schedules and the layout's writers."""
+    def build(
+        cls,
+        layout: Layout,
+        schedules: Mapping[str, Schedule],
+        base_period_ns: int,
+        release_on_publish: Mapping[str, Collection[str]] | None = None,
+    ) -> LockstepPlan:
+        """Derive input and back-pressure dependencies from schedules and the layout's writers
+        (``release_on_publish``: per node, the outputs its readers may start on, see the module
+        docstring)."""
+        released = release_on_publish or {}
         grids: dict[str, tuple[int, int]] = {}
         for name, s in schedules.items():
             if s.period_ns % base_period_ns:
@@ -90,7 +110,8 @@ class LockstepPlan:
                     f"period {s.period_ns} ns is not a multiple of the base period {base_period_ns} ns",
                 )
             grids[name] = (s.period_ns // base_period_ns, s.phase_ns // base_period_ns)
-        deps: dict[str, dict[str, Dependency]] = {n: {} for n in schedules}
+        deps: dict[str, dict[str, Dependency]] = {n: {} for n in schedules}  # on completion, per producer
+        early: dict[str, list[Dependency]] = {n: [] for n in schedules}  # on a record's publication
 
         def add(node: str, dep: Dependency) -> None:
             old = deps[node].get(dep.node)
@@ -107,7 +128,11 @@ class LockstepPlan:
                 if producer == name or producer not in schedules:
                     continue  # own record, or written outside the node set (constant during the run)
                 pp, pf = grids[producer]
-                add(name, Dependency(producer, pp, pf, inp.lag_ticks, f"input {inp.record} lag {inp.lag_ticks}"))
+                why = f"input {inp.record} lag {inp.lag_ticks}"
+                if inp.record in released.get(producer, ()) and layout.area(inp.record).kind == "record":
+                    early[name].append(Dependency(producer, pp, pf, inp.lag_ticks, why, via=inp.record))
+                else:
+                    add(name, Dependency(producer, pp, pf, inp.lag_ticks, why))
                 if not inp.holds_back:
                     continue
                 cp, cf = grids[name]
@@ -115,8 +140,13 @@ class LockstepPlan:
                     producer,
                     Dependency(name, cp, cf, 1 - inp.lag_ticks, f"back-pressure: {name} reads {inp.record}"),
                 )
+        for n in schedules:  # a record's dependency met anyway by a completion required at the same tick
+            for d in early[n]:
+                done = deps[n].get(d.node)
+                if done is None or done.offset > d.offset:
+                    deps[n][f"{d.node} {d.via}"] = d
         nodes = {
-            n: NodePlan(n, grids[n][0], grids[n][1], tuple(sorted(deps[n].values(), key=lambda d: d.node)))
+            n: NodePlan(n, grids[n][0], grids[n][1], tuple(sorted(deps[n].values(), key=lambda d: (d.node, d.via))))
             for n in schedules
         }
         return cls(base_period_ns, nodes)

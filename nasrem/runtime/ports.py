@@ -40,16 +40,22 @@ class Ports:
         watches: records read as their newest value (written outside the node set, or by an observer).
         outputs: records and rings the node writes (it is their one writer).
         wake_on: real time only: records whose publication starts the node's cycle early.
+        release_on_publish: lockstep only: outputs (records) the node publishes at most once per cycle,
+            stamped with the cycle's tick, whose readers may start their tick as soon as the record is
+            published rather than when this node's whole cycle ends (the servo chain's hand-offs:
+            the arm's sample, SP's joint state, the executor's command). The runner refuses a cycle
+            that publishes one of them twice.
     """
 
     inputs: Sequence[Input] = ()
     watches: Sequence[str] = ()
     outputs: Sequence[str] = ()
     wake_on: Sequence[str] = ()
+    release_on_publish: Sequence[str] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inputs", tuple(self.inputs))
-        for key in ("watches", "outputs", "wake_on"):
+        for key in ("watches", "outputs", "wake_on", "release_on_publish"):
             value = getattr(self, key)
             if isinstance(value, str):
                 raise ConfigError(f"ports.{key}", f"{key} is a list of record names, not a string")
@@ -57,6 +63,9 @@ class Ports:
         both = {i.record for i in self.inputs} & set(self.watches)
         if both:
             raise ConfigError("ports", f"{', '.join(sorted(both))}: declared both as input and as watch")
+        stray = set(self.release_on_publish) - set(self.outputs)
+        if stray:
+            raise ConfigError("ports.release_on_publish", f"{', '.join(sorted(stray))}: not among the outputs")
 
     @property
     def readable(self) -> frozenset[str]:

@@ -21,7 +21,7 @@ import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import FrameType
 
@@ -161,7 +161,10 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
         if lockstep:
             if params.plan is None:
                 raise NasremError(f"node {spec.name!r}: lockstep run without a plan")
-            deps = [(d, gds.reader(stats_record_name(d.node))) for d in params.plan.deps]
+            deps = [
+                (d, gds.reader(stats_record_name(d.node)), gds.reader(d.via) if d.via else None)
+                for d in params.plan.deps
+            ]
             clock = LockstepClock(
                 params.plan,
                 deps,
@@ -212,10 +215,13 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
         stats.publish(last_tick)
         clock.start()
         last_ppid_check = time.monotonic_ns()
+        released = _ReleasedOutputs(gds, spec.ports.release_on_publish if lockstep and spec.ports else ())
         while clock.wait():
+            released.before()
             t0 = time.monotonic_ns()
             node.cycle(clock.tick, clock.t_ns)
             t1 = time.monotonic_ns()
+            released.check(clock.tick)
             misses = clock.finish(t1)
             stats.record_cycle(clock.lateness_ns, t1 - t0, misses, clock.early)
             last_tick = clock.tick
@@ -247,6 +253,32 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
         stats.set_state(NodeState.DONE)
         stats.publish(last_tick)
     return code
+
+
+class _ReleasedOutputs:
+    """Holds a node to its :attr:`~nasrem.runtime.ports.Ports.release_on_publish` promise in lockstep:
+    each such record published at most once per cycle and stamped with no later tick than the
+    cycle's, since its readers start on that publication (a second one would race with them)."""
+
+    def __init__(self, gds: GlobalDataSystem, names: Sequence[str]) -> None:
+        self._readers = [gds.reader(n) for n in names]
+        self._seqs = [0] * len(self._readers)
+
+    def before(self) -> None:
+        for i, r in enumerate(self._readers):
+            self._seqs[i] = r.seq()
+
+    def check(self, tick: int) -> None:
+        for i, r in enumerate(self._readers):
+            published = (r.seq() - self._seqs[i]) // 2
+            if published > 1:
+                raise NasremError(
+                    f"{r.name} published {published} times in the cycle of tick {tick}; it is released on publish"
+                )
+            if published and r.cycle() > tick:
+                raise NasremError(
+                    f"{r.name} stamped with tick {r.cycle()} in the cycle of tick {tick}; it is released on publish"
+                )
 
 
 def _wait_for_start(

@@ -187,13 +187,18 @@ class Supervisor:
                     raise ConfigError(f"nodes.{s.name}.schedule.wake_on", f"{rec!r} is not a record of the layout")
                 if self.layout.area(rec).kind != "record":
                     raise ConfigError(f"nodes.{s.name}.schedule.wake_on", f"{rec!r} is a ring, not a record")
+        released = {s.name: s.ports.release_on_publish for s in specs if s.ports is not None}
+        for name, recs in released.items():
+            for rec in recs:
+                if self.layout.has(rec) and self.layout.area(rec).kind != "record":
+                    raise ConfigError(f"nodes.{name}.ports.release_on_publish", f"{rec!r} is a ring, not a record")
         self.specs = specs
         self.clock = clock
         self.base_period_ns = base_period_ns
         self.max_ticks = max_ticks
         self.plan: LockstepPlan | None = None
         if clock == "lockstep":
-            self.plan = LockstepPlan.build(self.layout, {s.name: s.schedule for s in specs}, base_period_ns)
+            self.plan = LockstepPlan.build(self.layout, {s.name: s.schedule for s in specs}, base_period_ns, released)
             self.plan.check()
         self._run_id = run_id
         self._stop_timeout_s = stop_timeout_s

@@ -24,6 +24,7 @@ from nasrem.errors import ConfigError
 from nasrem.gds.layout import Layout, RecordSpec, RingSpec
 from nasrem.gds.status import Status
 from nasrem.runtime.node import Node, NodeContext
+from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input, Schedule
 from nasrem.runtime.spec import NodeSpec, RestartPolicy
 
@@ -50,31 +51,30 @@ def chain_specs(
     slow_period_ticks: int = 4,
     wake_on: bool = False,
     policy: RestartPolicy | None = None,
+    release_on_publish: bool = False,
 ) -> list[NodeSpec]:
-    """The four chain nodes; ``wake_on`` makes each stage wake on its upstream record (real time)."""
+    """The four chain nodes; ``wake_on`` makes each stage wake on its upstream record (real time);
+    ``release_on_publish``: each node declares its ports, its one record released on publish
+    (lockstep readers start on it, :mod:`nasrem.runtime.lockstep`)."""
     pol = RestartPolicy() if policy is None else policy
     mod = "nasrem.runtime.testing"
 
-    def sched(period: int, phase: int, wake: tuple[str, ...], inputs: tuple[Input, ...]) -> Schedule:
-        return Schedule(period, phase, wake if wake_on else (), inputs)
+    def spec(
+        name: str, cls: str, period: int, phase: int, wake: tuple[str, ...], inputs: tuple[Input, ...]
+    ) -> NodeSpec:
+        outputs = {"src": ["src.state", "src.history"], "filt": ["filt.out"], "slow": ["slow.out"], "ctl": ["ctl.cmd"]}[
+            name
+        ]
+        ports = Ports(inputs, outputs=outputs, release_on_publish=outputs[:1]) if release_on_publish else None
+        return NodeSpec(
+            name, f"{mod}:{cls}", {}, Schedule(period, phase, wake if wake_on else (), inputs), pol, ports=ports
+        )
 
     return [
-        NodeSpec("src", f"{mod}:ChainSource", {}, sched(period_ns, 0, (), (Input("ctl.cmd", 1),)), pol),
-        NodeSpec("filt", f"{mod}:ChainFilter", {}, sched(period_ns, 0, ("src.state",), (Input("src.state", 0),)), pol),
-        NodeSpec(
-            "slow",
-            f"{mod}:ChainSlow",
-            {},
-            sched(slow_period_ticks * period_ns, period_ns, (), (Input("filt.out", 0),)),
-            pol,
-        ),
-        NodeSpec(
-            "ctl",
-            f"{mod}:ChainController",
-            {},
-            sched(period_ns, 0, ("filt.out",), (Input("filt.out", 0), Input("slow.out", 0))),
-            pol,
-        ),
+        spec("src", "ChainSource", period_ns, 0, (), (Input("ctl.cmd", 1),)),
+        spec("filt", "ChainFilter", period_ns, 0, ("src.state",), (Input("src.state", 0),)),
+        spec("slow", "ChainSlow", slow_period_ticks * period_ns, period_ns, (), (Input("filt.out", 0),)),
+        spec("ctl", "ChainController", period_ns, 0, ("filt.out",), (Input("filt.out", 0), Input("slow.out", 0))),
     ]
 
 
@@ -187,7 +187,7 @@ class TickCounter(Node):
 
     Config: ``record`` (required); ``fault`` one of ``"raise"``, ``"exit"``, ``"hang"``, ``"kill"``
     at tick ``fault_tick`` (counted from the node's first cycle) on its first life only
-    (``ctx.restarts == 0``), to test supervision.
+    (``ctx.restarts == 0``), to test supervision; ``publishes`` per cycle (default 1).
     """
 
     def configure(self, ctx: NodeContext) -> None:
@@ -202,6 +202,7 @@ class TickCounter(Node):
             raise ConfigError(f"nodes.{self.name}.config.fault", "configure fault injected")
         self.fault = fault if ctx.restarts == 0 else None
         self.fault_tick = int(ctx.config.get("fault_tick", 10))
+        self.publishes = int(ctx.config.get("publishes", 1))
         self.count = 0
 
     def cycle(self, tick: int, t_ns: int) -> None:
@@ -219,4 +220,5 @@ class TickCounter(Node):
         v = self.out.value
         v["v"] = float(tick)
         v["tick"] = tick
-        self.out.publish(tick, Status.OK, t_ns)
+        for _ in range(self.publishes):
+            self.out.publish(tick, Status.OK, t_ns)

@@ -78,6 +78,7 @@ class SensoryProcessingNode(Node):
         return Ports(
             inputs=[Input("hw.sensors", 0), Input("wm.sp_request", 1)],
             outputs=["sp.joint_state", "sp.wrist", "hist.sp", "sp.ack"],
+            release_on_publish=["sp.joint_state", "sp.wrist"],
             wake_on=["hw.sensors"],
         )
 

@@ -104,6 +104,7 @@ class ServoTaskDecompositionNode(Node):
                 "hist.l2_command",
             ],
             wake_on=["wm.kinematics" if kin_first else "sp.joint_state"],
+            release_on_publish=["td.command", "td.setpoint"],
         )
 
     def configure(self, ctx: NodeContext) -> None:

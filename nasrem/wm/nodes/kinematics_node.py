@@ -46,6 +46,7 @@ class KinematicsNode(Node):
                 Input("wm.activation", 1),
             ],
             outputs=["wm.kinematics"],
+            release_on_publish=["wm.kinematics"],
             wake_on=["sp.joint_state" if first else "td.command"],
         )
 
