@@ -160,7 +160,9 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
                 name=n,
                 factory=factory_of(n, cfg),
                 config=configuration_of(n, cfg, sections),
-                schedule=Schedule(period, phase, wake_on=declared.wake_on, inputs=declared.inputs),
+                schedule=Schedule(
+                    period, phase, wake_on=declared.wake_on, inputs=declared.inputs, wake_on_any=declared.wake_on_any
+                ),
                 restart_policy=policy,
                 rt=rt_slow if n in slow else rt_servo,
                 ports=declared,

@@ -142,3 +142,30 @@ def test_a_reader_starts_on_the_released_record_or_else_on_the_completion(gds: G
     stats.publish(1)  # tick 1 completes without publishing the record: the reader runs tick 1
     t.join(LIVENESS_S)
     assert ticks == [0, 1]
+
+
+@needs_waitv
+def test_a_gateway_cycle_starts_on_any_one_of_its_records() -> None:
+    from nasrem.runtime.clock import RealTimeClock
+
+    layout = Layout(records=[RecordSpec(f"c{k}.msg", VALUE, f"c{k}") for k in range(3)])
+    with GlobalDataSystem.create(layout, process="c1") as g:
+        period = 10**10  # 10 s: the grid point is far; only a write can start the cycle soon
+        clock = RealTimeClock(
+            Schedule(period), period, time.monotonic_ns(), wake_on_any=[g.reader(f"c{k}.msg") for k in range(3)]
+        )
+        clock.start()
+        woke: list[tuple[int, bool]] = []
+
+        def gateway() -> None:
+            assert clock.wait()
+            woke.append((clock.tick, clock.early))
+
+        t = threading.Thread(target=gateway)
+        t.start()
+        _wait_asleep(t)
+        g.writer("c1.msg").publish(0)  # one client of three writes
+        t.join(LIVENESS_S)
+        assert woke == [(1, True)], "the cycle of the coming grid point ran early, on the write"
+    with pytest.raises(ConfigError, match="not both"):
+        Schedule(MS, wake_on=["a.x"], wake_on_any=["b.x"])

@@ -24,6 +24,7 @@ import pytest
 from nasrem.client.local import Arm
 from nasrem.config import load_config
 from nasrem.config.sections import run_sections
+from nasrem.gds import futex
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.inprocess import InProcessNodeSet
 from nasrem.interfaces.client_slots import ClientSlot, SlotWatch
@@ -589,4 +590,46 @@ def test_a_restarted_executor_rests_where_the_arm_is_and_reports_its_commands_ab
             assert arm.move_joints(start, duration=2.0).wait(60) == "done"
     finally:
         stop_run(run)
+    assert _segments() - before == set()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not futex.FUTEX_WAITV_AVAILABLE, reason="needs futex_waitv")
+def test_in_real_time_a_clients_write_wakes_the_command_interface_at_once() -> None:
+    # The l2 process runs on a 10 ms grid; a client's write starts its cycle early (wake_on_any),
+    # counted in its stats as an early wake-up, instead of waiting for the next grid point.
+    before = _segments()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--duration", "200", "--rerun", "off", "--quiet",
+         "--set", "servo.startup_budget=false"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )  # fmt: skip
+    try:
+        with connect_when_running(before, name="waker") as arm:
+            g = GlobalDataSystem.attach_any(arm.segment)
+            try:
+                stats = g.reader("stats.l2")
+                value = stats.new_value()
+
+                def early_wakeups() -> int:
+                    stats.read(value)
+                    return int(value["early_wakeups"])
+
+                woken = early_wakeups()
+                q = arm.state().q
+                for k in range(3):
+                    assert arm.move_joints(q + 0.02 * ((k + 1) % 2), duration=0.2).wait(60) == "done"
+                assert early_wakeups() >= woken + 3, "each command's write woke the interface"
+            finally:
+                g.close()
+        run.send_signal(signal.SIGINT)
+        out, _ = run.communicate(timeout=60)
+        assert run.returncode == 0, out
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
     assert _segments() - before == set()

@@ -88,7 +88,8 @@ class CommandInterfaceNode(Node):
         """Clients' slots and the executor's progress come from outside its cycle: all watched. In
         lockstep it keeps pace with the arm through the executor's command of the tick before (without
         an input it would run through all its ticks at once, before any client came), never holding
-        the executor back (``holds_back=False``)."""
+        the executor back (``holds_back=False``). In real time a client's write wakes it at once
+        (``wake_on_any``), so a command waits for no grid point of the ``l2.rate_hz`` cycle."""
         return Ports(
             inputs=[Input("td.command", 1, holds_back=False)],
             watches=[
@@ -104,6 +105,7 @@ class CommandInterfaceNode(Node):
                 "l2.state",
                 "hist.l2",
             ],
+            wake_on_any=[f"l2.client{k}" for k in range(MAX_CLIENTS)],
         )
 
     def configure(self, ctx: NodeContext) -> None:

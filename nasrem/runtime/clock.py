@@ -45,9 +45,14 @@ class RealTimeClock:
     cycle on arrival; its tick is then one grid point ahead of its window, and its misses are counted
     from the window it ran in (:meth:`finish`), so they are judged as strictly as an on-time cycle's.
 
+    With ``wake_on_any`` readers the cycle starts as soon as *one* of them has published since the
+    previous cycle (one ``futex_waitv`` on all of them), within the same bounds: a gateway such as
+    the Level-2 command interface answers a client's write at once instead of at its next grid point.
+    Without ``futex_waitv`` it keeps to its grid.
+
     Lateness is wake time - deadline, or, for an early (data-triggered) wake-up, wake time - the
     newest ``t_ns`` among the ``wake_on`` records (the upstream's scheduled tick time if it publishes
-    with its cycle's ``t_ns``, else its write time).
+    with its cycle's ``t_ns``, else its write time), or among the ``wake_on_any`` records that woke it.
     """
 
     kind = "realtime"
@@ -60,6 +65,7 @@ class RealTimeClock:
         wake_on: Sequence[RecordReader] = (),
         spin_ns: int = 50_000,
         stop: Callable[[], bool] = lambda: False,
+        wake_on_any: Sequence[RecordReader] = (),
     ) -> None:
         self.period_ns = schedule.period_ns
         self.phase_ns = schedule.phase_ns
@@ -67,6 +73,10 @@ class RealTimeClock:
         self.epoch_ns = epoch_ns
         self._wake_on = list(wake_on)
         self._last_seq = [0] * len(self._wake_on)
+        any_of = list(wake_on_any)
+        self._any = AnyPublish(any_of) if any_of and AnyPublish.available(any_of) else None
+        self._any_readers = any_of if self._any is not None else []
+        self._any_last = [0] * len(self._any_readers)
         self._spin_ns = spin_ns
         self._stop = stop
         self._j = 0
@@ -96,6 +106,9 @@ class RealTimeClock:
         for i, r in enumerate(self._wake_on):
             s = r.seq()
             self._last_seq[i] = s - (s & 1)
+        for i, r in enumerate(self._any_readers):
+            s = r.seq()
+            self._any_last[i] = s - (s & 1)
 
     def _sleep_until(self, t_ns: int, spin_ns: int) -> bool:
         while True:
@@ -142,6 +155,16 @@ class RealTimeClock:
                 s = r.seq()
                 self._last_seq[i] = s - (s & 1)
             self._window = self._j - 1 if early and now < D - self.period_ns else self._j
+        elif self._any is not None:
+            if self._j > 1 and not self._sleep_until(D - 2 * self.period_ns, 0):
+                return False
+            woken = self._wait_any(D)
+            if woken is None:
+                return False
+            now = time.monotonic_ns()
+            early = woken >= 0
+            self.lateness_ns = now - (woken if early else D)
+            self._window = self._j - 1 if early and now < D - self.period_ns else self._j
         else:
             self._window = self._j
             if not self._sleep_until(D, self._spin_ns):
@@ -153,6 +176,26 @@ class RealTimeClock:
         self.tick = (self._j * self.period_ns + self.phase_ns) // self.base_period_ns
         self.t_ns = D
         return True
+
+    def _wait_any(self, deadline_ns: int) -> int | None:
+        """Block until one ``wake_on_any`` record has published since the last cycle or the deadline:
+        the newest ``t_ns`` among those that did (-1: none did, the deadline came), None on stop."""
+        group, last = self._any, self._any_last
+        assert group is not None
+        while True:
+            seqs = group.snapshot()
+            trigger = -1
+            for i, s in enumerate(seqs):
+                if s - (s & 1) > last[i]:
+                    t = self._any_readers[i].t_ns()
+                    trigger = max(trigger, t, 0)
+            if trigger >= 0 or time.monotonic_ns() >= deadline_ns:
+                for i, s in enumerate(seqs):
+                    last[i] = s - (s & 1)
+                return trigger
+            if self._stop():
+                return None
+            group.wait_until(seqs, deadline_ns)
 
     def finish(self, end_ns: int) -> int:
         """Close the cycle that ended at ``end_ns``; returns the number of deadlines missed: the grid

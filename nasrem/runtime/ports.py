@@ -40,6 +40,7 @@ class Ports:
         watches: records read as their newest value (written outside the node set, or by an observer).
         outputs: records and rings the node writes (it is their one writer).
         wake_on: real time only: records whose publication starts the node's cycle early.
+        wake_on_any: real time only: records any one of whose publication starts the cycle early.
         release_on_publish: lockstep only: outputs (records) the node publishes at most once per cycle,
             stamped with the cycle's tick, whose readers may start their tick as soon as the record is
             published rather than when this node's whole cycle ends (the servo chain's hand-offs:
@@ -52,10 +53,11 @@ class Ports:
     outputs: Sequence[str] = ()
     wake_on: Sequence[str] = ()
     release_on_publish: Sequence[str] = ()
+    wake_on_any: Sequence[str] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inputs", tuple(self.inputs))
-        for key in ("watches", "outputs", "wake_on", "release_on_publish"):
+        for key in ("watches", "outputs", "wake_on", "release_on_publish", "wake_on_any"):
             value = getattr(self, key)
             if isinstance(value, str):
                 raise ConfigError(f"ports.{key}", f"{key} is a list of record names, not a string")
@@ -71,7 +73,8 @@ class Ports:
     def readable(self) -> frozenset[str]:
         """Every record the node may open a reader of (a watch ``prefix.*`` stands for a family of
         records, such as the runtime's ``stats.*`` or every ``*.ack``)."""
-        return frozenset({i.record for i in self.inputs} | set(self.watches) | set(self.wake_on) | set(self.outputs))
+        wakes = set(self.wake_on) | set(self.wake_on_any)
+        return frozenset({i.record for i in self.inputs} | set(self.watches) | wakes | set(self.outputs))
 
     def may_read(self, record: str) -> bool:
         """Whether the node declared ``record`` among what it reads."""

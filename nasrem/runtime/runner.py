@@ -177,7 +177,10 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
             )
         else:
             wake = [gds.reader(name) for name in spec.schedule.wake_on]
-            clock = RealTimeClock(spec.schedule, params.base_period_ns, 0, wake, spec.rt.spin_ns, should_stop)
+            wake_any = [gds.reader(name) for name in spec.schedule.wake_on_any]
+            clock = RealTimeClock(
+                spec.schedule, params.base_period_ns, 0, wake, spec.rt.spin_ns, should_stop, wake_on_any=wake_any
+            )
         ctx = NodeContext(
             spec.name, gds, spec.config, spec.schedule, clock, params.restarts, report, spec.ports, heartbeat
         )

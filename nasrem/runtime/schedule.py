@@ -50,6 +50,9 @@ class Schedule:
         wake_on: real time only: records that end the wait early once *all* of them have published
             since the previous cycle (at most one period before this cycle's window, never after its
             deadline: see :class:`nasrem.runtime.clock.RealTimeClock`).
+        wake_on_any: real time only: records that end the wait early as soon as *one* of them has
+            published since the previous cycle (a gateway woken by whichever client writes), within
+            the same bounds; not together with ``wake_on``.
         inputs: lockstep only: the records the node reads, as :class:`Input` (or ``(record, lag)``
             pairs). Every record a node reads must be listed for lockstep runs to be deterministic.
     """
@@ -58,6 +61,7 @@ class Schedule:
     phase_ns: int = 0
     wake_on: Sequence[str] = ()
     inputs: Sequence[Input] = ()
+    wake_on_any: Sequence[str] = ()
 
     def __post_init__(self) -> None:
         for key in ("period_ns", "phase_ns"):
@@ -70,9 +74,14 @@ class Schedule:
             raise ConfigError(
                 "schedule.phase_ns", f"phase {self.phase_ns} ns must be in [0, period {self.period_ns} ns)"
             )
-        if isinstance(self.wake_on, str):
-            raise ConfigError("schedule.wake_on", "wake_on is a list of record names, not a string")
-        object.__setattr__(self, "wake_on", tuple(self.wake_on))
+        for key in ("wake_on", "wake_on_any"):
+            if isinstance(getattr(self, key), str):
+                raise ConfigError(f"schedule.{key}", f"{key} is a list of record names, not a string")
+            object.__setattr__(self, key, tuple(getattr(self, key)))
+        if self.wake_on and self.wake_on_any:
+            raise ConfigError(
+                "schedule.wake_on_any", "a node wakes on all of wake_on or on any of wake_on_any, not both"
+            )
         inputs = []
         item: object
         for item in self.inputs:

@@ -182,11 +182,12 @@ class Supervisor:
             raise ConfigError("max_ticks", "max_ticks is a positive tick count, for lockstep runs only")
         self.layout = layout.with_records([stats_record_spec(n) for n in names] + [supervisor_record_spec(names)])
         for s in specs:
-            for rec in s.schedule.wake_on:
-                if not self.layout.has(rec):
-                    raise ConfigError(f"nodes.{s.name}.schedule.wake_on", f"{rec!r} is not a record of the layout")
-                if self.layout.area(rec).kind != "record":
-                    raise ConfigError(f"nodes.{s.name}.schedule.wake_on", f"{rec!r} is a ring, not a record")
+            for key in ("wake_on", "wake_on_any"):
+                for rec in getattr(s.schedule, key):
+                    if not self.layout.has(rec):
+                        raise ConfigError(f"nodes.{s.name}.schedule.{key}", f"{rec!r} is not a record of the layout")
+                    if self.layout.area(rec).kind != "record":
+                        raise ConfigError(f"nodes.{s.name}.schedule.{key}", f"{rec!r} is a ring, not a record")
         released = {s.name: s.ports.release_on_publish for s in specs if s.ports is not None}
         for name, recs in released.items():
             for rec in recs:
