@@ -134,7 +134,11 @@ def test_goals_say_met_missed_and_how_far_off() -> None:
     report = {
         "ratios": {
             "wm_kinematics_vs_pinocchio": 3.0,
-            "gds_handoff_vs_pipe": 0.2,
+            "gds_handoff_vs_pipe": 0.5,
+            "gds_handoff_vs_python_futex": 1.2,
+            "gds_spin_handoff_vs_pipe": 0.1,
+            "wm_kinematics_vs_bare_lapack": 1.95,
+            "viewer_on_vs_off_s2t_p99": 1.05,
             "lateness_p99_vs_cyclictest": 4.0,
             "lockstep_vs_inprocess": 0.4,
             "lockstep_cycles_x_probe_ns": 500_000,
@@ -152,7 +156,13 @@ def test_goals_say_met_missed_and_how_far_off() -> None:
     assert goals["adaptation.adaptive_vs_known"]["met"] is True
     assert goals["adaptation.none_vs_adaptive"]["met"] is False
     assert set(goals) == set(GOALS)
-    assert goals["ratios.gds_handoff_vs_pipe"]["met"] is True
+    # The unreachable quarter of a Pipe round trip is no goal any more: the floor is Python's own futex.
+    assert "ratios.gds_handoff_vs_pipe" not in goals
+    assert goals["ratios.gds_handoff_vs_python_futex"]["met"] is True
+    assert goals["ratios.gds_spin_handoff_vs_pipe"]["off_by"] == pytest.approx(2.0)
+    assert goals["ratios.wm_kinematics_vs_bare_lapack"]["off_by"] == pytest.approx(1.5)
+    assert goals["ratios.viewer_on_vs_off_s2t_p99"]["met"] is True
+    assert goals["ratios.viewer_on_vs_off_miss_rate"]["met"] is None, "not measured: no verdict"
     assert goals["ratios.wm_kinematics_vs_pinocchio"]["met"] is False
     assert goals["ratios.wm_kinematics_vs_pinocchio"]["off_by"] == pytest.approx(2.0)
     assert goals["lockstep_cycles_per_s"]["off_by"] == pytest.approx(2.0)
@@ -186,7 +196,8 @@ def test_viewer_cost_is_measured_side_by_side() -> None:
     before = my_segments()
     v = bench_viewer(load_config(PUMA), 1.5, 1)
     assert my_segments() == before
-    assert v["measured"] and len(v["runs"]["off"]) == len(v["runs"]["on"]) == 1
+    assert v["measured"] and len(v["runs"]["off"]) == len(v["runs"]["on"]) == 1 == v["pairs"]
+    assert v["on_vs_off_s2t_p99"] > 0 and v["on_vs_off_miss_rate"] > 0
     assert "viewer_node" in v["runs"]["on"][0] and "viewer_node" not in v["runs"]["off"][0]
     assert v["runs"]["on"][0]["viewer_node"]["cycles"] > 0
     assert set(v["chain"]) == {"arm", *SERVO_CHAIN}
@@ -194,4 +205,4 @@ def test_viewer_cost_is_measured_side_by_side() -> None:
         assert set(figures) == {"lateness_p99_us", "compute_p99_us", "misses"}
     text = "\n".join(format_viewer(v))
     assert "viewer off -> on" in text and "executor" in text
-    assert bench_viewer(load_config(PUMA), 0.0, 1) == {"measured": False, "note": "skipped in --quick"}
+    assert bench_viewer(load_config(PUMA), 0.0, 1) == {"measured": False, "note": "no run length given"}

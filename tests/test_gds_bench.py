@@ -33,3 +33,16 @@ def test_sleep_bench_report() -> None:
     assert set(rep) >= {"clock_nanosleep", "nanosleep+spin", "time.sleep+spin"}
     assert rep["nanosleep+spin"]["p50_us"] >= 0
     assert "nanosleep+spin" in format_sleep_table(rep)
+
+
+def test_the_bare_python_futex_hand_off_is_measured_and_cleans_up() -> None:
+    import os
+
+    from nasrem.gds.bench import bench_python_futex_handoff
+
+    before = set(os.listdir("/dev/shm"))
+    rep = bench_python_futex_handoff(40)
+    assert rep["python_futex_handoff_ns"]["n"] == 40
+    # Every sample is a real wake-up: later than the stamp, and the round trip longer than one way.
+    assert 0 < rep["python_futex_handoff_ns"]["p50"] < rep["python_futex_rtt_ns"]["p50"]
+    assert set(os.listdir("/dev/shm")) == before

@@ -9,7 +9,15 @@ from typing import Any
 #: The goals, by figure: (comparison, value, text).
 GOALS: dict[str, tuple[str, float, str]] = {
     "ratios.wm_kinematics_vs_pinocchio": ("<=", 1.5, "kinematics process within 1.5x of bare Pinocchio"),
-    "ratios.gds_handoff_vs_pipe": ("<=", 0.25, "GDS hand-off at most 1/4 of a Pipe round trip"),
+    "ratios.wm_kinematics_vs_bare_lapack": (
+        "<=",
+        1.3,
+        "kinematics node within 1.3x of the same LAPACK calls made bare",
+    ),
+    # (A blocking hand-off under 1/4 of a Pipe round trip is below the interpreter's own futex wake-up,
+    # docs/benchmarks.md; the goal is that floor.)
+    "ratios.gds_handoff_vs_python_futex": ("<=", 1.25, "GDS hand-off within 1.25x of a bare Python futex one"),
+    "ratios.gds_spin_handoff_vs_pipe": ("<=", 0.05, "a spinning reader's hand-off at most 1/20 of a Pipe round trip"),
     "lockstep_cycles_per_s": (">=", 5000.0, "lockstep at least 5000 servo cycles/s (PUMA)"),
     "ratios.lockstep_vs_inprocess": (">=", 0.8, "the process split nearly free: lockstep at 0.8 of one process"),
     "ratios.lockstep_cycles_x_probe_ns": (
@@ -19,6 +27,8 @@ GOALS: dict[str, tuple[str, float, str]] = {
     ),
     "ratios.lateness_p99_vs_cyclictest": ("<=", 2.0, "executor p99 wake-up lateness within 2x of cyclictest"),
     "realtime.executor_miss_rate": ("<=", 0.005, "executor misses at most 0.5 % of its deadlines"),
+    "ratios.viewer_on_vs_off_s2t_p99": ("<=", 1.1, "the viewer recording: s2t p99 within 10 % of --rerun off"),
+    "ratios.viewer_on_vs_off_miss_rate": ("<=", 1.1, "the viewer recording: executor misses within 10 % of off"),
     "realtime.executor_max_consecutive_misses": ("<", 20.0, "never 20 misses in a row"),
     "realtime.sensor_to_torque_p99_us": ("<=", 500.0, "p99 sensor-to-torque latency at most 500 us"),
     "servo_python_us_p50": ("<=", 50.0, "servo-side Python work at most 50 us median per cycle"),
@@ -50,14 +60,15 @@ class BenchPlan:
     wm_inner: int
     viewer_s: float
     force_runs: int = 0  # real-time runs of configs/puma_force.yaml (with one lockstep run; 0: none)
+    viewer_pairs: int = 3  # alternated viewer off/on pairs
 
     @classmethod
     def quick(cls) -> BenchPlan:
-        return cls(1, 20, 50, 1500, 200, 2.0, 4.0, 15, 10, 0.0, 1)
+        return cls(1, 20, 50, 1500, 200, 2.0, 4.0, 15, 10, 3.0, 1, 3)
 
     @classmethod
     def full(cls, repeats: int = 3) -> BenchPlan:
-        return cls(repeats, 60, 100, 5000, 1000, 8.0, 20.0, 100, 30, 15.0, repeats)
+        return cls(repeats, 60, 100, 5000, 1000, 8.0, 20.0, 100, 30, 15.0, repeats, max(3, repeats))
 
 
 def evaluate_goals(r: dict[str, Any]) -> list[dict[str, Any]]:
@@ -65,12 +76,16 @@ def evaluate_goals(r: dict[str, Any]) -> list[dict[str, Any]]:
     rt_ = r["realtime"]
     values = {
         "ratios.wm_kinematics_vs_pinocchio": r["ratios"]["wm_kinematics_vs_pinocchio"],
-        "ratios.gds_handoff_vs_pipe": r["ratios"]["gds_handoff_vs_pipe"],
+        "ratios.wm_kinematics_vs_bare_lapack": r["ratios"].get("wm_kinematics_vs_bare_lapack"),
+        "ratios.gds_handoff_vs_python_futex": r["ratios"].get("gds_handoff_vs_python_futex"),
+        "ratios.gds_spin_handoff_vs_pipe": r["ratios"].get("gds_spin_handoff_vs_pipe"),
         "lockstep_cycles_per_s": r["lockstep_cycles_per_s"],
         "ratios.lockstep_vs_inprocess": r["ratios"].get("lockstep_vs_inprocess"),
         "ratios.lockstep_cycles_x_probe_ns": r["ratios"].get("lockstep_cycles_x_probe_ns"),
         "ratios.lateness_p99_vs_cyclictest": r["ratios"]["lateness_p99_vs_cyclictest"],
         "realtime.executor_miss_rate": rt_["executor_miss_rate"]["median"],
+        "ratios.viewer_on_vs_off_s2t_p99": r["ratios"].get("viewer_on_vs_off_s2t_p99"),
+        "ratios.viewer_on_vs_off_miss_rate": r["ratios"].get("viewer_on_vs_off_miss_rate"),
         "realtime.executor_max_consecutive_misses": rt_["executor_max_consecutive_misses"]["median"],
         "realtime.sensor_to_torque_p99_us": rt_["sensor_to_torque_p99_us"]["median"],
         "servo_python_us_p50": r["servo_python_us_p50"]["realtime_max_node"],

@@ -1,5 +1,5 @@
 """A writer-to-reader hand-off through the global data system, blocking and spinning, next to a
-``multiprocessing.Pipe`` round trip."""
+``multiprocessing.Pipe`` round trip and to a bare Python futex hand-off (the interpreter's floor)."""
 
 from __future__ import annotations
 
@@ -78,12 +78,16 @@ def bench_spinning_handoff(n: int) -> dict[str, float]:
 
 
 def _gds_vs_pipe(n: int) -> dict[str, float]:
-    """One repeat: ``n`` GDS hand-offs and ``n`` Pipe round trips of the same payload [µs]."""
-    from nasrem.gds.bench import bench_gds_handoff, bench_pipe
+    """One repeat: ``n`` GDS hand-offs, ``n`` Pipe round trips of the same payload and ``n`` bare
+    Python futex hand-offs [µs]."""
+    from nasrem.gds.bench import bench_gds_handoff, bench_pipe, bench_python_futex_handoff
 
     g = bench_gds_handoff(n)
     p = bench_pipe(n)
+    f = bench_python_futex_handoff(n)
     return {
+        "python_futex_handoff_us_p50": f["python_futex_handoff_ns"]["p50"] / 1e3,
+        "ratio_vs_python_futex": g["gds_handoff_ns"]["p50"] / f["python_futex_handoff_ns"]["p50"],
         "gds_handoff_us_p50": g["gds_handoff_ns"]["p50"] / 1e3,
         "gds_handoff_us_p99": g["gds_handoff_ns"]["p99"] / 1e3,
         "gds_rtt_us_p50": g["gds_rtt_ns"]["p50"] / 1e3,
@@ -114,6 +118,8 @@ def bench_gds(n: int, repeats: int) -> dict[str, Any]:
         "cpu_dma_latency_held": held,
         "runs": [{k: round(v, 3) for k, v in r.items()} for r in runs],
         "ratio": _spread([r["ratio"] for r in runs]),
+        "ratio_vs_python_futex": _spread([r["ratio_vs_python_futex"] for r in runs]),
+        "python_futex_handoff_us_p50": _spread([r["python_futex_handoff_us_p50"] for r in runs]),
         "gds_handoff_us_p50": _spread([r["gds_handoff_us_p50"] for r in runs]),
         "pipe_rtt_us_p50": _spread([r["pipe_rtt_us_p50"] for r in runs]),
         "record_write_us_p50": round(wr["write_ns"]["p50"] / 1e3, 3),

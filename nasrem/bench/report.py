@@ -75,6 +75,12 @@ def format_report(r: dict[str, Any]) -> str:
         f"{_f(g['gds_handoff_spinning_reader_us']['p50_us'])} us p50, "
         f"{_f(g['gds_handoff_spinning_reader_us']['p99_us'])} us p99; ratio {_f(g['ratio_spinning_reader'])})",
     ]
+    if "ratio_vs_python_futex" in g:
+        lines.append(
+            f"  a bare Python futex hand-off (the interpreter's floor) {_f(g['python_futex_handoff_us_p50']['median'])}"
+            f" us; the GDS's over it {_f(g['ratio_vs_python_futex']['median'])} "
+            f"[{_f(g['ratio_vs_python_futex']['min'])}..{_f(g['ratio_vs_python_futex']['max'])}]"
+        )
     ls = r["lockstep"]
     cps = ls["cycles_per_s"]
     lines += [

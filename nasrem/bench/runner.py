@@ -67,7 +67,7 @@ def run_bench(
     report["world_model"] = timed(
         "world_model", lambda: measure_world_model(rounds=plan.wm_rounds, inner=plan.wm_inner)
     )
-    report["viewer"] = timed("viewer", lambda: bench_viewer(cfg, plan.viewer_s, max(1, plan.repeats - 1)))
+    report["viewer"] = timed("viewer", lambda: bench_viewer(cfg, plan.viewer_s, plan.viewer_pairs))
     if plan.force_runs:
         report["force"] = timed("force", lambda: bench_force(plan.force_runs))
     report["adaptation"] = timed("adaptation", bench_adaptation)
@@ -77,9 +77,15 @@ def run_bench(
     report["ratios"] = {
         "wm_kinematics_vs_pinocchio": kin[0]["ratio"],
         "gds_handoff_vs_pipe": round(report["gds"]["ratio"]["median"], 4),
+        "gds_handoff_vs_python_futex": round(report["gds"]["ratio_vs_python_futex"]["median"], 3),
+        "gds_spin_handoff_vs_pipe": report["gds"]["ratio_spinning_reader"],
+        "wm_kinematics_vs_bare_lapack": kin[0]["ratio_vs_bare_lapack"],
         "lateness_p99_vs_cyclictest": round(rt_["ratio_lateness_p99"]["median"], 3),
         "block_triangular_vs_sr": report["inverses"]["ratio"],
     }
+    if report["viewer"].get("measured"):
+        report["ratios"]["viewer_on_vs_off_s2t_p99"] = report["viewer"]["on_vs_off_s2t_p99"]
+        report["ratios"]["viewer_on_vs_off_miss_rate"] = report["viewer"]["on_vs_off_miss_rate"]
     report["lockstep_cycles_per_s"] = cps = report["lockstep"]["cycles_per_s"]["median"]
     # The process split's cost: the multi-process lockstep run against the same nodes stepped in one
     # process (node_cycles, this run); and the lockstep rate against the interpreter's speed.

@@ -20,6 +20,7 @@ def _viewer_run_figures(s: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "executor_lateness_p99_us": nodes["executor"]["lateness_us"]["p99"],
         "executor_miss_rate": nodes["executor"]["miss_rate"],
+        "executor_cycles": nodes["executor"]["cycles"],
         "sensor_to_torque_p99_us": (s["latency_us"]["sensor_to_torque"] or {}).get("p99"),
         "chain": {
             n: {
@@ -48,7 +49,7 @@ def bench_viewer(cfg: dict[str, Any], duration_s: float, repeats: int) -> dict[s
     from nasrem.viewer.rerun_mode import parse_rerun_option
 
     if duration_s <= 0:
-        return {"measured": False, "note": "skipped in --quick"}
+        return {"measured": False, "note": "no run length given"}
     runs: dict[str, list[dict[str, Any]]] = {"off": [], "on": []}
     with tempfile.TemporaryDirectory(prefix="nasrem-bench-") as tmp:
         for r in range(repeats):
@@ -56,6 +57,8 @@ def bench_viewer(cfg: dict[str, Any], duration_s: float, repeats: int) -> dict[s
             for mode_name in order:
                 c = copy.deepcopy(cfg)
                 c["clock"] = "realtime"
+                # Side by side on whatever the host is now: a budget refusing a busy hour gives no pair.
+                c["servo"]["startup_budget"] = False
                 mode = parse_rerun_option("off" if mode_name == "off" else f"save:{tmp}/")
                 s = run(c, duration_s, quiet=True, rerun=mode)
                 if s["exit_code"]:
@@ -70,9 +73,14 @@ def bench_viewer(cfg: dict[str, Any], duration_s: float, repeats: int) -> dict[s
 
     keys = ("executor_lateness_p99_us", "executor_miss_rate", "sensor_to_torque_p99_us")
     views = [r["viewer_node"] for r in runs["on"] if "viewer_node" in r]
+    pairs = list(zip(runs["off"], runs["on"], strict=True))
     return {
         "measured": True,
         "duration_s": duration_s,
+        "pairs": len(pairs),
+        # Each pair's on/off ratio, then their median: a drift of the host between pairs cancels.
+        "on_vs_off_s2t_p99": _median_ratio(pairs, "sensor_to_torque_p99_us"),
+        "on_vs_off_miss_rate": _median_ratio(pairs, "executor_miss_rate", floor=_one_miss),
         "runs": runs,
         **{k: {"off": med("off", k), "on": med("on", k)} for k in keys},
         "chain": {
@@ -81,6 +89,25 @@ def bench_viewer(cfg: dict[str, Any], duration_s: float, repeats: int) -> dict[s
         },
         "viewer_compute_p50_us": statistics.median([v["compute_p50_us"] for v in views]) if views else None,
     }
+
+
+def _one_miss(run: dict[str, Any]) -> float:
+    """The miss rate of one miss in the run: a rate below it counts as that (0 misses against 0 is 1.0)."""
+    return 1.0 / max(1, int(run["executor_cycles"]))
+
+
+def _median_ratio(pairs: list[tuple[dict[str, Any], dict[str, Any]]], key: str, floor: Any = None) -> float | None:
+    """The median over (off, on) pairs of ``on[key] / off[key]`` (values floored by ``floor(run)``)."""
+    ratios = []
+    for off, on in pairs:
+        a, b = off[key], on[key]
+        if a is None or b is None:
+            continue
+        if floor is not None:
+            a, b = max(a, floor(off)), max(b, floor(on))
+        if a > 0:
+            ratios.append(b / a)
+    return round(statistics.median(ratios), 3) if ratios else None
 
 
 def format_viewer(v: dict[str, Any]) -> list[str]:
@@ -94,6 +121,8 @@ def format_viewer(v: dict[str, Any]) -> list[str]:
         f"sensor-to-torque p99 {_f(v['sensor_to_torque_p99_us']['off'], '.0f')} -> "
         f"{_f(v['sensor_to_torque_p99_us']['on'], '.0f')} us; the viewer's cycle p50 "
         f"{_f(v['viewer_compute_p50_us'], '.0f')} us",
+        f"  on / off, median of the {v['pairs']} pairs' ratios: sensor-to-torque p99 {_f(v['on_vs_off_s2t_p99'])}, "
+        f"executor miss rate {_f(v['on_vs_off_miss_rate'])}",
     ]
     for n, c in v["chain"].items():
         lines.append(

@@ -11,6 +11,9 @@ machines are noisy: compare the columns of one run (the ratios), not numbers acr
 * ``gds round trip``: publish -> the other process reads and publishes an ack -> this process sees it.
 * ``pipe round trip``: ``Connection.send_bytes`` of the same payload, echoed back.
 * ``pipe handoff`` / ``queue handoff``: one way, sender timestamp inside the payload.
+* ``python futex handoff``: the same wake-up with nothing of the GDS around it (a shared word, a
+  store, ``FUTEX_WAKE``; on the other side ``FUTEX_WAIT`` and a load, through the same ``ctypes``
+  calls): the interpreter's floor for a blocking hand-off, which the GDS's is held against.
 
 Each hand-off sample is taken with the receiver idle and blocked (the sender pauses 0.2-0.5 ms
 between samples), which is the situation of a node waiting for its upstream.
@@ -18,6 +21,7 @@ between samples), which is the situation of a node waiting for its upstream.
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
 import platform
@@ -192,6 +196,89 @@ def _pipe_echo_main(conn: Connection, n: int) -> None:
         conn.send_bytes(data)
     conn.send(lat)
     conn.close()
+
+
+def _python_futex_reader_main(shm_name: str, n: int, conn: Connection) -> None:
+    from multiprocessing import shared_memory
+
+    from nasrem.gds import futex
+
+    shm = shared_memory.SharedMemory(shm_name)
+    buf = shm.buf
+    assert buf is not None
+    q = buf.cast("q")
+    anchor = ctypes.c_char.from_buffer(buf)
+    base = ctypes.addressof(anchor)
+    ts = futex.Timespec()
+    lat = np.empty(n, dtype=np.int64)
+    last = 0
+    conn.send("ready")
+    for i in range(n):
+        deadline = time.monotonic_ns() + 5_000_000_000
+        while q[0] == last and time.monotonic_ns() < deadline:
+            futex.wait_until(base, last, deadline, ts)
+        lat[i] = time.monotonic_ns() - q[1]
+        last = q[0]
+        q[2] = last
+        futex.wake_all(base + 16)
+    conn.send(lat)
+    conn.close()
+    del anchor
+    q.release()
+    buf.release()
+    shm.close()
+
+
+def bench_python_futex_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
+    """A bare Python futex hand-off to another process [ns]: a counter word and a stamp in shared
+    memory, the writer storing both and waking, the reader blocked in ``FUTEX_WAIT`` on the counter;
+    the reader answers on a second word, so the writer paces each sample as the GDS bench does."""
+    from multiprocessing import shared_memory
+
+    from nasrem.gds import futex
+
+    ctx = multiprocessing.get_context("spawn")
+    rng = random.Random(3)
+    shm = shared_memory.SharedMemory(create=True, size=64)
+    buf = shm.buf
+    assert buf is not None
+    q = buf.cast("q")
+    anchor = ctypes.c_char.from_buffer(buf)
+    base = ctypes.addressof(anchor)
+    ts = futex.Timespec()
+    try:
+        q[0] = q[1] = q[2] = 0
+        parent, child = ctx.Pipe()
+        p = ctx.Process(target=_python_futex_reader_main, args=(shm.name, n, child), daemon=True)
+        p.start()
+        try:
+            if not parent.poll(60.0):
+                raise TimeoutError("benchmark reader did not start")
+            parent.recv()
+            time.sleep(0.05)
+            rtt = np.empty(n, dtype=np.int64)
+            for i in range(1, n + 1):
+                time.sleep(rng.uniform(2e-4, 5e-4))
+                t0 = time.monotonic_ns()
+                q[1] = t0
+                q[0] = i
+                futex.wake_all(base)
+                deadline = t0 + 5_000_000_000
+                while q[2] != i and time.monotonic_ns() < deadline:
+                    futex.wait_until(base + 16, q[2], deadline, ts)
+                rtt[i - 1] = time.monotonic_ns() - t0
+            lat = parent.recv()
+        finally:
+            p.join(10.0)
+            if p.is_alive():
+                p.kill()
+    finally:
+        del anchor
+        q.release()
+        buf.release()
+        shm.close()
+        shm.unlink()
+    return {"python_futex_handoff_ns": _summary_ns(lat), "python_futex_rtt_ns": _summary_ns(rtt)}
 
 
 def bench_pipe(n: int = 1000) -> dict[str, dict[str, float]]:
