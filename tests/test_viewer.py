@@ -9,6 +9,7 @@ viewer saving a recording and checks it against the run summary.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import os
 import uuid
@@ -229,7 +230,9 @@ def make_viewer(
     gds: GlobalDataSystem, layout: Layout, out: Path, kind: str = "realtime", restarts: int = 0
 ) -> tuple[ViewerNode, FakeClock, GlobalDataSystem]:
     cfg = load_config(ROOT / "configs" / "puma.yaml")
-    spec = viewer_node_spec(cfg, parse_rerun_option(f"save:{out}"), PERIOD_NS, {"nice": 0, "pace_timeout_s": 0.0})
+    # (configured in the test's own process: neither renice it nor put it under SCHED_IDLE)
+    settings = {"nice": 0, "idle_policy": False, "pace_timeout_s": 0.0}
+    spec = viewer_node_spec(cfg, parse_rerun_option(f"save:{out}"), PERIOD_NS, settings)
     handle = GlobalDataSystem.attach(gds.name, layout, "viewer")
     clock = FakeClock(kind, spec.schedule.period_ns)
     ctx = NodeContext("viewer", handle, spec.config, spec.schedule, clock, restarts, ports=spec.ports)
@@ -498,3 +501,27 @@ def test_the_default_recordings_folder_keeps_the_newest_and_clean_runs_empties_i
     assert len(recordings()) == 3 and "would remove 3 recording(s)" in capsys.readouterr().out
     assert main(["clean", "--runs"]) == 0
     assert recordings() == [] and (runs / "notes.txt").exists()
+
+
+@pytest.mark.slow
+def test_in_real_time_the_viewer_runs_on_what_the_chain_leaves(tmp_path: Path) -> None:
+    # SCHED_IDLE for the viewer process (and the Rerun threads it starts), the chain's stay SCHED_OTHER.
+    from nasrem.run import run
+
+    cfg = load_config(ROOT / "configs" / "puma.yaml", ["servo.startup_budget=false"])
+    cfg["clock"] = "realtime"
+    seen: dict[str, set[int]] = {}
+
+    def policies(sup, mon, health) -> None:  # type: ignore[no-untyped-def]
+        for name in ("viewer", "executor"):
+            pid = sup.pid_of(name)
+            if pid:
+                with contextlib.suppress(OSError):
+                    seen.setdefault(name, set()).update(
+                        os.sched_getscheduler(int(t)) for t in os.listdir(f"/proc/{pid}/task")
+                    )
+
+    s = run(cfg, 1.5, quiet=True, rerun=parse_rerun_option(f"save:{tmp_path}/"), on_poll=policies)
+    assert s["exit_code"] == 0
+    assert seen["viewer"] == {os.SCHED_IDLE}, "every thread of the viewer"
+    assert seen["executor"] == {os.SCHED_OTHER}

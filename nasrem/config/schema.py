@@ -499,6 +499,13 @@ SCHEMA: dict[str, Any] = {
         "rate_3d_hz": _f(25.0, "arm, tool frame and wrench arrows in the 3D view [Hz]", 0.1, 1000.0),
         "path_rate_hz": _f(100.0, "points of the tool paths [Hz]", 0.1, 4000.0),
         "nice": Field("int", 10, "added to the viewer process's nice value (below the servo chain)", 0, 19),
+        "idle_policy": Field(
+            "bool",
+            True,
+            "real time: the viewer and its Rerun threads run under SCHED_IDLE, on what the servo chain leaves "
+            "of the cores (a core busy only with the viewer counts as idle to a waking chain process); the "
+            "history rings hold 65 s for it to catch up",
+        ),
         "pace_timeout_s": _f(0.3, "lockstep: longest wait per cycle for the chain to catch up [s]", 0.0, 0.8),
         "final_wait_s": _f(3.0, "lockstep: longest wait at the end for the chain's last tick [s]", 0.0, 30.0),
     },

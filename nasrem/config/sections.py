@@ -355,6 +355,7 @@ class ViewerConfig:
     rate_3d_hz: float  # [Hz]
     path_rate_hz: float  # [Hz]
     nice: int
+    idle_policy: bool
     pace_timeout_s: float  # [s]
     final_wait_s: float  # [s]
 

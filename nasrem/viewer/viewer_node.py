@@ -11,9 +11,12 @@ behind) and polls the records it shows (``stats.<node>``, ``supervisor``, ``wm.a
 
 Clocks:
 
-* **real time**: the viewer wakes every period, reads what arrived, logs it. Its process runs at a
-  lower CPU priority (``viewer.nice``, default +10) with the garbage collector enabled (it allocates
-  every cycle and no deadline of its own matters). At the end of the run the supervisor stops the
+* **real time**: the viewer wakes every period, reads what arrived, logs it. Its process runs under
+  ``SCHED_IDLE`` (``viewer.idle_policy``), at a lower nice value otherwise (``viewer.nice``, +10),
+  with the garbage collector enabled (it allocates every cycle and no deadline of its own matters).
+  Nice +10 alone was not enough on 2 cores: a waking chain process was queued behind another chain
+  process rather than put on the core the viewer held, while a core running only ``SCHED_IDLE``
+  work counts as idle to the scheduler's wake-up placement. At the end of the run the supervisor stops the
   nodes in reverse start order; put the viewer *first* in the start order so it is stopped last,
   and its :meth:`ViewerNode.shutdown` drains the rings after every producer has stopped.
 * **lockstep**: with no inputs the lockstep clock would let the viewer race ahead of the chain, so
@@ -124,6 +127,9 @@ class ViewerNode(Node):
         if nice:
             with contextlib.suppress(OSError):
                 os.nice(nice)  # before Rerun starts its threads, so they inherit it
+        if self.settings.idle_policy and ctx.clock.kind != "lockstep":
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # (also before Rerun's threads)
         self.lockstep = ctx.clock.kind == "lockstep"
         self.clock = ctx.clock
         self.base_ns = ctx.clock.base_period_ns
