@@ -468,39 +468,20 @@ def connect_when_running(before: set[str], name: str | None = None, timeout_s: f
     raise AssertionError("the run did not start")
 
 
-@pytest.mark.slow
-def test_a_client_killed_mid_move_leaves_the_run_healthy_and_frees_its_lease(tmp_path: Path) -> None:
+@contextmanager
+def idle_run(*args: str) -> Iterator[set[str]]:
+    """``nasrem run configs/puma_idle.yaml ARGS`` in a process of its own, stopped with Ctrl-C at the
+    end (exit 0, nothing left in /dev/shm); yields the segments there were before it started."""
     before = _segments()
-    summary = tmp_path / "summary.json"
     run = subprocess.Popen(
-        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--lockstep", "--duration", "200", "--rerun", "off",
-         "--quiet", "--summary", str(summary)],
+        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--duration", "200", "--rerun", "off", "--quiet", *args],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
-    )  # fmt: skip
+    )
     try:
-        with connect_when_running(before, name="watcher") as watcher:
-            segment = watcher.segment
-            start = watcher.state().q
-            doomed = subprocess.Popen(
-                [sys.executable, "-c", CLIENT_THAT_MOVES, segment], cwd=ROOT, stdout=subprocess.PIPE, text=True
-            )
-            assert doomed.stdout is not None
-            cid, status = doomed.stdout.readline().split()
-            assert status in ("accepted", "active")
-            doomed.send_signal(signal.SIGKILL)
-            doomed.wait()
-            # The accepted move goes on to its end and is reported; the lease is freed.
-            from nasrem.client.local import Command
-
-            moved = Command(watcher, int(cid), 1, "")
-            assert moved.wait(60) == "done"
-            assert np.abs(watcher.state().q - (start + 0.2)).max() < 5e-3
-            assert until(lambda: watcher.state().lease_holder == "", 10)
-            assert watcher.take_lease() == "ok"
-            assert watcher.move_joints(start, duration=1.0).wait(60) == "done"
+        yield before
         run.send_signal(signal.SIGINT)
         out, _ = run.communicate(timeout=60)
         assert run.returncode == 0, out
@@ -509,6 +490,33 @@ def test_a_client_killed_mid_move_leaves_the_run_healthy_and_frees_its_lease(tmp
             run.kill()
             run.wait()
     assert _segments() - before == set()  # nothing left in /dev/shm
+
+
+@pytest.mark.slow
+def test_a_client_killed_mid_move_leaves_the_run_healthy_and_frees_its_lease(tmp_path: Path) -> None:
+    with (
+        idle_run("--lockstep", "--summary", str(tmp_path / "summary.json")) as before,
+        connect_when_running(before, name="watcher") as watcher,
+    ):
+        segment = watcher.segment
+        start = watcher.state().q
+        doomed = subprocess.Popen(
+            [sys.executable, "-c", CLIENT_THAT_MOVES, segment], cwd=ROOT, stdout=subprocess.PIPE, text=True
+        )
+        assert doomed.stdout is not None
+        cid, status = doomed.stdout.readline().split()
+        assert status in ("accepted", "active")
+        doomed.send_signal(signal.SIGKILL)
+        doomed.wait()
+        # The accepted move goes on to its end and is reported; the lease is freed.
+        from nasrem.client.local import Command
+
+        moved = Command(watcher, int(cid), 1, "")
+        assert moved.wait(60) == "done"
+        assert np.abs(watcher.state().q - (start + 0.2)).max() < 5e-3
+        assert until(lambda: watcher.state().lease_holder == "", 10)
+        assert watcher.take_lease() == "ok"
+        assert watcher.move_joints(start, duration=1.0).wait(60) == "done"
 
 
 @pytest.mark.slow
@@ -598,38 +606,20 @@ def test_a_restarted_executor_rests_where_the_arm_is_and_reports_its_commands_ab
 def test_in_real_time_a_clients_write_wakes_the_command_interface_at_once() -> None:
     # The l2 process runs on a 10 ms grid; a client's write starts its cycle early (wake_on_any),
     # counted in its stats as an early wake-up, instead of waiting for the next grid point.
-    before = _segments()
-    run = subprocess.Popen(
-        [sys.executable, "-m", "nasrem", "run", str(IDLE), "--duration", "200", "--rerun", "off", "--quiet",
-         "--set", "servo.startup_budget=false"],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )  # fmt: skip
-    try:
-        with connect_when_running(before, name="waker") as arm:
-            g = GlobalDataSystem.attach_any(arm.segment)
-            try:
-                stats = g.reader("stats.l2")
-                value = stats.new_value()
+    with idle_run("--set", "servo.startup_budget=false") as before, connect_when_running(before, "waker") as arm:
+        g = GlobalDataSystem.attach_any(arm.segment)
+        try:
+            stats = g.reader("stats.l2")
+            value = stats.new_value()
 
-                def early_wakeups() -> int:
-                    stats.read(value)
-                    return int(value["early_wakeups"])
+            def early_wakeups() -> int:
+                stats.read(value)
+                return int(value["early_wakeups"])
 
-                woken = early_wakeups()
-                q = arm.state().q
-                for k in range(3):
-                    assert arm.move_joints(q + 0.02 * ((k + 1) % 2), duration=0.2).wait(60) == "done"
-                assert early_wakeups() >= woken + 3, "each command's write woke the interface"
-            finally:
-                g.close()
-        run.send_signal(signal.SIGINT)
-        out, _ = run.communicate(timeout=60)
-        assert run.returncode == 0, out
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
-    assert _segments() - before == set()
+            woken = early_wakeups()
+            q = arm.state().q
+            for k in range(3):
+                assert arm.move_joints(q + 0.02 * ((k + 1) % 2), duration=0.2).wait(60) == "done"
+            assert early_wakeups() >= woken + 3, "each command's write woke the interface"
+        finally:
+            g.close()

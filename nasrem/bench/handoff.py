@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import multiprocessing
 import statistics
 import time
 from typing import Any
@@ -11,7 +10,6 @@ from typing import Any
 import numpy as np
 
 from nasrem.bench.machine import _pct, _spread
-from nasrem.errors import NasremError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.runtime.rt import CpuLatencyRequest
@@ -51,28 +49,16 @@ def bench_spinning_handoff(n: int) -> dict[str, float]:
     """
     import random
 
-    from nasrem.gds.bench import bench_layout
+    from nasrem.gds.bench import bench_layout, reader_process
 
-    ctx = multiprocessing.get_context("spawn")
     rng = random.Random(4)
     with GlobalDataSystem.create(bench_layout(), process="bench_writer") as gds:
         w = gds.writer("bench.data")
-        parent, child = ctx.Pipe()
-        p = ctx.Process(target=_spin_reader_main, args=(gds.name, n, child), daemon=True)
-        p.start()
-        try:
-            if not parent.poll(60.0):
-                raise NasremError("spinning benchmark reader did not start")
-            parent.recv()
-            time.sleep(0.05)
+        with reader_process(_spin_reader_main, gds.name, n) as parent:
             for i in range(n):
                 time.sleep(rng.uniform(2e-4, 5e-4))
                 w.publish(i, Status.OK)
             lat = np.asarray(parent.recv(), dtype=float) / 1e3
-        finally:
-            p.join(10.0)
-            if p.is_alive():
-                p.kill()
     lat = lat[lat >= 0]
     return {"p50_us": round(_pct(lat, 50), 2), "p99_us": round(_pct(lat, 99), 2), "samples": int(lat.size)}
 

@@ -21,6 +21,7 @@ between samples), which is the situation of a node waiting for its upstream.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -28,6 +29,7 @@ import platform
 import random
 import struct
 import time
+from collections.abc import Callable, Iterator
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -134,6 +136,26 @@ def bench_write_read(n: int = 20_000) -> dict[str, dict[str, float]]:
     }
 
 
+@contextlib.contextmanager
+def reader_process(target: Callable[..., None], *args: Any) -> Iterator[Connection]:
+    """A benchmark's other process (spawned, ``target(*args, conn)``), once it has said it is ready;
+    yields this side's end of the pipe, and joins it (killed if it hangs) at the end."""
+    ctx = multiprocessing.get_context("spawn")
+    parent, child = ctx.Pipe()
+    p = ctx.Process(target=target, args=(*args, child), daemon=True)
+    p.start()
+    try:
+        if not parent.poll(60.0):
+            raise TimeoutError("benchmark reader did not start")
+        parent.recv()
+        time.sleep(0.05)
+        yield parent
+    finally:
+        p.join(10.0)
+        if p.is_alive():
+            p.kill()
+
+
 def _gds_reader_main(name: str, n: int, conn: Connection) -> None:
     gds = GlobalDataSystem.attach(name, bench_layout(), _READER)
     r = gds.reader("bench.data")
@@ -157,21 +179,13 @@ def _gds_reader_main(name: str, n: int, conn: Connection) -> None:
 
 def bench_gds_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
     """One-way hand-off and round trip through the GDS to another process [ns]."""
-    ctx = multiprocessing.get_context("spawn")
     layout = bench_layout()
     rng = random.Random(1)
     with GlobalDataSystem.create(layout, process=_WRITER) as gds:
         w = gds.writer("bench.data")
         ack = gds.reader("bench.ack")
-        parent, child = ctx.Pipe()
-        p = ctx.Process(target=_gds_reader_main, args=(gds.name, n, child), daemon=True)
-        p.start()
-        try:
-            if not parent.poll(60.0):
-                raise TimeoutError("benchmark reader did not start")
-            parent.recv()
+        with reader_process(_gds_reader_main, gds.name, n) as parent:
             rtt = np.empty(n, dtype=np.int64)
-            time.sleep(0.05)
             for i in range(n):
                 time.sleep(rng.uniform(2e-4, 5e-4))
                 t0 = time.monotonic_ns()
@@ -180,10 +194,6 @@ def bench_gds_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
                 ack.wait_cycle_until(i, t0 + 5_000_000_000)
                 rtt[i] = time.monotonic_ns() - t0
             lat = parent.recv()
-        finally:
-            p.join(10.0)
-            if p.is_alive():
-                p.kill()
     return {"gds_handoff_ns": _summary_ns(lat), "gds_rtt_ns": _summary_ns(rtt)}
 
 
@@ -198,86 +208,75 @@ def _pipe_echo_main(conn: Connection, n: int) -> None:
     conn.close()
 
 
-def _python_futex_reader_main(shm_name: str, n: int, conn: Connection) -> None:
+@contextlib.contextmanager
+def _futex_words(name: str | None) -> Iterator[tuple[memoryview, int, str]]:
+    """64 bytes of shared memory (``name``: attach; None: create, and unlink at the end) as int64
+    words, the address of the first and the memory's name: word 0 the data counter (its low half the
+    futex word), 1 the stamp [ns], 2 the answer counter."""
     from multiprocessing import shared_memory
 
-    from nasrem.gds import futex
-
-    shm = shared_memory.SharedMemory(shm_name)
+    shm = shared_memory.SharedMemory(name) if name else shared_memory.SharedMemory(create=True, size=64)
     buf = shm.buf
     assert buf is not None
     q = buf.cast("q")
     anchor = ctypes.c_char.from_buffer(buf)
-    base = ctypes.addressof(anchor)
+    try:
+        if name is None:
+            q[0] = q[1] = q[2] = 0
+        yield q, ctypes.addressof(anchor), shm.name
+    finally:
+        del anchor
+        q.release()
+        buf.release()
+        shm.close()
+        if name is None:
+            shm.unlink()
+
+
+def _python_futex_reader_main(shm_name: str, n: int, conn: Connection) -> None:
+    from nasrem.gds import futex
+
     ts = futex.Timespec()
     lat = np.empty(n, dtype=np.int64)
     last = 0
-    conn.send("ready")
-    for i in range(n):
-        deadline = time.monotonic_ns() + 5_000_000_000
-        while q[0] == last and time.monotonic_ns() < deadline:
-            futex.wait_until(base, last, deadline, ts)
-        lat[i] = time.monotonic_ns() - q[1]
-        last = q[0]
-        q[2] = last
-        futex.wake_all(base + 16)
+    with _futex_words(shm_name) as (q, base, _):
+        conn.send("ready")
+        for i in range(n):
+            deadline = time.monotonic_ns() + 5_000_000_000
+            while q[0] == last and time.monotonic_ns() < deadline:
+                futex.wait_until(base, last, deadline, ts)
+            lat[i] = time.monotonic_ns() - q[1]
+            last = q[0]
+            q[2] = last
+            futex.wake_all(base + 16)
     conn.send(lat)
     conn.close()
-    del anchor
-    q.release()
-    buf.release()
-    shm.close()
 
 
 def bench_python_futex_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
     """A bare Python futex hand-off to another process [ns]: a counter word and a stamp in shared
     memory, the writer storing both and waking, the reader blocked in ``FUTEX_WAIT`` on the counter;
     the reader answers on a second word, so the writer paces each sample as the GDS bench does."""
-    from multiprocessing import shared_memory
-
     from nasrem.gds import futex
 
-    ctx = multiprocessing.get_context("spawn")
     rng = random.Random(3)
-    shm = shared_memory.SharedMemory(create=True, size=64)
-    buf = shm.buf
-    assert buf is not None
-    q = buf.cast("q")
-    anchor = ctypes.c_char.from_buffer(buf)
-    base = ctypes.addressof(anchor)
     ts = futex.Timespec()
-    try:
-        q[0] = q[1] = q[2] = 0
-        parent, child = ctx.Pipe()
-        p = ctx.Process(target=_python_futex_reader_main, args=(shm.name, n, child), daemon=True)
-        p.start()
-        try:
-            if not parent.poll(60.0):
-                raise TimeoutError("benchmark reader did not start")
-            parent.recv()
-            time.sleep(0.05)
-            rtt = np.empty(n, dtype=np.int64)
-            for i in range(1, n + 1):
-                time.sleep(rng.uniform(2e-4, 5e-4))
-                t0 = time.monotonic_ns()
-                q[1] = t0
-                q[0] = i
-                futex.wake_all(base)
-                deadline = t0 + 5_000_000_000
-                while q[2] != i and time.monotonic_ns() < deadline:
-                    futex.wait_until(base + 16, q[2], deadline, ts)
-                rtt[i - 1] = time.monotonic_ns() - t0
-            lat = parent.recv()
-        finally:
-            p.join(10.0)
-            if p.is_alive():
-                p.kill()
-    finally:
-        del anchor
-        q.release()
-        buf.release()
-        shm.close()
-        shm.unlink()
+    with (
+        _futex_words(None) as (q, base, shm_name),
+        reader_process(_python_futex_reader_main, shm_name, n) as parent,
+    ):
+        rtt = np.empty(n, dtype=np.int64)
+        for i in range(1, n + 1):
+            time.sleep(rng.uniform(2e-4, 5e-4))
+            t0 = time.monotonic_ns()
+            q[1] = t0
+            q[0] = i
+            futex.wake_all(base)
+            deadline = t0 + 5_000_000_000
+            while q[2] != i and time.monotonic_ns() < deadline:
+                futex.wait_until(base + 16, q[2], deadline, ts)
+            rtt[i - 1] = time.monotonic_ns() - t0
+        lat = parent.recv()
     return {"python_futex_handoff_ns": _summary_ns(lat), "python_futex_rtt_ns": _summary_ns(rtt)}
 
 
