@@ -97,8 +97,10 @@ def viewer_node_spec(
         factory=FACTORY,
         config=config,
         schedule=Schedule(ticks * servo_period_ns, 0),
-        # A viewer that cannot keep up is restarted like any node, but never judged hung while it flushes.
-        restart_policy=RestartPolicy(max_restarts=2, hang_periods=50, hang_min_s=5.0),
+        # A viewer that cannot keep up is restarted like any node, but never judged hung while it flushes,
+        # nor while a saturated host leaves a SCHED_IDLE process only its small share of a core: the
+        # rings hold 65 s for it, so 30 s without a heartbeat is still a viewer that can catch up.
+        restart_policy=RestartPolicy(max_restarts=2, hang_periods=50, hang_min_s=30.0),
         rt=RtOptions(cpus=tuple(int(c) for c in cores) if cores else None, gc="default", spin_ns=0),
         ports=ViewerNode.declare(config),
     )
