@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from nasrem.bench import machine_description  # noqa: E402
-from nasrem.bench.bridge import bench_bridge, format_bridge  # noqa: E402
+from nasrem.bench.bridge import bench_bridge, check_duration, format_bridge  # noqa: E402
 from nasrem.bench.realtime import cyclictest_command, parse_cyclictest  # noqa: E402
 from nasrem.config import load_config  # noqa: E402
 from nasrem.errors import NasremError  # noqa: E402
@@ -43,6 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--commands", type=int, default=12, help="commands per run")
     p.add_argument("--json", type=Path, help="write every run's numbers here")
     args = p.parse_args(argv)
+    try:
+        check_duration(args.duration, args.commands)
+    except NasremError as exc:
+        print(f"bench_bridge: {exc}", file=sys.stderr)
+        return 2
     m = machine_description()
     print(f"machine: {m.get('cpu')}, {m.get('cores')} cores, Linux {m.get('kernel')}, Python {m.get('python')}")
     m["python_loop_ns"] = python_loop_ns()

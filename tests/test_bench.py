@@ -206,3 +206,12 @@ def test_viewer_cost_is_measured_side_by_side() -> None:
     text = "\n".join(format_viewer(v))
     assert "viewer off -> on" in text and "executor" in text
     assert bench_viewer(load_config(PUMA), 0.0, 1) == {"measured": False, "note": "no run length given"}
+
+
+def test_the_bridge_bench_refuses_runs_too_short_for_its_commands() -> None:
+    from nasrem.bench.bridge import check_duration
+    from nasrem.errors import NasremError
+
+    check_duration(15.0, 10)
+    with pytest.raises(NasremError, match="--duration 8 s is too short for 10 commands: at least 12 s"):
+        check_duration(8.0, 10)

@@ -30,6 +30,8 @@ from nasrem.errors import NasremError
 MOVE_RAD = 0.05
 MOVE_S = 0.3
 REST_S = 0.4
+#: What a run needs besides its moves: its start-up, the client's connection [s].
+STARTUP_MARGIN_S = 5.0
 
 REMOTE_CLIENT = """
 import json, sys, time, numpy as np, nasrem
@@ -171,8 +173,17 @@ def _one_run(cfg: dict[str, Any], duration_s: float, bridge: bool, commands: int
     return figures
 
 
+def check_duration(duration_s: float, commands: int) -> None:
+    """The clients' moves must end inside the run (start-up and the remote client's first slot claim
+    take a few seconds more): else the run ends under a waiting client, which only says "no answer"."""
+    need_s = commands * (MOVE_S + REST_S) + STARTUP_MARGIN_S
+    if duration_s < need_s:
+        raise NasremError(f"--duration {duration_s:g} s is too short for {commands} commands: at least {need_s:g} s")
+
+
 def bench_bridge(cfg: dict[str, Any], duration_s: float, repeats: int, commands: int = 12) -> dict[str, Any]:
     """``repeats`` off/on pairs in alternating order, then one run for the remote subscriber's rate."""
+    check_duration(duration_s, commands)
     runs: dict[str, list[dict[str, Any]]] = {"off": [], "on": []}
     for r in range(repeats):
         for mode in ("off", "on") if r % 2 == 0 else ("on", "off"):

@@ -61,14 +61,17 @@ class BenchPlan:
     viewer_s: float
     force_runs: int = 0  # real-time runs of configs/puma_force.yaml (with one lockstep run; 0: none)
     viewer_pairs: int = 3  # alternated viewer off/on pairs
+    lockstep_runs: int = 3  # lockstep runs (of lockstep_s simulated each; the rate is their median)
 
     @classmethod
     def quick(cls) -> BenchPlan:
-        return cls(1, 20, 50, 1500, 200, 2.0, 4.0, 15, 10, 3.0, 1, 3)
+        # Lockstep: 2 runs of 6 s simulated (~2 s of wall time each): one 2 s run measured the rate over
+        # half a second of wall time, and two quick runs gave 0.58 and 0.95 for the process split's ratio.
+        return cls(1, 20, 50, 1500, 200, 6.0, 4.0, 15, 10, 3.0, 1, 3, 2)
 
     @classmethod
     def full(cls, repeats: int = 3) -> BenchPlan:
-        return cls(repeats, 60, 100, 5000, 1000, 8.0, 20.0, 100, 30, 15.0, repeats, max(3, repeats))
+        return cls(repeats, 60, 100, 5000, 1000, 8.0, 20.0, 100, 30, 15.0, repeats, max(3, repeats), repeats)
 
 
 def evaluate_goals(r: dict[str, Any]) -> list[dict[str, Any]]:

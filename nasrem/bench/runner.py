@@ -56,7 +56,7 @@ def run_bench(
     # The host's speed moves: the interpreter probe and the same nodes stepped in one process are taken
     # just before and just after the lockstep runs, and the lockstep figures are set against their means.
     probes, one_process = [interpreter_probe_ns()], [_one_process_ticks_per_s(cfg, plan.node_ticks)]
-    report["lockstep"] = timed("lockstep", lambda: bench_lockstep(cfg, plan.lockstep_s, plan.repeats))
+    report["lockstep"] = timed("lockstep", lambda: bench_lockstep(cfg, plan.lockstep_s, plan.lockstep_runs))
     probes.append(interpreter_probe_ns())
     one_process.append(_one_process_ticks_per_s(cfg, plan.node_ticks))
     report["machine"]["interpreter_probe_ns"] = {"before_lockstep": probes[0], "after_lockstep": probes[1]}
