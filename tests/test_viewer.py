@@ -513,6 +513,8 @@ def test_in_real_time_the_viewer_runs_on_what_the_chain_leaves(tmp_path: Path) -
     seen: dict[str, set[int]] = {}
 
     def policies(sup, mon, health) -> None:  # type: ignore[no-untyped-def]
+        if mon.last_tick < 200:  # (the run under way, every process long configured)
+            return
         for name in ("viewer", "executor"):
             pid = sup.pid_of(name)
             if pid:

@@ -16,6 +16,7 @@ is never. ``gc="default"`` leaves the collector alone (for debugging).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import gc
 import os
@@ -229,6 +230,24 @@ def setup_process(opts: RtOptions, report: RtReport | None = None) -> RtReport:
         except (OSError, PermissionError) as exc:
             rep.problems.append(f"SCHED_FIFO {opts.priority}: {exc.strerror or exc}")
     return rep
+
+
+def lower_priority(nice: int, idle: bool) -> None:
+    """Every thread of this process at nice value ``nice`` and, with ``idle``, under ``SCHED_IDLE``.
+
+    On Linux both are per thread (``setpriority`` and ``sched_setscheduler`` on pid 0 change the
+    calling thread only), and a new thread takes its creator's: so every thread there is now (a
+    library's pool started before may be there), and the threads they start after. Idempotent: call
+    it again after starting a library's threads. Refusals are ignored (an unprivileged user may not
+    lower a nice value back; nothing here raises one)."""
+    for name in os.listdir("/proc/self/task"):
+        tid = int(name)
+        with contextlib.suppress(OSError):
+            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+        if idle:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
 
 
 def freeze_gc(opts: RtOptions, report: RtReport | None = None) -> None:

@@ -47,6 +47,7 @@ from nasrem.gds.record import RecordReader
 from nasrem.gds.ring import RingReader
 from nasrem.initial import coordinate_system
 from nasrem.interfaces.recording import read_recording
+from nasrem.runtime import rt
 from nasrem.runtime.control import SUPERVISOR_RECORD
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
@@ -125,13 +126,10 @@ class ViewerNode(Node):
         self.settings = cfg.viewer
         run = cfg.run
         self.mode = RerunMode.from_config(cfg.rerun)
-        nice = self.settings.nice
-        if nice:
-            with contextlib.suppress(OSError):
-                os.nice(nice)  # before Rerun starts its threads, so they inherit it
-        if self.settings.idle_policy and ctx.clock.kind != "lockstep":
-            with contextlib.suppress(OSError):
-                os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # (also before Rerun's threads)
+        # Before Rerun starts its threads, so they inherit it; again once the stream is open.
+        self._nice = os.getpriority(os.PRIO_PROCESS, 0) + self.settings.nice
+        self._idle = self.settings.idle_policy and ctx.clock.kind != "lockstep"
+        rt.lower_priority(self._nice, self._idle)
         self.lockstep = ctx.clock.kind == "lockstep"
         self.clock = ctx.clock
         self.base_ns = ctx.clock.base_period_ns
@@ -153,6 +151,7 @@ class ViewerNode(Node):
         direction = np.asarray(run.td.force.direction, dtype=float)
         bp = default_blueprint(robot.dof, cartesian=cz.kind != "joint", obstacles=obstacles, force=force)
         self.rec, message = open_recording_stream(self.mode, ctx.run_id, bp, restarts=ctx.restarts)
+        rt.lower_priority(self._nice, self._idle)
         self.message = message
         self.rec.send_recording_name(f"{run.robot} {run.td.servo_algorithm} ({ctx.clock.kind}) run {ctx.run_id}")
         self.recorder = Recorder(
