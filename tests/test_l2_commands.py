@@ -405,7 +405,9 @@ def test_a_command_flood_is_bounded_by_the_queue_and_the_rate() -> None:
     with stepped(idle_config("l2.queue_depth=3", "l2.max_commands_per_s=20")) as ns, Arm(ns.gds.name) as arm:
         assert until(lambda: arm.state().mode == "running")
         q = arm.state().q
-        statuses = [arm.move_joints(q + 0.01 * (i % 2), duration=1.0).status for i in range(20)]
+        # Moves long enough that none is done during the flood (the stepped node set runs faster than
+        # wall time, and a 1 s move could end between two sends on a busy host: 5 accepted, not 3).
+        statuses = [arm.move_joints(q + 0.01 * (i % 2), duration=60.0).status for i in range(20)]
         accepted = statuses.count("accepted")
         refused = [s for s in statuses if s.startswith("rejected:")]
         assert accepted == 3  # accepted and not done: at most the queue's depth
