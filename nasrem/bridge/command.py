@@ -13,6 +13,7 @@ from typing import Any
 from nasrem.config import load_config
 from nasrem.config.validation import validate_section
 from nasrem.errors import ConfigError
+from nasrem.runtime import rt
 
 
 def bridge_settings(config: str | None, overrides: list[str]) -> dict[str, Any]:
@@ -38,8 +39,8 @@ def cmd_bridge(args: argparse.Namespace) -> int:
     settings = json.loads(args.settings_json) if args.settings_json else bridge_settings(args.config, args.set)
     check_bridge(settings)
     segment = live_segment(args.segment)
-    if settings["nice"]:
-        os.nice(int(settings["nice"]))  # beside the servo chain on the same cores: it yields to it
+    if settings["nice"]:  # beside the servo chain on the same cores: it yields to it (every thread)
+        rt.lower_priority(os.getpriority(os.PRIO_PROCESS, 0) + int(settings["nice"]), idle=False)
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     signal.signal(signal.SIGINT, lambda *_: stopping.append(1))

@@ -147,6 +147,13 @@ def full_fence() -> None:
     _fence_lock.release()
 
 
+def _set_deadline(ts: Timespec, deadline_ns: int) -> None:
+    """``ts`` = the absolute CLOCK_MONOTONIC deadline [ns] (a past one as 0: return at once)."""
+    deadline_ns = max(0, deadline_ns)
+    ts.tv_sec = deadline_ns // 1_000_000_000
+    ts.tv_nsec = deadline_ns % 1_000_000_000
+
+
 def cycle_bits(cycle: int) -> int:
     """The wake bitset of a publish stamped ``cycle``: one of 31 bits by the cycle (every bit for a
     negative cycle). A waiter for exactly that cycle waits on that bit alone (:func:`wait_until`'s
@@ -169,10 +176,7 @@ def wait_until(addr: int, expected: int, deadline_ns: int, ts: Timespec, bits: i
             return errno.ETIMEDOUT
         time.sleep(min(POLL_INTERVAL_S, remaining * 1e-9))
         return 0
-    if deadline_ns < 0:
-        deadline_ns = 0
-    ts.tv_sec = deadline_ns // 1_000_000_000
-    ts.tv_nsec = deadline_ns % 1_000_000_000
+    _set_deadline(ts, deadline_ns)
     r = _syscall(_SYS_FUTEX, addr, FUTEX_WAIT_BITSET, expected & LOW32, ctypes.addressof(ts), None, bits)
     if r == 0:
         return 0
@@ -230,10 +234,7 @@ class AnyOf:
         w = self._w
         for i in range(self._n):
             w[i].val = expected[i] & LOW32
-        if deadline_ns < 0:
-            deadline_ns = 0
-        self._ts.tv_sec = deadline_ns // 1_000_000_000
-        self._ts.tv_nsec = deadline_ns % 1_000_000_000
+        _set_deadline(self._ts, deadline_ns)
         r = _waitv(w, self._n, self._ts)
         if r >= 0 or r == -errno.EAGAIN:
             return 0

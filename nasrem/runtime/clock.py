@@ -243,14 +243,17 @@ class LockstepClock:
         self.plan = plan
         self.period_ns = plan.period * base_period_ns
         self.base_period_ns = base_period_ns
-        self._deps: list[tuple[Dependency, RecordReader, RecordReader | None, AnyPublish | None]] = []
+        # Per dependency: the producer's stats reader, and for an early release the record's reader
+        # with the wait on both (None: the completion only).
+        self._deps: list[tuple[Dependency, RecordReader, tuple[RecordReader, AnyPublish] | None]] = []
         for dep, done, via in deps:
             # Early release where the producer runs no faster than this node: a wait on two records
             # is woken by each of their publishes, and a slow node would wake at every servo tick
             # for nothing; it waits for the completion alone, woken by that tick's publish only.
-            use = via is not None and dep.period >= plan.period and AnyPublish.available([done, via])
-            group = AnyPublish([done, via]) if use and via is not None else None
-            self._deps.append((dep, done, via if group is not None else None, group))
+            early = None
+            if via is not None and dep.period >= plan.period and AnyPublish.available([done, via]):
+                early = (via, AnyPublish([done, via]))
+            self._deps.append((dep, done, early))
         self._start_tick = start_tick
         #: First tick not to run (exclusive); None = run until stopped.
         self.end_tick = end_tick
@@ -278,14 +281,14 @@ class LockstepClock:
             return False
         t0 = time.monotonic_ns()
         last_hb = t0
-        for dep, r, via, group in self._deps:
+        for dep, r, early in self._deps:
             need = dep.required(k)
             if need < 0:
                 continue
             while r.cycle() < need:
-                if via is not None and group is not None:
-                    seqs = group.snapshot()
-                    if via.cycle() >= need or r.cycle() >= need:
+                if early is not None:
+                    seqs = early[1].snapshot()
+                    if early[0].cycle() >= need or r.cycle() >= need:
                         break
                 if self._stop():
                     return False
@@ -293,8 +296,8 @@ class LockstepClock:
                 if now - last_hb >= self._hb_ns:
                     self._heartbeat()
                     last_hb = now
-                if via is not None and group is not None:
-                    group.wait_until(seqs, last_hb + self._hb_ns)
+                if early is not None:
+                    early[1].wait_until(seqs, last_hb + self._hb_ns)
                 else:
                     r.wait_cycle_until(need, last_hb + self._hb_ns, exact=True)
         if self._stop():

@@ -127,9 +127,9 @@ class ViewerNode(Node):
         run = cfg.run
         self.mode = RerunMode.from_config(cfg.rerun)
         # Before Rerun starts its threads, so they inherit it; again once the stream is open.
-        self._nice = os.getpriority(os.PRIO_PROCESS, 0) + self.settings.nice
-        self._idle = self.settings.idle_policy and ctx.clock.kind != "lockstep"
-        rt.lower_priority(self._nice, self._idle)
+        nice = os.getpriority(os.PRIO_PROCESS, 0) + self.settings.nice
+        idle = self.settings.idle_policy and ctx.clock.kind != "lockstep"
+        rt.lower_priority(nice, idle)
         self.lockstep = ctx.clock.kind == "lockstep"
         self.clock = ctx.clock
         self.base_ns = ctx.clock.base_period_ns
@@ -151,7 +151,7 @@ class ViewerNode(Node):
         direction = np.asarray(run.td.force.direction, dtype=float)
         bp = default_blueprint(robot.dof, cartesian=cz.kind != "joint", obstacles=obstacles, force=force)
         self.rec, message = open_recording_stream(self.mode, ctx.run_id, bp, restarts=ctx.restarts)
-        rt.lower_priority(self._nice, self._idle)
+        rt.lower_priority(nice, idle)
         self.message = message
         self.rec.send_recording_name(f"{run.robot} {run.td.servo_algorithm} ({ctx.clock.kind}) run {ctx.run_id}")
         self.recorder = Recorder(
