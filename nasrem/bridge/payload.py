@@ -100,7 +100,8 @@ def loads(payload: bytes | str, expected: str) -> dict:
 
 def command_request(client: str, kind: str, **args: Any) -> dict:
     """A command to send to ``nasrem/<run>/query/command``: ``kind`` one of ``move_joints``, ``move_pose``,
-    ``move_waypoints``, ``hold``, ``resume``, ``abort``, ``take_lease``, ``release``, ``set``, ``status``
+    ``move_waypoints``, ``force_segment`` (``values``: a mapping of td.force keys), ``hold``, ``resume``,
+    ``abort``, ``take_lease``, ``release``, ``set``, ``status``
     (``id``: a command's status now), with its arguments (arrays as lists)."""
     return {"schema": COMMAND_SCHEMA, "client": client, "kind": kind, "args": _plain(args)}
 

@@ -287,6 +287,11 @@ class RemoteArm:
         points, durations = np.asarray(points, dtype=float), np.asarray(durations, dtype=float)
         return RemoteCommand(self, self._command("move_waypoints", points=points, durations=durations, blend=blend))
 
+    def force_segment(self, **values: Any) -> RemoteCommand:
+        """A force segment from where the plan ends (:meth:`nasrem.client.local.Arm.force_segment`)."""
+        plain = {k: np.asarray(v, dtype=float).tolist() for k, v in values.items()}
+        return RemoteCommand(self, self._command("force_segment", values=plain))
+
     def _simple(self, kind: str, **args: Any) -> str:
         a = self._command(kind, **args)
         return str(a["message"]) if a["status"] not in ("rejected", "error") else f"{a['status']}: {a['message']}"

@@ -213,6 +213,14 @@ class Bridge:
         elif kind == "move_waypoints":
             points, durations = np.asarray(args["points"], dtype=float), np.asarray(args["durations"], dtype=float)
             cmd = arm.move_waypoints(points, durations, blend)
+        elif kind == "force_segment":
+            values = args.get("values", {})
+            if not isinstance(values, dict):
+                return {"status": "rejected", "id": 0, "message": f"force_segment values: a mapping, got {values!r}"}
+            try:
+                cmd = arm.force_segment(**values)
+            except (ValueError, TypeError) as exc:
+                return {"status": "rejected", "id": 0, "message": f"force_segment values: {exc}"}
         else:
             return {"status": "rejected", "id": 0, "message": f"unknown command kind {kind!r}"}
         with self._lock:

@@ -265,6 +265,19 @@ class Arm:
             blend=blend,
         )
 
+    def force_segment(self, **values: Any) -> Command:
+        """A force segment from where the plan ends (a hybrid_force run on a Cartesian plan): approach
+        along ``direction`` until contact, press at ``set_point_n``, slide by ``slide_m``, release,
+        retract by ``retract_m``. ``values`` are ``td.force`` keys (``direction``, ``set_point_n``,
+        ``approach_speed_m_s``, ``approach_max_travel_m``, ``contact_n``, ``ramp_s``, ``press_s``,
+        ``slide_m``, ``slide_s``, ``release_s``, ``retract_m``, ``retract_s``; units as in the config);
+        the others are the run's. ``done`` once retracted; ``aborted: <safety event>: ...`` (no contact
+        within the travel, contact lost, the force limit, a wrist fault)."""
+        text = json.dumps({k: (np.asarray(v, dtype=float).tolist()) for k, v in values.items()})
+        if len(text.encode()) >= VALUE_BYTES:
+            raise ValueError(f"the force segment's values take {len(text)} bytes, at most {VALUE_BYTES - 1}")
+        return self._command(CommandKind.FORCE, value=text.encode())
+
     def move_waypoints(self, points: Any, durations: Any, blend: bool = False) -> Command:
         """Through joint waypoints, ``durations[i]`` [s] the segment to waypoint i (``blend``: as for
         :meth:`move_joints`, at the last waypoint)."""

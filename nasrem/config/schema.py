@@ -324,6 +324,12 @@ SCHEMA: dict[str, Any] = {
         },
         "force": {
             # The force task of hybrid_force (nasrem.td.force_task), after the Cartesian plan's end.
+            "after_plan": Field(
+                "bool",
+                True,
+                "run this force task after the configured plan's end (false: only Level-2 force segments run "
+                "one, each from these values with the segment's own, and motions are taken as commands)",
+            ),
             "direction": Field(
                 "vector",
                 [0.0, 0.0, -1.0],

@@ -217,6 +217,7 @@ class GainsConfig:
 class ForceConfig:
     """``td.force``: hybrid_force's force task (nasrem.td.force_task); directions in C_z axes."""
 
+    after_plan: bool
     direction: Vector  # [1]
     set_point_n: float  # [N]
     approach_speed_m_s: float  # [m/s]

@@ -18,7 +18,7 @@ from nasrem.config.robot_facts import RobotFacts, _check_against_robot, robot_fa
 from nasrem.config.schema import SCHEMA, Field, _f
 from nasrem.description.environment import parse_environment
 from nasrem.errors import ConfigError, ConfigErrors, raise_all
-from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS
+from nasrem.interfaces.vocabulary import CARTESIAN_ALGORITHMS, FORCE_SEGMENT_KEYS
 from nasrem.yaml_file import load_yaml, read_yaml
 
 #: The keys of a ``robot:`` mapping (nasrem.description.robot_file), settable with --set robot.KEY=...
@@ -137,6 +137,21 @@ def _collect_tree(prefix: str, schema: dict[str, Any], data: Any, errors: list[C
                 errors.append(exc)
                 out[k] = copy.deepcopy(sub.default)
     return out
+
+
+def validate_force_segment(base: dict[str, Any], segment: Any) -> dict[str, Any]:
+    """A Level-2 force segment's ``td.force`` values: the run's ``base`` with the segment's own (only
+    FORCE_SEGMENT_KEYS: the safety limits stay the run's), validated as the config's are; ConfigError
+    names the first bad key."""
+    if not isinstance(segment, dict):
+        raise ConfigError("td.force", f"a force segment is a mapping of td.force keys, got {segment!r}")
+    for key in segment:
+        if key not in FORCE_SEGMENT_KEYS:
+            why = "the run's safety limit: a segment cannot change it" if key in base else "unknown key"
+            raise ConfigError(f"td.force.{key}", f"{why}; a segment sets {', '.join(FORCE_SEGMENT_KEYS)}")
+    merged = _validate_tree("td.force", SCHEMA["td"]["force"], {**base, **segment})
+    check_force_values(merged)
+    return merged
 
 
 def validate_section(section: str, data: Any) -> dict[str, Any]:
@@ -347,6 +362,11 @@ def _check_force(cfg: dict[str, Any], data: dict[str, Any], initial: bool) -> No
                 "td.servo_algorithm",
             )
         return
+    check_force_values(force)
+
+
+def check_force_values(force: dict[str, Any]) -> None:
+    """A force task's values (``td.force``, validated) that only make sense together."""
     if not any(force["direction"]):
         raise ConfigError("td.force.direction", "must not be zero: the force-controlled direction in C_z axes")
     if not force["contact_n"] < force["set_point_n"] < force["limit_n"]:

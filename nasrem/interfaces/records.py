@@ -64,7 +64,13 @@ import numpy as np
 
 from nasrem.errors import ConfigError
 from nasrem.gds.layout import Layout, RecordSpec, RingSpec
-from nasrem.interfaces.vocabulary import MAX_CLIENTS, MAX_COMMAND_POINTS, MAX_OBSTACLES, N_GAUGES
+from nasrem.interfaces.vocabulary import (
+    FORCE_SEGMENT_SIZE,
+    MAX_CLIENTS,
+    MAX_COMMAND_POINTS,
+    MAX_OBSTACLES,
+    N_GAUGES,
+)
 
 HISTORY_CAPACITY = 1 << 16  # samples: 65 s at 1 kHz
 #: Rings of events rather than samples, and their capacity.
@@ -349,6 +355,12 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("points", "f8", (MAX_COMMAND_POINTS, n)),  # joint positions [rad | m]
                 ("durations", "f8", (MAX_COMMAND_POINTS,)),  # [s] of each segment (n_points - 1)
                 ("blend_in", "u1"),  # may join the command before without a stop (the joined path was checked)
+                # a Cartesian plan's MOVE_POSE: the straight line from T_start to T_goal (C_z) in duration_s;
+                # FORCE: a force segment from T_start (where the plan ends), its td.force values packed
+                ("T_start", "f8", (4, 4)),
+                ("T_goal", "f8", (4, 4)),
+                ("duration_s", "f8"),
+                ("force", "f8", (FORCE_SEGMENT_SIZE,)),
             ]
         ),
         "td.progress": _dt(
@@ -360,9 +372,14 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("done_id", "i8"),  # the newest command that reached its goal
                 ("done_error", "f8"),  # its largest joint error at the goal [rad | m]
                 ("aborted_to", "i8"),  # every taken command up to this id and not done is aborted
-                ("rejected_id", "i8"),  # the newest command the executor refused (its start had moved)
+                ("rejected_id", "i8"),  # the newest command the executor refused
+                ("rejected_reason", "i4"),  # why (REFUSED_*: its start had moved, or a force segment's law)
+                ("failed_id", "i8"),  # the newest force segment that ended on a safety event
+                ("failed_reason", "i4"),  # its HoldReason
+                ("latched", "u1"),  # that event holds the arm for good (force limit, wrist fault)
                 ("held", "u1"),  # a commanded hold is in force
-                ("plan_end_q", "f8", (n,)),  # where the plan ends once every taken command is done
+                ("plan_end_q", "f8", (n,)),  # a joint plan: where it ends once every taken command is done
+                ("plan_end_T", "f8", (4, 4)),  # a Cartesian plan: the same, the tool pose in C_z
                 ("plan_end_s", "f8"),  # the plan time of that end [s]
                 ("plan_time_s", "f8"),
             ]

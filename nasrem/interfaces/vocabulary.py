@@ -196,6 +196,30 @@ class CommandKind(IntEnum):
     SET = 7  # a parameter change (nasrem set): forwarded to cmd.request, answered by the key's owner
     LEASE = 8  # take the command lease (``take_over``: from another client)
     RELEASE = 9  # give the lease back
+    FORCE = 10  # a force segment from where the plan ends: approach, press, slide, release, retract
+
+
+#: The ``td.force`` keys a Level-2 force segment may set (``l2.command.force``, in this order); the
+#: others (``limit_n``, ``max_pause_s``, the contact-lost rule) are the run's safety limits and stay.
+FORCE_SEGMENT_KEYS = (
+    "direction",
+    "set_point_n",
+    "approach_speed_m_s",
+    "approach_max_travel_m",
+    "contact_n",
+    "ramp_s",
+    "press_s",
+    "slide_m",
+    "slide_s",
+    "release_s",
+    "retract_m",
+    "retract_s",
+)
+#: The values of FORCE_SEGMENT_KEYS in one float vector (direction and slide_m are three each).
+FORCE_SEGMENT_SIZE = 16
+#: Why the executor refused a command it was sent (``td.progress.rejected_reason``).
+REFUSED_START_MOVED = 0  # the plan's end moved since it was validated (an abort)
+REFUSED_NOT_HYBRID_FORCE = 1  # a force segment while the law is not hybrid_force (switched at run time)
 
 
 class CommandStatus(IntEnum):
@@ -211,6 +235,8 @@ class CommandStatus(IntEnum):
 
 
 STATUS_NAMES = {s: s.name.lower() for s in CommandStatus}
+#: The commands that go into the executor's plan (a client's motions and force segments).
+PLAN_COMMANDS = frozenset({CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS, CommandKind.FORCE})
 #: The statuses after which a command's status does not change any more.
 FINAL_STATUSES = frozenset({CommandStatus.DONE, CommandStatus.ABORTED, CommandStatus.REJECTED, CommandStatus.OK})
 #: The frames a MOVE_POSE goal may be given in (``l2.client.frame``).

@@ -17,31 +17,45 @@ message at a time, and this process answers each on ``l2.reply<k>``:
   client is ``rejected: busy (held by <name>)`` unless it takes the lease over explicitly. The lease
   is freed when its holder releases it or its process ends (its slot's lock goes with it).
 
+A joint plan takes joint goals, waypoints and tool poses (solved into joint points); a Cartesian plan
+takes tool poses (the straight line itself, :mod:`nasrem.td.pose_commands`) and, under hybrid_force,
+force segments: approach, press, slide, release and retract from where the plan ends, with the run's
+``td.force`` values and the segment's own (its safety limits stay the run's). A motion after a force
+segment is checked once the segment is done (it ends where the surface is).
+
 Commands are refused with the reason when the run does not take them: teleoperation (the operator
-drives the set point), a Cartesian plan (commands are joint plans), the force task, a stopping run.
+drives the set point), joint goals on a Cartesian plan, a force segment under another law, the
+configured force task (``td.force.after_plan``), a force segment's latched safety event, a stopping run.
 Every status is appended to ``hist.l2``; ``l2.state`` says who holds the lease.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import yaml
 
 from nasrem.config.nodes import L2NodeConfig
+from nasrem.config.validation import validate_force_segment
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
 from nasrem.gds.views import LatestValue
 from nasrem.interfaces.client_slots import SlotWatch
 from nasrem.interfaces.records import MESSAGE_BYTES
 from nasrem.interfaces.vocabulary import (
+    FINAL_STATUSES,
     HELD_ABORTING,
     MAX_CLIENTS,
     NO_SLOT,
     OP_ALGORITHMS,
+    PLAN_COMMANDS,
     POSE_FRAMES,
+    REFUSED_NOT_HYBRID_FORCE,
+    REFUSED_START_MOVED,
     CommandKind,
     CommandStatus,
     HoldReason,
@@ -53,7 +67,13 @@ from nasrem.runtime.ports import Ports
 from nasrem.runtime.schedule import Input
 
 ACK_RECORDS = ("td.ack", "wm.ack", "op.ack", "l2.ack")
-MOTIONS = (CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS)
+#: Commands a joint plan takes into its plan, and a Cartesian one.
+JOINT_PLAN_COMMANDS = (CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS)
+CARTESIAN_PLAN_COMMANDS = (CommandKind.MOVE_POSE, CommandKind.FORCE)
+REFUSALS = {
+    REFUSED_START_MOVED: "the plan moved before it started (an abort)",
+    REFUSED_NOT_HYBRID_FORCE: "the law is no longer hybrid_force (td.servo_algorithm was set): no force segment",
+}
 #: A forwarded set not answered by its owner in this long [s] no longer blocks the next one.
 SET_ANSWER_TIMEOUT_S = 2.0
 
@@ -118,7 +138,11 @@ class CommandInterfaceNode(Node):
         self.min_gap_s = 1.0 / l2.max_commands_per_s
         self.lease_timeout_s = l2.lease_timeout_s
         self.joint_plan = not cfg.td.cartesian_plan
-        self.force_task = cfg.td.servo_algorithm == "hybrid_force"
+        self.law = cfg.td.servo_algorithm
+        # hybrid_force's configured force task runs after the configured plan and owns it
+        self.force_task = self.law == "hybrid_force" and cfg.td.force.after_plan
+        self.force_values = dataclasses.asdict(cfg.td.force)  # a force segment's defaults
+        self.seed_q = np.array(cfg.start_q, dtype=float)  # joints near the plan's end (an IK seed)
         self.clients = [ctx.reader(f"l2.client{k}") for k in range(MAX_CLIENTS)]
         self.client_values = [r.new_value() for r in self.clients]
         self.replies = [ctx.writer(f"l2.reply{k}") for k in range(MAX_CLIENTS)]
@@ -168,12 +192,24 @@ class CommandInterfaceNode(Node):
         self._send_next()
         self._publish_state()
 
-    def _why_not_motion(self) -> str | None:
-        """Why the run takes no motion command now (None: it does)."""
-        if not self.joint_plan:
-            return "the run's plan is Cartesian (td.trajectory.space: cartesian); commands are joint plans"
+    def _why_not_motion(self, kind: CommandKind = CommandKind.NONE) -> str | None:
+        """Why the run takes no command of ``kind`` now (None: it does; NONE: a hold, resume or abort)."""
+        if not self.joint_plan and kind in (CommandKind.MOVE_JOINTS, CommandKind.WAYPOINTS):
+            return (
+                "the run's plan is Cartesian (td.trajectory.space: cartesian): it takes move_pose and force "
+                "segments, not joint goals"
+            )
+        if kind == CommandKind.FORCE and (self.joint_plan or self.law != "hybrid_force"):
+            return (
+                "force segments run under td.servo_algorithm hybrid_force on a Cartesian plan "
+                f"(this run: {self.law}, a {'joint' if self.joint_plan else 'Cartesian'} plan)"
+            )
         if self.force_task:
-            return "the force task owns the plan (td.servo_algorithm: hybrid_force)"
+            return "the force task owns the plan (td.servo_algorithm: hybrid_force, td.force.after_plan: true)"
+        if self.progress.published and bool(self.progress.value["latched"]):
+            p = self.progress.value
+            reason = HoldReason(int(p["failed_reason"])).name.lower()
+            return f"force segment {int(p['failed_id'])} ended on {reason}: the arm holds for good (stop the run)"
         if self.op_params.published and int(self.op_params.value["op_algorithm"]) == OP_ALGORITHMS["teleoperation"]:
             return "teleoperation: the operator drives the set point (operator.algorithm)"
         if self.td_command.published and int(self.td_command.value["hold_reason"]) == HoldReason.STOPPED:
@@ -208,7 +244,7 @@ class CommandInterfaceNode(Node):
             return
         kind = _kind(v)
         now = time.monotonic()
-        if kind in MOTIONS and not self._within_rate(k, now):
+        if kind in PLAN_COMMANDS and not self._within_rate(k, now):
             rate = f"{1 / self.min_gap_s:g}"
             self._reply(k, v, 0, CommandStatus.REJECTED, f"too fast: at most {rate} commands per second")
             return
@@ -235,13 +271,13 @@ class CommandInterfaceNode(Node):
         if kind == CommandKind.SET:
             self._forward_set(k, v)
             return
-        why = self._why_not_motion()
+        why = self._why_not_motion(kind if kind in PLAN_COMMANDS else CommandKind.NONE)
         if why is not None:
             self._reply(k, v, 0, CommandStatus.REJECTED, why)
             return
         if self.lease_slot == NO_SLOT:
             self._take_lease(k, name, int(v["pid"]))
-        if kind in MOTIONS:
+        if kind in PLAN_COMMANDS:
             self._motion(k, v, kind)
         else:
             self._hold_resume_abort(k, v, kind)
@@ -280,25 +316,45 @@ class CommandInterfaceNode(Node):
                 return c.points[-1]
         return np.array(self.progress.value["plan_end_q"], dtype=float)
 
+    def _plan_end_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """A Cartesian plan: the tool pose where it will be when the next accepted command starts, and
+        joints near it (the inverse kinematics' seed). Rejected after a force segment not yet done: it
+        ends where the surface is."""
+        later = [c for c in reversed(self.queue) if c.kind in PLAN_COMMANDS]
+        sent = self.commands.get(self.sent_id)
+        last = later[0] if later else sent if sent is not None and sent.kind in PLAN_COMMANDS else None
+        if last is not None and last.kind == CommandKind.FORCE and last.status not in FINAL_STATUSES:
+            raise Rejected(
+                f"force segment {last.command_id} ends where the surface is: send the next motion once it is done"
+            )
+        if last is not None and last.checked is not None and last.status not in FINAL_STATUSES:
+            c = last.checked
+            assert c.T_start is not None
+            return (c.T_goal if c.T_goal is not None else c.T_start), c.points[-1]
+        return np.array(self.progress.value["plan_end_T"], dtype=float), self.seed_q
+
     def _motion(self, k: int, v: np.ndarray, kind: CommandKind) -> None:
         if self.abort_slot is not None:
             self._reply(k, v, 0, CommandStatus.REJECTED, "an abort is under way")
             return
         waiting = sum(
-            c.kind in MOTIONS and c.status in (CommandStatus.ACCEPTED, CommandStatus.ACTIVE)
+            c.kind in PLAN_COMMANDS and c.status in (CommandStatus.ACCEPTED, CommandStatus.ACTIVE)
             for c in self.commands.values()
         )
         if waiting >= self.queue_depth:
             self._reply(k, v, 0, CommandStatus.REJECTED, f"queue full ({waiting} commands accepted and not done)")
             return
-        start = self._plan_end()
         n = int(v["n_points"])
         try:
-            if kind == CommandKind.MOVE_JOINTS:
+            if not self.joint_plan:
+                checked = self._cartesian(v, kind)
+            elif kind == CommandKind.MOVE_JOINTS:
+                start = self._plan_end()
                 checked = self.validator.move_joints(start, v["points"][0], float(v["duration_s"]), float(v["speed"]))
             elif kind == CommandKind.WAYPOINTS:
-                checked = self.validator.waypoints(start, v["points"][:n], v["durations"][:n])
+                checked = self.validator.waypoints(self._plan_end(), v["points"][:n], v["durations"][:n])
             else:
+                start = self._plan_end()
                 frame = _text(v["frame"]) or "world"
                 if frame not in POSE_FRAMES:
                     raise Rejected(f"frame {frame!r}: one of {', '.join(POSE_FRAMES)}")
@@ -307,14 +363,41 @@ class CommandInterfaceNode(Node):
             self._reply(k, v, 0, CommandStatus.REJECTED, str(exc))
             return
         cid = self._new_id()
-        cmd = _Command(cid, k, kind, CommandStatus.ACCEPTED, checked, bool(v["blend"]))
+        cmd = _Command(cid, k, kind, CommandStatus.ACCEPTED, checked, bool(v["blend"]) and self.joint_plan)
         blended = self._blend(cmd)
         self.commands[cid] = cmd
         self.queue.append(cmd)
         T = float(checked.durations.sum())
-        said = f"accepted: {T:.3g} s, {len(checked.points) - 1} segments{blended}"
+        if kind == CommandKind.FORCE:
+            said = "accepted: a force segment from the plan's end"
+        elif not self.joint_plan:
+            said = f"accepted: {checked.duration_s:.3g} s along the line"
+        else:
+            said = f"accepted: {T:.3g} s, {len(checked.points) - 1} segments{blended}"
         self._reply(k, v, cid, CommandStatus.ACCEPTED, said)
-        self._log(cid, k, kind, CommandStatus.ACCEPTED, f"{T:.3g} s{blended}")
+        self._log(cid, k, kind, CommandStatus.ACCEPTED, said.removeprefix("accepted: "))
+
+    def _cartesian(self, v: np.ndarray, kind: CommandKind) -> Checked:
+        """A Cartesian plan's command checked from the plan's end pose: a pose line or a force segment."""
+        T_end, seed = self._plan_end_pose()
+        if kind == CommandKind.FORCE:
+            text = _text(v["value"]) or "{}"
+            try:
+                values = validate_force_segment(self.force_values, yaml.safe_load(text))
+            except yaml.YAMLError as exc:
+                raise Rejected(f"the force segment's values are no YAML mapping ({exc})") from None
+            except ConfigError as exc:
+                raise Rejected(str(exc)) from None
+            checked = self.validator.force_segment(seed, T_end, values)
+        else:
+            frame = _text(v["frame"]) or "world"
+            if frame not in POSE_FRAMES:
+                raise Rejected(f"frame {frame!r}: one of {', '.join(POSE_FRAMES)}")
+            checked = self.validator.move_pose(
+                seed, v["T"], frame, float(v["duration_s"]), float(v["speed"]), T_start=T_end
+            )
+        self.seed_q = checked.points[-1]
+        return checked
 
     def _blend(self, cmd: _Command) -> str:
         """Whether ``cmd`` may join the motion before it without a stop: that one asked to pass through
@@ -389,11 +472,17 @@ class CommandInterfaceNode(Node):
         out["command_id"] = cmd.command_id
         out["kind"] = int(cmd.kind)
         out["blend_in"] = cmd.blend_in
-        if cmd.checked is not None:
-            pts, durs = cmd.checked.points, cmd.checked.durations
+        c = cmd.checked
+        if c is not None:
+            pts, durs = c.points, c.durations
             out["n_points"] = len(pts)
             out["points"][: len(pts)] = pts
             out["durations"][: len(durs)] = durs
+            if c.T_start is not None:  # a Cartesian plan's: the line or the force segment
+                out["T_start"] = c.T_start
+                out["T_goal"] = c.T_goal if c.T_goal is not None else c.T_start
+                out["duration_s"] = c.duration_s
+                out["force"] = c.force if c.force is not None else 0.0
         else:
             out["n_points"] = 0
         self.sent_id = cmd.command_id
@@ -405,15 +494,21 @@ class CommandInterfaceNode(Node):
         for cid, c in list(self.commands.items()):
             if c.status in (CommandStatus.DONE, CommandStatus.ABORTED, CommandStatus.REJECTED, CommandStatus.OK):
                 continue
-            if c.kind not in MOTIONS:
+            if c.kind not in PLAN_COMMANDS:
                 if cid <= int(p["seen_id"]) and c.kind != CommandKind.ABORT:
                     self._set_status(c, CommandStatus.OK, c.kind.name.lower())
                 continue
             if cid == rejected:
-                self._set_status(c, CommandStatus.REJECTED, "the plan moved before it started (an abort)")
+                why = REFUSALS.get(int(p["rejected_reason"]), "refused by the executor")
+                self._set_status(c, CommandStatus.REJECTED, why)
+            elif cid == int(p["failed_id"]):
+                reason = HoldReason(int(p["failed_reason"])).name.lower()
+                then = "the arm holds for good" if bool(p["latched"]) else "the arm holds where it happened"
+                self._set_status(c, CommandStatus.ABORTED, f"{reason}: {then}")
             elif cid <= done:
                 err = float(p["done_error"]) if cid == done else float("nan")
-                self._set_status(c, CommandStatus.DONE, f"at the goal (largest joint error {err:.2g})")
+                what = "largest joint error" if self.joint_plan else "tool position error [m]"
+                self._set_status(c, CommandStatus.DONE, f"at the goal ({what} {err:.2g})")
             elif cid <= aborted_to and cid <= int(p["taken_id"]):
                 self._set_status(c, CommandStatus.ABORTED, "aborted")
             elif cid == active and c.status == CommandStatus.ACCEPTED:

@@ -23,16 +23,19 @@ Units: joint positions [rad | m], durations [s], distances [m].
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from nasrem.config.sections import L2Config, PlantConfig, RobotSource
+from nasrem.config.sections import ForceConfig, L2Config, PlantConfig, RobotSource
 from nasrem.description.mjcf import MjcfOptions, load_plant
 from nasrem.errors import KinematicsError
 from nasrem.interfaces.vocabulary import MAX_COMMAND_POINTS
+from nasrem.td.force_task import ForceTaskParams, pack_segment
 from nasrem.td.planner import Overlap, _PiecewiseQuintic, blend_overlap_s
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics, solve_ik
 from nasrem.wm.representations import so3_exp, so3_log
@@ -42,6 +45,8 @@ from nasrem.wm.robot import Robot
 SAMPLE_S = 0.01
 #: A MOVE_POSE line is solved at this spacing in time [s] (at most MAX_COMMAND_POINTS - 1 segments).
 POSE_STEP_S = 0.05
+#: A force segment's lines are solved at this spacing [m].
+FORCE_STEP_M = 0.005
 #: Inverse kinematics residual accepted on the line [m, rad], and the largest joint step between two of
 #: its points [rad | m] (more is a branch change).
 IK_TOLERANCE = 1e-6
@@ -56,10 +61,16 @@ class Rejected(Exception):
 
 @dataclass(frozen=True)
 class Checked:
-    """An accepted motion: joint points (the first is the start) and segment durations [s]."""
+    """An accepted motion: joint points (the first is the start) and segment durations [s]; for a
+    Cartesian plan also the tool's line from ``T_start`` to ``T_goal`` (4x4, C_z = world) in
+    ``duration_s``; for a force segment its packed ``td.force`` values (``force``) from ``T_start``."""
 
     points: np.ndarray
     durations: np.ndarray
+    T_start: np.ndarray | None = None
+    T_goal: np.ndarray | None = None
+    duration_s: float = 0.0
+    force: np.ndarray | None = None
 
 
 class CommandValidator:
@@ -97,10 +108,19 @@ class CommandValidator:
             self._in_limits(p, f"waypoint {i}")
         return self.check(np.vstack([start, points]), np.asarray(durations, dtype=float))
 
-    def move_pose(self, start: np.ndarray, T_goal: np.ndarray, frame: str, duration_s: float, speed: float) -> Checked:
-        """The straight line from the tool pose at ``start`` to ``T_goal`` (world frame, or relative to
+    def move_pose(
+        self,
+        start: np.ndarray,
+        T_goal: np.ndarray,
+        frame: str,
+        duration_s: float,
+        speed: float,
+        T_start: np.ndarray | None = None,
+    ) -> Checked:
+        """The straight line from the tool pose at ``start`` (or ``T_start``, a Cartesian plan's end,
+        ``start`` then only seeding the inverse kinematics) to ``T_goal`` (world frame, or relative to
         the tool's pose at the start for ``frame == "tool"``), as joint points by inverse kinematics."""
-        T0 = self.kin.update_pose(start).copy()
+        start, T0 = self._start(start, T_start)
         T1 = T0 @ T_goal if frame == "tool" else np.asarray(T_goal, dtype=float)
         try:
             q_goal = solve_ik(self.kin, T1, start)
@@ -109,22 +129,71 @@ class CommandValidator:
         self._in_limits(q_goal, "the goal's joint solution")
         T = duration_s if duration_s > 0 else self.duration_for(q_goal - start, speed)
         n_seg = int(min(MAX_COMMAND_POINTS - 1, max(2, math.ceil(T / POSE_STEP_S))))
+        tau = np.arange(1, n_seg + 1) / n_seg
+        sigmas = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)  # rest to rest along the line
+        points = self._line(T0, T1, start, sigmas, "the line to the pose")
+        checked = self.check(np.array(points), np.full(n_seg, T / n_seg))
+        return Checked(checked.points, checked.durations, T0, T1, T)
+
+    def force_segment(self, start: np.ndarray, T_start: np.ndarray, values: dict[str, Any]) -> Checked:
+        """A force segment (``values``: its validated ``td.force``) from the tool pose ``T_start``
+        (``start`` seeds the inverse kinematics): every pose it may take is reachable within the joint
+        limits and clear of the arm itself and of the environment, except the tool's own contact with
+        the environment, which the segment is for. The contact may come anywhere along the approach, so
+        the slide and the retract are checked from both ends of it (no contact at once, and contact
+        only at the end of the travel, ``max_penetration_m`` on)."""
+        p = ForceTaskParams.from_config(ForceConfig(**values))
+        start, T0 = self._start(start, T_start)
+        n = p.direction
+        reach = n * (p.approach_max_travel_m + p.max_penetration_m)
+        corners = [np.zeros(3), reach, reach + p.slide_m, reach + p.slide_m - n * p.retract_m]
+        early = [np.zeros(3), p.slide_m, p.slide_m - n * p.retract_m]
+        q = start
+        for path, what in ((corners, "deepest"), (early, "earliest")):
+            q = start
+            for a, b in itertools.pairwise(path):
+                Ta, Tb = T0.copy(), T0.copy()
+                Ta[:3, 3] += a
+                Tb[:3, 3] += b
+                steps = max(2, math.ceil(float(np.linalg.norm(b - a)) / FORCE_STEP_M))
+                q = self._line(Ta, Tb, q, np.arange(1, steps + 1) / steps, f"the force segment (contact {what})")[-1]
+        return Checked(np.array([start]), np.zeros(0), T0, None, 0.0, pack_segment(values))
+
+    def _start(self, start: np.ndarray, T_start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The joint start and the tool pose there: FK of ``start``, or ``T_start`` solved from it."""
+        start = np.asarray(start, dtype=float)
+        if T_start is None:
+            return start, self.kin.update_pose(start).copy()
+        T0 = np.asarray(T_start, dtype=float)
+        try:
+            return solve_ik(self.kin, T0, start, tol=IK_TOLERANCE), T0.copy()
+        except KinematicsError as exc:
+            raise Rejected(f"the plan's end pose has no joint solution near the last one ({exc})") from None
+
+    def _line(
+        self, T0: np.ndarray, T1: np.ndarray, start: np.ndarray, sigmas: np.ndarray, what: str
+    ) -> list[np.ndarray]:
+        """Joint points of the straight line T0 → T1 at the shares ``sigmas`` of the way (position
+        linear, orientation about one axis), each solved from the one before; the first is ``start``."""
         rot = so3_log(T1[:3, :3] @ T0[:3, :3].T)
         points = [np.asarray(start, dtype=float)]
         Tk = np.eye(4)
-        for k in range(1, n_seg + 1):
-            tau = k / n_seg
-            sigma = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)  # rest to rest along the line
+        for sigma in sigmas:
             Tk[:3, 3] = T0[:3, 3] + sigma * (T1[:3, 3] - T0[:3, 3])
             Tk[:3, :3] = so3_exp(sigma * rot) @ T0[:3, :3]
             try:
                 q = solve_ik(self.kin, Tk, points[-1], tol=IK_TOLERANCE)
             except KinematicsError:
-                raise Rejected(f"the line to the pose leaves the workspace at {100 * sigma:.0f} % of the way") from None
+                raise Rejected(f"{what} leaves the workspace at {100 * sigma:.0f} % of the way") from None
             if np.abs(q - points[-1]).max() > IK_MAX_STEP:
-                raise Rejected(f"the line to the pose passes a singularity at {100 * sigma:.0f} % of the way")
+                raise Rejected(f"{what} passes a singularity at {100 * sigma:.0f} % of the way")
+            self._in_limits(q, f"{what} at {100 * sigma:.0f} % of the way")
+            if self._collision is not None and what.startswith("the force segment"):
+                hit = self._collision.first_contact(q, tool_contact=True)
+                if hit is not None:
+                    raise Rejected(f"{what} at {100 * sigma:.0f} % of the way: {hit}")
             points.append(q)
-        return self.check(np.array(points), np.full(n_seg, T / n_seg))
+        return points
 
     def duration_for(self, delta: np.ndarray, speed: float) -> float:
         """The shortest rest-to-rest quintic over ``delta`` within ``speed`` of the velocity and
@@ -214,6 +283,10 @@ class _CollisionModel:
         self.margin = margin_m
         self._qadr = np.array([m.jnt_qposadr[j] for j in range(m.njnt)])[: robot.dof]
         moving = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0]
+        # The tool: the geoms of the last joint's body and of the bodies below it (its contact with the
+        # environment is what a force segment is for).
+        last = int(m.jnt_bodyid[robot.dof - 1])
+        self._tool = {g for g in moving if _below(m, int(m.geom_bodyid[g]), last)}
         still = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
         pairs = []
         for i, a in enumerate(moving):
@@ -241,12 +314,24 @@ class _CollisionModel:
             return name
         return f"a geom of {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])) or 'the world'}"
 
-    def first_contact(self, q: np.ndarray) -> str | None:
-        """The first pair closer than the margin at ``q``, said in words; None when clear."""
+    def first_contact(self, q: np.ndarray, tool_contact: bool = False) -> str | None:
+        """The first pair closer than the margin at ``q``, said in words; None when clear.
+        ``tool_contact``: the tool's pairs with the environment are allowed."""
         self._set(q)
         for a, b in self.pairs:
+            if tool_contact and a in self._tool and int(self.model.geom_bodyid[b]) == 0:
+                continue
             d = self._distance(a, b)
             if d <= self.margin:
                 margin = f"margin {self.margin * 1e3:.0f} mm"
                 return f"{self._name(a)} comes within {d * 1e3:.0f} mm of {self._name(b)} ({margin})"
         return None
+
+
+def _below(m: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    """Whether ``body`` is ``ancestor`` or lies below it in the kinematic tree."""
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = int(m.body_parentid[body])
+    return False

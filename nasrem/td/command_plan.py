@@ -24,8 +24,18 @@ from typing import Any
 import numpy as np
 
 from nasrem.gds.views import LatestValue
-from nasrem.interfaces.vocabulary import HELD_ABORTING, HELD_HOLD, HELD_NONE, CommandKind
+from nasrem.interfaces.vocabulary import (
+    HELD_ABORTING,
+    HELD_HOLD,
+    HELD_NONE,
+    PLAN_COMMANDS,
+    REFUSED_NOT_HYBRID_FORCE,
+    REFUSED_START_MOVED,
+    CommandKind,
+    HoldReason,
+)
 from nasrem.td.planner import JointTrajectory, Overlap, _PiecewiseQuintic, blend_overlap_s, piece_peak_rates
+from nasrem.td.pose_commands import CartesianCommandPlan, ForcePiece
 
 #: How far [rad | m] a command's first point may be from the plan's end for it to be taken.
 START_MATCH_TOLERANCE = 1e-9
@@ -78,6 +88,24 @@ class CommandPlan(JointTrajectory):
         self.end_time = float(piece.t_knots[-1])
         self.end[:] = piece.points[-1]
         return t0
+
+    def take(self, command_id: int, v: Any, s_now: float) -> bool:
+        """``l2.command`` value ``v`` (joint points) appended at plan time ``s_now``; False (not taken)
+        when its first point is not where the plan ends, or it is no joint motion."""
+        m = int(v["n_points"])
+        points = v["points"][:m]
+        if int(v["kind"]) == CommandKind.FORCE or np.abs(points[0] - self.end).max() > START_MATCH_TOLERANCE:
+            return False
+        self.append(command_id, points, v["durations"][: m - 1], s_now, bool(v["blend_in"]))
+        return True
+
+    def goal_error(self, i: int, q: np.ndarray) -> float:
+        """The arm's largest joint distance [rad | m] from command ``i``'s goal."""
+        return float(np.abs(q - self._pieces[i].points[-1]).max())
+
+    def force_piece(self, i: int) -> ForcePiece | None:
+        """A joint plan has no force segments."""
+        return None
 
     def last_peak_rates(self, per_segment: int) -> tuple[np.ndarray, np.ndarray]:
         """Per joint the peak |velocity| and |acceleration| of the last appended command, and of its
@@ -157,14 +185,24 @@ class CommandFollower:
     carries out holds, resumes and aborts with the plan clock, and reports on ``td.progress`` which
     command the plan is in and which are done, aborted or refused.
 
+    A force segment (a Cartesian plan's, :mod:`nasrem.td.pose_commands`) is handed to the executor's
+    force task when the plan reaches it (:attr:`starting_force`); the executor says when the task ended
+    (:meth:`force_ended`), and a safety event is reported on ``td.progress.failed_*``.
+
     Args:
-        plan: the run's joint plan.
+        plan: the run's plan (joint, :class:`CommandPlan`; or Cartesian, ``CartesianCommandPlan``).
         command: the ``l2.command`` reader; progress: the ``td.progress`` writer.
         period_s: the servo period [s]; log: the ``hist.l2_command`` ring writer (None: not logged).
     """
 
     def __init__(
-        self, plan: CommandPlan, command: Any, progress: Any, period_s: float, stop_ticks: int, log: Any = None
+        self,
+        plan: CommandPlan | CartesianCommandPlan,
+        command: Any,
+        progress: Any,
+        period_s: float,
+        stop_ticks: int,
+        log: Any = None,
     ) -> None:
         self.plan = plan
         self._log = log  # a ring of each command taken, with its tick (a recording replays them)
@@ -179,24 +217,31 @@ class CommandFollower:
         self._abort_pending = False
         self.stop_ticks = stop_ticks  # the current controlled-stop ramp (the run.stop one follows it)
         self._ramps: list[int] = []
-        self._p["plan_end_q"][:] = plan.end
-        self._p["plan_end_s"] = plan.end_time
+        #: Force segments may be taken (the law is hybrid_force; the executor keeps this current).
+        self.force_allowed = False
+        #: The force segment the plan has just reached, for the executor to start (then None again).
+        self.starting_force: Any = None
+        self._end_field = "plan_end_T" if plan.end.shape == (4, 4) else "plan_end_q"
+        self._write_end()
 
-    def restore(self, previous: np.ndarray, q_d: np.ndarray, s: float) -> None:
+    def _write_end(self) -> None:
+        self._p[self._end_field][:] = self.plan.end
+        self._p["plan_end_s"] = self.plan.end_time
+
+    def restore(self, previous: np.ndarray, last_set_point: np.ndarray | None, s: float) -> None:
         """A restarted executor: the last progress of its predecessor. Its commands are lost with it
-        (counted as aborted) and the plan rests at the last set point ``q_d`` from plan time ``s`` on,
-        where the arm is, instead of going back to the configured plan; a command it never saw is
-        taken now."""
-        for f in ("seen_id", "taken_id", "done_id", "rejected_id"):
+        (counted as aborted) and the plan rests at the last set point (q_d of a joint plan, T_d of a
+        Cartesian one) from plan time ``s`` on, where the arm is, instead of going back to the
+        configured plan; a command it never saw is taken now."""
+        for f in ("seen_id", "taken_id", "done_id", "rejected_id", "failed_id", "failed_reason", "latched"):
             self._p[f] = previous[f]
         if int(previous["taken_id"]) > int(previous["done_id"]):
             self._p["aborted_to"] = previous["taken_id"]
         if int(previous["taken_id"]) > 0:
-            self.plan.cut(s, np.array(q_d, dtype=float))
+            self.plan.cut(s, None if last_set_point is None else np.array(last_set_point, dtype=float))
             self._next = self.plan.commands
             self._ramps = [0]
-            self._p["plan_end_q"][:] = self.plan.end
-            self._p["plan_end_s"] = self.plan.end_time
+            self._write_end()
         current = self._command.reader.new_value()
         self._command.reader.read(current)
         if int(current["command_id"]) > int(previous["seen_id"]):
@@ -217,13 +262,12 @@ class CommandFollower:
             e["value"] = v
             self._log.append(e)
         cid, kind = int(v["command_id"]), int(v["kind"])
-        if kind in (CommandKind.MOVE_JOINTS, CommandKind.MOVE_POSE, CommandKind.WAYPOINTS):
-            m = int(v["n_points"])
-            points = v["points"][:m]
-            if self._abort_pending or np.abs(points[0] - plan.end).max() > START_MATCH_TOLERANCE:
-                p["rejected_id"] = cid  # the plan's end moved since it was validated (an abort)
+        if kind in PLAN_COMMANDS:
+            if kind == CommandKind.FORCE and not self.force_allowed:
+                p["rejected_id"], p["rejected_reason"] = cid, REFUSED_NOT_HYBRID_FORCE
+            elif self._abort_pending or not plan.take(cid, v, pc.s):
+                p["rejected_id"], p["rejected_reason"] = cid, REFUSED_START_MOVED  # moved since validated
             else:
-                plan.append(cid, points, v["durations"][: m - 1], pc.s, bool(v["blend_in"]))
                 ramp = stop_ramp_ticks(*plan.last_peak_rates(100), self.dt)
                 self._ramps.append(ramp)
                 self.stop_ticks = max(self.stop_ticks, ramp)
@@ -239,12 +283,29 @@ class CommandFollower:
             self._abort_pending = True
             p["held"] = HELD_ABORTING
         p["seen_id"] = cid
-        p["plan_end_q"][:] = plan.end
-        p["plan_end_s"] = plan.end_time
+        self._write_end()
         self.publish(src)
 
-    def follow(self, src: int, pc: Any, q: np.ndarray) -> None:
-        """After planning sample ``src``: which command the plan is in, which are done; an abort's end."""
+    def force_ended(self, src: int, T_end: np.ndarray, s: float, reason: HoldReason, latched: bool) -> None:
+        """The force segment under way ended at plan time ``s`` with the tool at ``T_end`` (4x4): done
+        (``reason`` NONE; :meth:`follow` then reports it), or on a safety event (reported here as failed;
+        ``latched``: it holds the arm for good)."""
+        assert isinstance(self.plan, CartesianCommandPlan)  # (a joint plan takes no force segment)
+        self.plan.finish_force(self._next, T_end, s)
+        self._write_end()
+        if reason != HoldReason.NONE:
+            p = self._p
+            p["failed_id"] = self.plan.ids[self._next]
+            p["failed_reason"] = int(reason)
+            p["latched"] = latched
+            p["active_id"] = 0
+            self._next += 1
+            self._done_since = -1.0
+        self.publish(src)
+
+    def follow(self, src: int, pc: Any, measured: np.ndarray) -> None:
+        """After planning sample ``src``: which command the plan is in, which are done; an abort's end.
+        ``measured``: the arm's joint positions (a joint plan) or the tool's pose in C_z (a Cartesian one)."""
         plan, p = self.plan, self._p
         if self._abort_pending:
             if not pc.braked:
@@ -257,8 +318,7 @@ class CommandFollower:
             p["active_id"] = 0
             p["held"] = HELD_NONE
             pc.release(src, 1)
-            p["plan_end_q"][:] = plan.end
-            p["plan_end_s"] = plan.end_time
+            self._write_end()
             self.publish(src)
             return
         if self._next >= plan.commands:
@@ -268,12 +328,16 @@ class CommandFollower:
         cid = plan.ids[self._next]
         if s >= t0 and int(p["active_id"]) != cid:
             p["active_id"] = cid
+            force = plan.force_piece(self._next)
+            if force is not None and not force.started:
+                force.started = True
+                self.starting_force = force
             self.publish(src)
         if s < t1:
             return
         if self._done_since < 0.0:
             self._done_since = s
-        err = float(np.abs(q - plan.end_of(self._next)).max())
+        err = plan.goal_error(self._next, measured)
         passed = plan.blended_after(self._next) is not None  # blended through: done as the plan passes it
         if passed or err <= DONE_TOLERANCE or s - self._done_since >= DONE_SETTLE_S:
             p["done_id"] = cid

@@ -35,11 +35,19 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from nasrem.config.sections import ForceConfig, TDConfig
-from nasrem.interfaces.vocabulary import FORCE_CONTROLLED_PHASES, POSITION_HOLDS, ForcePhase, HoldReason
+from nasrem.interfaces.vocabulary import (
+    FORCE_CONTROLLED_PHASES,
+    FORCE_SEGMENT_KEYS,
+    FORCE_SEGMENT_SIZE,
+    POSITION_HOLDS,
+    ForcePhase,
+    HoldReason,
+)
 
 #: The approach's speed ramps in over this time [s] (a quintic from rest).
 APPROACH_RAMP_S = 0.1
@@ -96,8 +104,15 @@ class ForceTaskParams:
         n = np.asarray(force.direction, dtype=float)
         n = n / np.linalg.norm(n)
         slide = np.asarray(force.slide_m, dtype=float)
-        keys = {k: float(v) for k, v in dataclasses.asdict(force).items() if k not in ("direction", "slide_m")}
+        skip = ("direction", "slide_m", "after_plan")
+        keys = {k: float(v) for k, v in dataclasses.asdict(force).items() if k not in skip}
         return cls(direction=n, slide_m=slide - n * float(n @ slide), **keys)
+
+    @classmethod
+    def from_segment(cls, force: ForceConfig, segment: np.ndarray) -> ForceTaskParams:
+        """A Level-2 force segment's task: ``td.force`` with the segment's values
+        (:func:`pack_segment`, checked by :mod:`nasrem.l2.validation`)."""
+        return cls.from_config(dataclasses.replace(force, **unpack_segment(segment)))
 
     def nominal_length_s(self) -> float:
         """The task's length when contact comes after half the approach's travel [s] (the run's default
@@ -106,9 +121,31 @@ class ForceTaskParams:
         return approach + self.ramp_s + self.press_s + self.slide_s + self.release_s + self.retract_s + self.end_dwell_s
 
 
+def pack_segment(values: dict[str, Any]) -> np.ndarray:
+    """The FORCE_SEGMENT_KEYS of ``values`` (a ``td.force`` mapping) in one vector (``l2.command.force``)."""
+    out = np.zeros(FORCE_SEGMENT_SIZE)
+    i = 0
+    for key in FORCE_SEGMENT_KEYS:
+        v = np.atleast_1d(np.asarray(values[key], dtype=float))
+        out[i : i + v.size] = v
+        i += v.size
+    return out
+
+
+def unpack_segment(segment: np.ndarray) -> dict[str, Any]:
+    """:func:`pack_segment`'s inverse: the ``td.force`` values (vectors as lists)."""
+    out: dict[str, Any] = {}
+    i = 0
+    for key in FORCE_SEGMENT_KEYS:
+        size = 3 if key in ("direction", "slide_m") else 1
+        out[key] = [float(x) for x in segment[i : i + size]] if size == 3 else float(segment[i])
+        i += size
+    return out
+
+
 def force_task_length_s(td: TDConfig) -> float:
-    """The force task's nominal length [s]; 0 for a run without one."""
-    if td.servo_algorithm != "hybrid_force":
+    """The configured force task's nominal length [s]; 0 for a run without one."""
+    if td.servo_algorithm != "hybrid_force" or not td.force.after_plan:
         return 0.0
     return ForceTaskParams.from_config(td.force).nominal_length_s()
 
@@ -152,6 +189,11 @@ class ForceSafety:
         self.f_d[:] = 0.0
         if T_meas is not None:
             self._hold_T[:] = T_meas
+
+    @property
+    def hold_pose(self) -> np.ndarray:
+        """Where a position hold (``POSITION_HOLDS``) keeps the tool (4x4 in C_z)."""
+        return self._hold_T
 
     def _latched(self, T_d: np.ndarray, xd_d: np.ndarray, xdd_d: np.ndarray) -> HoldReason:
         """An aborted task's cycle: a position hold rests at the pose where it stopped."""

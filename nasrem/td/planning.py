@@ -41,6 +41,8 @@ class RestoredPlan:
     #: The previous instance's last q_d and td.progress (None: a fresh run, or unreadable).
     previous_q_d: np.ndarray
     previous_progress: np.ndarray | None
+    #: ... and its last T_d (a Cartesian plan's set point, 4x4 in C_z).
+    previous_pose: np.ndarray | None = None
 
 
 def restore_plan_clock(ctx: NodeContext, dt: float, dim: int) -> RestoredPlan:
@@ -61,13 +63,13 @@ def restore_plan_clock(ctx: NodeContext, dt: float, dim: int) -> RestoredPlan:
     readable = progress_reader.read(progress_value).seq and meta.consistent and meta.seq
     progress = progress_value if readable else None
     progress_reader.close()
-    q_d = prev["q_d"].copy()
+    q_d, T_d = prev["q_d"].copy(), prev["T_d"].copy()
     if meta.consistent and meta.seq == 0:
-        return RestoredPlan(PlanClock(dt, dim), 0, 0, False, q_d, progress)
+        return RestoredPlan(PlanClock(dt, dim), 0, 0, False, q_d, progress, T_d)
     if meta.consistent:
         s0, tick = float(prev["plan_time_s"]), int(prev["tick"])
-        return RestoredPlan(PlanClock(dt, dim, s0=s0, paused=True), tick, tick, False, q_d, progress)
-    return RestoredPlan(PlanClock(dt, dim, paused=True), -1, 0, True, q_d, progress)
+        return RestoredPlan(PlanClock(dt, dim, s0=s0, paused=True), tick, tick, False, q_d, progress, T_d)
+    return RestoredPlan(PlanClock(dt, dim, paused=True), -1, 0, True, q_d, progress, T_d)
 
 
 class Planning:

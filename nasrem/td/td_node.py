@@ -34,6 +34,7 @@ from nasrem.interfaces.vocabulary import (
     ALGORITHM_IDS,
     CARTESIAN_ALGORITHMS,
     CZ_KINDS,
+    POSITION_HOLDS,
     STOP_CONTROLLED,
     STOP_NONE,
     STOP_NOW,
@@ -58,8 +59,9 @@ from nasrem.td.job_assignment import JobAssignment
 from nasrem.td.operator_force import OperatorForce
 from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_margin_s
 from nasrem.td.plan_clock import controlled_stop_ticks
-from nasrem.td.planner import CartesianTrajectory, JointTrajectory, make_trajectory
+from nasrem.td.planner import JointTrajectory
 from nasrem.td.planning import Planning, restore_plan_clock
+from nasrem.td.pose_commands import CartesianCommandPlan
 from nasrem.td.torque_gains import check_static_error, start_inertia, torque_gains
 from nasrem.wm.dynamics import FrictionModel
 from nasrem.wm.robot import Robot
@@ -143,12 +145,13 @@ class ServoTaskDecompositionNode(Node):
         self.friction_model = FrictionModel.of(robot, smoothing)
         self.friction_pressing = FrictionModel.of(robot, FRICTION_SMOOTHING_RAD_S)
         self._qd_friction = np.zeros(n)
-        # A joint plan takes Level-2 commands after its configured part (nasrem.td.command_plan).
+        # The plan takes Level-2 commands after its configured part: joint motions on a joint plan
+        # (nasrem.td.command_plan), pose lines and force segments on a Cartesian one (nasrem.td.pose_commands).
         traj = td.trajectory
-        self.trajectory: JointTrajectory | CartesianTrajectory = (
+        self.trajectory: CommandPlan | CartesianCommandPlan = (
             CommandPlan(traj.waypoints, traj.segment_s, traj.dwell_s)
             if traj.space == "joint"
-            else make_trajectory(traj)
+            else CartesianCommandPlan(traj.waypoints, traj.segment_s, traj.dwell_s)
         )
         self.joint_space = isinstance(self.trajectory, JointTrajectory)
         # Whether the kinematics' age is a reason to hold (the algorithm can change while running).
@@ -158,8 +161,11 @@ class ServoTaskDecompositionNode(Node):
         # hybrid_force: the force task (approach, press, slide, release, retract after the plan's end) in
         # autonomous operation and shared control; in teleoperation the operator's press force decides
         # (nasrem.td.operator_force). operator.algorithm is fixed in such a run (the operator node says so).
+        # With td.force.after_plan false only Level-2 force segments start one (each its own task).
         self.force_task: ForceTask | OperatorForce | None = None
-        if td.servo_algorithm == "hybrid_force":
+        self._force_config = td.force
+        self._segment_task = False  # force_task is a Level-2 force segment's, not yet reported ended
+        if td.servo_algorithm == "hybrid_force" and td.force.after_plan:
             params = ForceTaskParams.from_config(td.force)
             teleop = cfg.operator.algorithm == "teleoperation"
             self.force_task = OperatorForce(params, self.dt) if teleop else ForceTask(params, self.dt)
@@ -216,19 +222,19 @@ class ServoTaskDecompositionNode(Node):
         restored = restore_plan_clock(ctx, self.dt, n if self.joint_space else 6)
         self.planning = Planning(self.trajectory, self.inputs, self._sp, restored, self.dt, self.drive_timeout_ticks)
         self.plan_clock, restored_tick = restored.clock, restored.tick
-        self.commands: CommandFollower | None = None
-        if isinstance(self.trajectory, CommandPlan):
-            self.commands = CommandFollower(
-                self.trajectory,
-                g.reader("l2.command"),
-                g.writer("td.progress"),
-                self.dt,
-                self._stop_ramp_ticks,
-                log=g.ring_writer("hist.l2_command"),
-            )
-            if restored.previous_progress is not None:
-                self.commands.restore(restored.previous_progress, restored.previous_q_d, self.plan_clock.s)
-            self.commands.publish(restored_tick)
+        self.commands = CommandFollower(
+            self.trajectory,
+            g.reader("l2.command"),
+            g.writer("td.progress"),
+            self.dt,
+            self._stop_ramp_ticks,
+            log=g.ring_writer("hist.l2_command"),
+        )
+        self.commands.force_allowed = td.servo_algorithm == "hybrid_force"
+        if restored.previous_progress is not None:
+            last = restored.previous_q_d if self.joint_space else restored.previous_pose
+            self.commands.restore(restored.previous_progress, last, self.plan_clock.s)
+        self.commands.publish(restored_tick)
         self.planning.step(restored_tick, running=None)
         self.planning.publishable()
         self.setpoint_out.publish(restored_tick, Status.OK)
@@ -258,9 +264,7 @@ class ServoTaskDecompositionNode(Node):
             return
         self.stop_kind = kind
         if kind == STOP_CONTROLLED and self.jobs.autonomous:
-            ramp = (
-                self._stop_ramp_ticks if self.commands is None else max(self._stop_ramp_ticks, self.commands.stop_ticks)
-            )
+            ramp = max(self._stop_ramp_ticks, self.commands.stop_ticks)
             self.plan_clock.stop(src, ramp)
         elif kind in (STOP_CONTROLLED, STOP_NOW):
             self.plan_clock.pause()
@@ -309,6 +313,7 @@ class ServoTaskDecompositionNode(Node):
                 raise ConfigError(key, f"the force task is under way ({task.phase.name.lower()}): no switch of law now")
             check_static_error(self.robot, td, new.goals, self._q0)
             self.executor.set_algorithm(td.servo_algorithm, self._gains(td))
+            self.commands.force_allowed = td.servo_algorithm == "hybrid_force"
             self.needs_kinematics = uses_kinematics(td.servo_algorithm, not self.joint_space)
             if self.kin.published:  # this cycle's control may need the terms the last copy skipped
                 self._copy_kinematics()
@@ -376,7 +381,7 @@ class ServoTaskDecompositionNode(Node):
         if isinstance(task, OperatorForce):
             reason = task.step(f_operator or 0.0, x.T, x.wrench, self._wrench_valid, x.T_d, x.xd_d, x.xdd_d)
         else:
-            plan_done = self.plan_clock.s >= self.trajectory.duration_s
+            plan_done = self._segment_task or self.plan_clock.s >= self.trajectory.duration_s
             reason = task.step(
                 plan_done,
                 x.T,
@@ -390,7 +395,37 @@ class ServoTaskDecompositionNode(Node):
             )
         x.force_controlled = task.force_controlled and reason == HoldReason.NONE
         x.f_d[:] = task.f_d
+        if self._segment_task and task.phase in (ForcePhase.DONE, ForcePhase.ABORTED):
+            self._end_segment(task)
         return reason
+
+    def _start_segment(self) -> None:
+        """The plan has reached a Level-2 force segment: its force task starts this cycle, from the
+        plan's pose there (not in the steady cycle: the task is built once per segment)."""
+        piece = self.commands.starting_force
+        self.commands.starting_force = None
+        params = ForceTaskParams.from_segment(self._force_config, piece.segment)
+        self.force_task = ForceTask(params, self.dt)
+        self.inputs.force_direction[:] = params.direction
+        self._segment_task = True
+
+    def _end_segment(self, task: ForceTask | OperatorForce) -> None:
+        """A Level-2 force segment's task ended: done (the plan rests where the retract left the tool),
+        or on a safety event. A position hold (no contact, contact lost) leaves the plan resting at the
+        pose where it happened, so the next command starts from there; any other (the force limit, a
+        wrist fault, a long hold) keeps the task latched: the arm holds for good."""
+        x, s = self.inputs, self.plan_clock.s
+        self._segment_task = False
+        if task.phase == ForcePhase.DONE:
+            self.commands.force_ended(self.last_src, x.T_d.copy(), s, HoldReason.NONE, latched=False)
+        elif task.hold_reason in POSITION_HOLDS:
+            self.commands.force_ended(self.last_src, task.hold_pose.copy(), s, task.hold_reason, latched=False)
+        else:
+            self.commands.force_ended(self.last_src, x.T_d.copy(), s, task.hold_reason, latched=True)
+            return
+        self.force_task = None
+        x.force_controlled = False
+        x.f_d[:] = 0.0
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self.state.poll()
@@ -421,8 +456,7 @@ class ServoTaskDecompositionNode(Node):
         self._serve_request(tick)
         self.planning.first_cycle(src)
         self._poll_stop(src)
-        if self.commands is not None:
-            self.commands.take(src, self.plan_clock)
+        self.commands.take(src, self.plan_clock)
         reason = HoldReason.STOPPED if self.plan_clock.stopped else self._hold_reason(src)
         sup = self.supervisor
         if sup.state_too_old(self.clock.now_ns() - int(st.t_sample_ns)) and reason == HoldReason.NONE:
@@ -430,8 +464,9 @@ class ServoTaskDecompositionNode(Node):
         elif sup.causes and reason == HoldReason.NONE:
             reason = HoldReason.OVERLOAD
         self.planning.step(src, running=reason == HoldReason.NONE)
-        if self.commands is not None:
-            self.commands.follow(src, self.plan_clock, x.q)
+        self.commands.follow(src, self.plan_clock, x.q if self.joint_space else x.T)
+        if self.commands.starting_force is not None:
+            self._start_segment()
         if isinstance(self.force_task, ForceTask):  # the task's set point first, the operator's share on it
             reason = self._force_task(reason)
             self._job_assignment(blend=reason == HoldReason.NONE)  # (not over a hold's pose)
