@@ -482,3 +482,29 @@ def test_access_control_lets_one_user_command_and_another_only_read(tmp_path: Pa
         out = remote(ACL_CLIENTS, port)
         assert out.returncode == 0, out.stderr
         assert out.stdout.split("\n")[:3] == ["alice done", "bob reads running", "bob commands 0 True"]
+
+
+PRESS_OVER_ZENOH = (
+    CONNECT
+    + """
+arm = connect(name="presser")
+start = np.array(arm.read("td.progress")["plan_end_T"], dtype=float).reshape(4, 4)
+above = start.copy()
+above[2, 3] -= 0.04
+print("down", arm.move_pose(above, duration=1.5).wait(120), flush=True)
+print("bad", arm.force_segment(limit_n=100.0).status, flush=True)
+seg = arm.force_segment(set_point_n=15.0, slide_m=[0.03, 0.0, 0.0])
+print("segment", seg.wait(180), flush=True)
+print("up", arm.move_pose(start, duration=1.5).wait(120), flush=True)
+"""
+)
+
+
+def test_a_remote_client_presses_with_a_force_segment_over_zenoh() -> None:
+    port = free_port()
+    with bridged_run(port, "bridge.commands=true", config=ROOT / "configs" / "puma_force_idle.yaml"):
+        out = remote(PRESS_OVER_ZENOH, port, timeout=300)
+        assert out.returncode == 0, out.stdout + out.stderr
+        lines = dict(line.split(" ", 1) for line in out.stdout.strip().splitlines())
+        assert lines["down"] == "done" and lines["segment"] == "done" and lines["up"] == "done", out.stdout
+        assert lines["bad"].startswith("rejected: td.force.limit_n: the run's safety limit")
