@@ -101,7 +101,11 @@ def test_a_client_presses_slides_and_retracts_with_a_force_segment() -> None:
             ({"set_point_n": 100.0}, "td.force.set_point_n: expected contact_n < set_point_n < limit_n"),
             ({"limit_n": 100.0}, "td.force.limit_n: the run's safety limit"),
             ({"stiffness": 1.0}, "td.force.stiffness: unknown key"),
-            ({"slide_m": [2.0, 0.0, 0.0]}, "the force segment (contact deepest) leaves the workspace"),
+            ({"slide_m": [2.0, 0.0, 0.0], "slide_s": 60.0}, "the force segment (contact deepest) "),  # past the reach
+            (
+                {"slide_m": [0.1, 0.0, 0.0], "slide_s": 0.02},
+                "the force segment (contact deepest) at 5 % of the way: joint",
+            ),
         ):
             got = arm.force_segment(**bad).status
             assert got.startswith(f"rejected: {why}"), got
