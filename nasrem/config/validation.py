@@ -145,9 +145,16 @@ def validate_force_segment(base: dict[str, Any], segment: Any) -> dict[str, Any]
     names the first bad key."""
     if not isinstance(segment, dict):
         raise ConfigError("td.force", f"a force segment is a mapping of td.force keys, got {segment!r}")
+    safety = set(base) - set(FORCE_SEGMENT_KEYS) - {"after_plan"}
     for key in segment:
         if key not in FORCE_SEGMENT_KEYS:
-            why = "the run's safety limit: a segment cannot change it" if key in base else "unknown key"
+            why = (
+                "the run's safety limit: a segment cannot change it"
+                if key in safety
+                else "the run's, not a segment's"
+                if key in base
+                else "unknown key"
+            )
             raise ConfigError(f"td.force.{key}", f"{why}; a segment sets {', '.join(FORCE_SEGMENT_KEYS)}")
     merged = _validate_tree("td.force", SCHEMA["td"]["force"], {**base, **segment})
     check_force_values(merged)

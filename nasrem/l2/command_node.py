@@ -88,6 +88,14 @@ def _text(b: Any) -> str:
     return bytes(b).decode("utf-8", "replace").rstrip("\0")
 
 
+def _frame(v: np.ndarray) -> str:
+    """A MOVE_POSE message's frame (``world`` when not given), or Rejected."""
+    frame = _text(v["frame"]) or "world"
+    if frame not in POSE_FRAMES:
+        raise Rejected(f"frame {frame!r}: one of {', '.join(POSE_FRAMES)}")
+    return frame
+
+
 @dataclass
 class _Command:
     command_id: int
@@ -305,33 +313,34 @@ class CommandInterfaceNode(Node):
         self.lease_slot, self.lease_name, self.lease_pid = k, name, pid
         self._log(0, k, CommandKind.LEASE, CommandStatus.OK, f"lease held by {name}")
 
-    def _plan_end(self) -> np.ndarray:
-        """Where the plan will be when the next accepted command starts."""
+    def _last_untaken(self) -> Checked | None:
+        """The newest accepted command the executor has not taken into its plan yet (queued, or sent and
+        not seen): the plan ends at its end once it is taken. None: the plan's end is td.progress's."""
         for queued in reversed(self.queue):
             if queued.checked is not None:
-                return queued.checked.points[-1]
+                return queued.checked
         if self.sent_id > int(self.progress.value["seen_id"]) and self.sent_id in self.commands:
-            c = self.commands[self.sent_id].checked
-            if c is not None:
-                return c.points[-1]
-        return np.array(self.progress.value["plan_end_q"], dtype=float)
+            return self.commands[self.sent_id].checked
+        return None
 
-    def _plan_end_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """A Cartesian plan: the tool pose where it will be when the next accepted command starts, and
-        joints near it (the inverse kinematics' seed). Rejected after a force segment not yet done: it
-        ends where the surface is."""
-        later = [c for c in reversed(self.queue) if c.kind in PLAN_COMMANDS]
-        sent = self.commands.get(self.sent_id)
-        last = later[0] if later else sent if sent is not None and sent.kind in PLAN_COMMANDS else None
-        if last is not None and last.kind == CommandKind.FORCE and last.status not in FINAL_STATUSES:
-            raise Rejected(
-                f"force segment {last.command_id} ends where the surface is: send the next motion once it is done"
-            )
-        if last is not None and last.checked is not None and last.status not in FINAL_STATUSES:
-            c = last.checked
-            assert c.T_start is not None
-            return (c.T_goal if c.T_goal is not None else c.T_start), c.points[-1]
-        return np.array(self.progress.value["plan_end_T"], dtype=float), self.seed_q
+    def _plan_end(self) -> np.ndarray:
+        """A joint plan: where it will be when the next accepted command starts."""
+        c = self._last_untaken()
+        return c.points[-1] if c is not None else np.array(self.progress.value["plan_end_q"], dtype=float)
+
+    def _plan_end_pose(self) -> np.ndarray:
+        """A Cartesian plan: the tool pose where it will be when the next accepted command starts.
+        Rejected while a force segment is not done: it ends where the surface is."""
+        for cmd in self.commands.values():
+            if cmd.kind == CommandKind.FORCE and cmd.status not in FINAL_STATUSES:
+                raise Rejected(
+                    f"force segment {cmd.command_id} ends where the surface is: send the next motion once it is done"
+                )
+        c = self._last_untaken()
+        if c is None:
+            return np.array(self.progress.value["plan_end_T"], dtype=float)
+        assert c.T_goal is not None  # (a pose line: a force segment not yet done was refused above)
+        return c.T_goal
 
     def _motion(self, k: int, v: np.ndarray, kind: CommandKind) -> None:
         if self.abort_slot is not None:
@@ -348,17 +357,16 @@ class CommandInterfaceNode(Node):
         try:
             if not self.joint_plan:
                 checked = self._cartesian(v, kind)
-            elif kind == CommandKind.MOVE_JOINTS:
-                start = self._plan_end()
-                checked = self.validator.move_joints(start, v["points"][0], float(v["duration_s"]), float(v["speed"]))
-            elif kind == CommandKind.WAYPOINTS:
-                checked = self.validator.waypoints(self._plan_end(), v["points"][:n], v["durations"][:n])
             else:
                 start = self._plan_end()
-                frame = _text(v["frame"]) or "world"
-                if frame not in POSE_FRAMES:
-                    raise Rejected(f"frame {frame!r}: one of {', '.join(POSE_FRAMES)}")
-                checked = self.validator.move_pose(start, v["T"], frame, float(v["duration_s"]), float(v["speed"]))
+                if kind == CommandKind.MOVE_JOINTS:
+                    goal = v["points"][0]
+                    checked = self.validator.move_joints(start, goal, float(v["duration_s"]), float(v["speed"]))
+                elif kind == CommandKind.WAYPOINTS:
+                    checked = self.validator.waypoints(start, v["points"][:n], v["durations"][:n])
+                else:
+                    frame, dur, speed = _frame(v), float(v["duration_s"]), float(v["speed"])
+                    checked = self.validator.move_pose(start, v["T"], frame, dur, speed)
         except Rejected as exc:
             self._reply(k, v, 0, CommandStatus.REJECTED, str(exc))
             return
@@ -379,7 +387,7 @@ class CommandInterfaceNode(Node):
 
     def _cartesian(self, v: np.ndarray, kind: CommandKind) -> Checked:
         """A Cartesian plan's command checked from the plan's end pose: a pose line or a force segment."""
-        T_end, seed = self._plan_end_pose()
+        T_end = self._plan_end_pose()
         if kind == CommandKind.FORCE:
             text = _text(v["value"]) or "{}"
             try:
@@ -388,14 +396,10 @@ class CommandInterfaceNode(Node):
                 raise Rejected(f"the force segment's values are no YAML mapping ({exc})") from None
             except ConfigError as exc:
                 raise Rejected(str(exc)) from None
-            checked = self.validator.force_segment(seed, T_end, values)
+            checked = self.validator.force_segment(self.seed_q, T_end, values)
         else:
-            frame = _text(v["frame"]) or "world"
-            if frame not in POSE_FRAMES:
-                raise Rejected(f"frame {frame!r}: one of {', '.join(POSE_FRAMES)}")
-            checked = self.validator.move_pose(
-                seed, v["T"], frame, float(v["duration_s"]), float(v["speed"]), T_start=T_end
-            )
+            frame, dur, speed = _frame(v), float(v["duration_s"]), float(v["speed"])
+            checked = self.validator.move_pose(self.seed_q, v["T"], frame, dur, speed, T_start=T_end)
         self.seed_q = checked.points[-1]
         return checked
 

@@ -36,8 +36,7 @@ from nasrem.description.mjcf import MjcfOptions, load_plant
 from nasrem.errors import KinematicsError
 from nasrem.interfaces.vocabulary import MAX_COMMAND_POINTS
 from nasrem.td.force_task import APPROACH_RAMP_S, ForceTaskParams, pack_segment
-from nasrem.td.planner import Overlap, _PiecewiseQuintic, blend_overlap_s
-from nasrem.td.pose_commands import QUINTIC_PEAK_ACCEL, QUINTIC_PEAK_SPEED
+from nasrem.td.planner import QUINTIC_PEAK_ACCEL, QUINTIC_PEAK_SPEED, Overlap, _PiecewiseQuintic, blend_overlap_s
 from nasrem.wm.kinematics import CoordinateSystem, CzKinematics, solve_ik
 from nasrem.wm.representations import so3_exp, so3_log
 from nasrem.wm.robot import Robot
@@ -149,26 +148,38 @@ class CommandValidator:
         reach = n * (p.approach_max_travel_m + p.max_penetration_m)
         # each phase's peak tool speed [m/s] and acceleration [m/s²]: the approach's ramp-in, the quintics
         approach = (p.approach_speed_m_s, p.approach_speed_m_s * QUINTIC_PEAK_SPEED / APPROACH_RAMP_S)
-        slide_d, back = float(np.linalg.norm(p.slide_m)), p.retract_m
+        slide_d, back_d = float(np.linalg.norm(p.slide_m)), p.retract_m
         slide = (QUINTIC_PEAK_SPEED * slide_d / p.slide_s, QUINTIC_PEAK_ACCEL * slide_d / p.slide_s**2)
-        retract = (QUINTIC_PEAK_SPEED * back / p.retract_s, QUINTIC_PEAK_ACCEL * back / p.retract_s**2)
-        deepest = [(np.zeros(3), None), (reach, approach), (reach + p.slide_m, slide)]
-        earliest = [(np.zeros(3), None), (p.slide_m, slide)]
-        for path, what in ((deepest, "deepest"), (earliest, "earliest")):
-            path.append((path[-1][0] - n * p.retract_m, retract))
+        retract = (QUINTIC_PEAK_SPEED * back_d / p.retract_s, QUINTIC_PEAK_ACCEL * back_d / p.retract_s**2)
+        back = -n * back_d
+        # the tool's corners (from T_start) and each leg's rates, for the deepest and the earliest contact
+        deepest = [np.zeros(3), reach, reach + p.slide_m, reach + p.slide_m + back], [approach, slide, retract]
+        earliest = [np.zeros(3), p.slide_m, p.slide_m + back], [slide, retract]
+        for (corners, leg_rates), contact in ((deepest, "deepest"), (earliest, "earliest")):
+            what = f"the force segment (contact {contact})"
             q = start
-            for (a, _), (b, rates) in itertools.pairwise(path):
+            for (a, b), rates in zip(itertools.pairwise(corners), leg_rates, strict=True):
                 Ta, Tb = T0.copy(), T0.copy()
                 Ta[:3, 3] += a
                 Tb[:3, 3] += b
-                steps = max(2, math.ceil(float(np.linalg.norm(b - a)) / FORCE_STEP_M))
+                d = float(np.linalg.norm(b - a))
+                u = (b - a) / d if d > 0.0 else np.zeros(3)
+                steps = max(2, math.ceil(d / FORCE_STEP_M))
                 sigmas = np.arange(1, steps + 1) / steps
-                q = self._line(Ta, Tb, q, sigmas, f"the force segment (contact {what})", rates)[-1]
+                points = self._line(Ta, Tb, q, sigmas, what)
+                for sigma, q in zip(sigmas, points[1:], strict=True):
+                    where = f"{what} at {100 * sigma:.0f} % of the way"
+                    self._in_limits(q, where)
+                    self._check_rates(q, u, rates, where)
+                    hit = self._collision.first_contact(q, tool_contact=True) if self._collision else None
+                    if hit is not None:
+                        raise Rejected(f"{where}: {hit}")
         return Checked(np.array([start]), np.zeros(0), T0, None, 0.0, pack_segment(values))
 
     def _check_rates(self, q: np.ndarray, u: np.ndarray, rates: tuple[float, float], what: str) -> None:
-        """The joint rates of the tool's peak speed and acceleration along ``u`` at ``q`` within the
-        velocity and acceleration limits."""
+        """The joint rates of the tool's peak speed [m/s] and acceleration [m/s²] (``rates``) along the
+        unit direction ``u`` at ``q``, through the Jacobian's pseudo-inverse (θ̇ = J⁺ ż; the J̇ θ̇ term is
+        left out: these are slow moves), within the velocity and acceleration limits."""
         self.kin.update(q, np.zeros(self.dof))
         J_pinv = np.linalg.pinv(self.kin.J)
         for rate, limit, unit in ((rates[0], self.v_max, "/s"), (rates[1], self.a_max, "/s²")):
@@ -191,21 +202,10 @@ class CommandValidator:
             raise Rejected(f"the plan's end pose has no joint solution near the last one ({exc})") from None
 
     def _line(
-        self,
-        T0: np.ndarray,
-        T1: np.ndarray,
-        start: np.ndarray,
-        sigmas: np.ndarray,
-        what: str,
-        rates: tuple[float, float] | None = None,
+        self, T0: np.ndarray, T1: np.ndarray, start: np.ndarray, sigmas: np.ndarray, what: str
     ) -> list[np.ndarray]:
         """Joint points of the straight line T0 → T1 at the shares ``sigmas`` of the way (position
-        linear, orientation about one axis), each solved from the one before; the first is ``start``.
-        ``rates``: the tool's peak speed [m/s] and acceleration [m/s²] along a line of fixed
-        orientation, checked at each point against the joints' limits through the Jacobian's
-        pseudo-inverse (θ̇ = J⁺ ż; the J̇ θ̇ term is left out: these are slow moves)."""
-        u = T1[:3, 3] - T0[:3, 3]
-        u = u / max(float(np.linalg.norm(u)), 1e-12)
+        linear, orientation about one axis), each solved from the one before; the first is ``start``."""
         rot = so3_log(T1[:3, :3] @ T0[:3, :3].T)
         points = [np.asarray(start, dtype=float)]
         Tk = np.eye(4)
@@ -218,13 +218,6 @@ class CommandValidator:
                 raise Rejected(f"{what} leaves the workspace at {100 * sigma:.0f} % of the way") from None
             if np.abs(q - points[-1]).max() > IK_MAX_STEP:
                 raise Rejected(f"{what} passes a singularity at {100 * sigma:.0f} % of the way")
-            self._in_limits(q, f"{what} at {100 * sigma:.0f} % of the way")
-            if rates is not None:
-                self._check_rates(q, u, rates, f"{what} at {100 * sigma:.0f} % of the way")
-            if self._collision is not None and what.startswith("the force segment"):
-                hit = self._collision.first_contact(q, tool_contact=True)
-                if hit is not None:
-                    raise Rejected(f"{what} at {100 * sigma:.0f} % of the way: {hit}")
             points.append(q)
         return points
 

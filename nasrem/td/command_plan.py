@@ -220,7 +220,7 @@ class CommandFollower:
         #: Force segments may be taken (the law is hybrid_force; the executor keeps this current).
         self.force_allowed = False
         #: The force segment the plan has just reached, for the executor to start (then None again).
-        self.starting_force: Any = None
+        self.starting_force: ForcePiece | None = None
         self._end_field = "plan_end_T" if plan.end.shape == (4, 4) else "plan_end_q"
         self._write_end()
 

@@ -48,6 +48,7 @@ from nasrem.interfaces.vocabulary import (
     ForcePhase,
     HoldReason,
 )
+from nasrem.td.planner import rest_to_rest
 
 #: The approach's speed ramps in over this time [s] (a quintic from rest).
 APPROACH_RAMP_S = 0.1
@@ -63,16 +64,6 @@ FRICTION_SMOOTHING_RAD_S = 0.05
 #: on puma_force's first 2 s), unfaded a joint whose planned rate is a tiny ±ε flips the full Coulomb
 #: torque each cycle and is kicked (0.009 rad/s on the PUMA's base); over 0.005 rad/s: 0.073 and 0.025 mm.
 POSITION_FRICTION_SMOOTHING_RAD_S = 0.005
-
-
-def _quintic(u: float) -> tuple[float, float, float]:
-    """s(u), s'(u), s''(u) of the rest-to-rest quintic on u in [0, 1] (clamped)."""
-    if u <= 0.0:
-        return 0.0, 0.0, 0.0
-    if u >= 1.0:
-        return 1.0, 0.0, 0.0
-    u2, u3 = u * u, u * u * u
-    return 10 * u3 - 15 * u3 * u + 6 * u3 * u2, 30 * u2 - 60 * u3 + 30 * u2 * u2, 60 * u - 180 * u2 + 120 * u3
 
 
 @dataclass(frozen=True)
@@ -291,7 +282,7 @@ class ForceTask(ForceSafety):
         self.f_d[:] = 0.0
         self.force_controlled = self.phase in FORCE_CONTROLLED_PHASES
         if self.phase == ForcePhase.APPROACH:
-            s, sd, sdd = _quintic(t / APPROACH_RAMP_S)
+            s, sd, sdd, _ = rest_to_rest(t / APPROACH_RAMP_S)
             # the speed ramps in (the quintic's integral of s over the ramp is T/2), then stays
             if t < APPROACH_RAMP_S:
                 travel = p.approach_speed_m_s * APPROACH_RAMP_S * _ramp_integral(t / APPROACH_RAMP_S)
@@ -320,13 +311,13 @@ class ForceTask(ForceSafety):
         if self.phase == ForcePhase.PRESS:
             T_d[:3, 3] = self._p0
             u = t / p.ramp_s if p.ramp_s > 0 else 1.0
-            s, _, _ = _quintic(u)
+            s = rest_to_rest(u)[0]
             self.f_d[:3] = n * (self._f0 + (target - self._f0) * s)
             if t >= p.ramp_s + p.press_s:
                 self._f_release = target
                 self._enter(ForcePhase.SLIDE if p.slide_m.any() else ForcePhase.RELEASE, self._p0)
         elif self.phase == ForcePhase.SLIDE:
-            s, sd, sdd = _quintic(t / p.slide_s)
+            s, sd, sdd, _ = rest_to_rest(t / p.slide_s)
             T_d[:3, 3] = self._p0 + p.slide_m * s
             xd_d[:3] = p.slide_m * (sd / p.slide_s)
             xdd_d[:3] = p.slide_m * (sdd / p.slide_s**2)
@@ -337,7 +328,7 @@ class ForceTask(ForceSafety):
         elif self.phase == ForcePhase.RELEASE:
             T_d[:3, 3] = self._p0
             u = t / p.release_s if p.release_s > 0 else 1.0
-            s, _, _ = _quintic(u)
+            s = rest_to_rest(u)[0]
             self.f_d[:3] = n * self._f_release * (1.0 - s)
             if u >= 1.0:
                 # position control again from where the tool is along n (no step in the position error)
@@ -347,7 +338,7 @@ class ForceTask(ForceSafety):
                 self.force_controlled = False
                 return HoldReason.NONE
         elif self.phase == ForcePhase.RETRACT:
-            s, sd, sdd = _quintic(t / p.retract_s)
+            s, sd, sdd, _ = rest_to_rest(t / p.retract_s)
             back = -n * p.retract_m
             T_d[:3, 3] = self._p0 + back * s
             xd_d[:3] = back * (sd / p.retract_s)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import bisect
 import itertools
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -28,6 +29,27 @@ import numpy as np
 from nasrem.config.sections import TrajectoryConfig
 from nasrem.errors import ConfigError
 from nasrem.wm.representations import matrix_to_angle_axis, rpy_to_matrix
+
+#: Peak speed and acceleration of a quintic rest-to-rest move of length d over T: 15/8 d/T and
+#: 10/√3 d/T² (the peaks of σ' and σ'' of :func:`rest_to_rest`).
+QUINTIC_PEAK_SPEED = 15.0 / 8.0
+QUINTIC_PEAK_ACCEL = 10.0 / math.sqrt(3.0)
+
+
+def rest_to_rest(u: float) -> tuple[float, float, float, float]:
+    """σ(u) = 10u³ - 15u⁴ + 6u⁵, the rest-to-rest quintic on u in [0, 1] (clamped), and its first three
+    derivatives in u."""
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0, 0.0, 0.0
+    u2, u3 = u * u, u * u * u
+    return (
+        10 * u3 - 15 * u3 * u + 6 * u3 * u2,
+        30 * u2 - 60 * u3 + 30 * u2 * u2,
+        60 * u - 180 * u2 + 120 * u3,
+        60 - 360 * u + 360 * u2,
+    )
 
 
 def _knot_velocities(points: np.ndarray, durations: np.ndarray) -> np.ndarray:

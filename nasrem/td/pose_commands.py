@@ -31,30 +31,11 @@ from typing import Any
 import numpy as np
 
 from nasrem.interfaces.vocabulary import CommandKind
-from nasrem.td.planner import CartesianTrajectory
+from nasrem.td.planner import QUINTIC_PEAK_ACCEL, QUINTIC_PEAK_SPEED, CartesianTrajectory, rest_to_rest
 from nasrem.wm.representations import angle_axis_to_matrix, matrix_to_angle_axis
 
 #: How far [m, rad] a command's start may be from the plan's end for it to be taken.
 POSE_MATCH_TOLERANCE = 1e-6
-#: The rest-to-rest quintic's peak rates per unit of travel: σ' ≤ 1.875, σ'' ≤ 5.7735.
-QUINTIC_PEAK_SPEED = 1.875
-QUINTIC_PEAK_ACCEL = 5.7735
-
-
-def _sigma(tau: float) -> tuple[float, float, float, float]:
-    """σ(τ) of the rest-to-rest quintic and its first three derivatives in τ (τ clamped to [0, 1])."""
-    if tau <= 0.0:
-        return 0.0, 0.0, 0.0, 0.0
-    if tau >= 1.0:
-        return 1.0, 0.0, 0.0, 0.0
-    t2 = tau * tau
-    t3 = t2 * tau
-    return (
-        t3 * (10.0 - 15.0 * tau + 6.0 * t2),
-        30.0 * t2 * (1.0 - tau) ** 2,
-        60.0 * tau - 180.0 * t2 + 120.0 * t3,
-        60.0 - 360.0 * tau + 360.0 * t2,
-    )
 
 
 class _Piece:
@@ -99,17 +80,16 @@ class PoseLine(_Piece):
             super().eval(t, T, twist, accel, jerk)
             return
         D = self.duration_s
-        s, sd, sdd, sddd = _sigma((t - self.t_start) / D)
+        s, sd, sdd, sddd = rest_to_rest((t - self.t_start) / D)
         sd, sdd, sddd = sd / D, sdd / (D * D), sddd / (D * D * D)
-        T[:3, 3] = self.p0 + s * self.dp
+        p = T[:3, 3]
+        np.multiply(self.dp, s, out=p)
+        p += self.p0
         angle_axis_to_matrix(self.axis, s * self.angle, out=self._R)
         np.matmul(self._R, self.R0, out=T[:3, :3])
-        twist[:3] = sd * self.dp
-        accel[:3] = sdd * self.dp
-        jerk[:3] = sddd * self.dp
-        twist[3:] = (sd * self.angle) * self.axis
-        accel[3:] = (sdd * self.angle) * self.axis
-        jerk[3:] = (sddd * self.angle) * self.axis
+        for out, rate in ((twist, sd), (accel, sdd), (jerk, sddd)):
+            np.multiply(self.dp, rate, out=out[:3])
+            np.multiply(self.axis, rate * self.angle, out=out[3:])
 
 
 class ForcePiece(_Piece):

@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from nasrem.td.planner import QUINTIC_PEAK_ACCEL, QUINTIC_PEAK_SPEED
 from nasrem.wm.representations import so3_exp
 
 #: The shortest blend [s]: a hold of a few cycles still resumes over a tenth of a second.
@@ -39,10 +40,6 @@ MIN_BLEND_S = 0.1
 #: moving at nearly the plan's speed, and off the path) fades over this time.
 MAX_BLEND_S = 2.0
 
-# Peak speed and acceleration of a quintic rest-to-rest move of length d over T: 15/8 d/T and
-# 10/√3 d/T².
-_QUINTIC_PEAK_SPEED = 15.0 / 8.0
-_QUINTIC_PEAK_ACCEL = 10.0 / math.sqrt(3.0)
 # Peak of β' for the smoothstep β (the plan's rate ramp): 15/8.
 _SMOOTHSTEP_PEAK_SLOPE = 15.0 / 8.0
 
@@ -65,8 +62,8 @@ def blend_ticks(
         d = abs(float(d))
         if d == 0.0:
             continue
-        t = max(t, math.sqrt(2.0 * _QUINTIC_PEAK_ACCEL * d / a))
-        t = max(t, _QUINTIC_PEAK_SPEED * d / (share * v) if share > 0.0 else math.inf)
+        t = max(t, math.sqrt(2.0 * QUINTIC_PEAK_ACCEL * d / a))
+        t = max(t, QUINTIC_PEAK_SPEED * d / (share * v) if share > 0.0 else math.inf)
     return max(1, math.ceil(min(t, MAX_BLEND_S) / period_s - 1e-9))
 
 

@@ -61,7 +61,7 @@ from nasrem.td.overload import OverloadLimits, OverloadSupervisor, law_delay_mar
 from nasrem.td.plan_clock import controlled_stop_ticks
 from nasrem.td.planner import JointTrajectory
 from nasrem.td.planning import Planning, restore_plan_clock
-from nasrem.td.pose_commands import CartesianCommandPlan
+from nasrem.td.pose_commands import CartesianCommandPlan, ForcePiece
 from nasrem.td.torque_gains import check_static_error, start_inertia, torque_gains
 from nasrem.wm.dynamics import FrictionModel
 from nasrem.wm.robot import Robot
@@ -399,11 +399,9 @@ class ServoTaskDecompositionNode(Node):
             self._end_segment(task)
         return reason
 
-    def _start_segment(self) -> None:
-        """The plan has reached a Level-2 force segment: its force task starts this cycle, from the
-        plan's pose there (not in the steady cycle: the task is built once per segment)."""
-        piece = self.commands.starting_force
-        self.commands.starting_force = None
+    def _start_segment(self, piece: ForcePiece) -> None:
+        """The plan has reached Level-2 force segment ``piece``: its force task starts this cycle, from
+        the plan's pose there (not in the steady cycle: the task is built once per segment)."""
         params = ForceTaskParams.from_segment(self._force_config, piece.segment)
         self.force_task = ForceTask(params, self.dt)
         self.inputs.force_direction[:] = params.direction
@@ -414,14 +412,14 @@ class ServoTaskDecompositionNode(Node):
         or on a safety event. A position hold (no contact, contact lost) leaves the plan resting at the
         pose where it happened, so the next command starts from there; any other (the force limit, a
         wrist fault, a long hold) keeps the task latched: the arm holds for good."""
-        x, s = self.inputs, self.plan_clock.s
+        x = self.inputs
         self._segment_task = False
-        if task.phase == ForcePhase.DONE:
-            self.commands.force_ended(self.last_src, x.T_d.copy(), s, HoldReason.NONE, latched=False)
-        elif task.hold_reason in POSITION_HOLDS:
-            self.commands.force_ended(self.last_src, task.hold_pose.copy(), s, task.hold_reason, latched=False)
-        else:
-            self.commands.force_ended(self.last_src, x.T_d.copy(), s, task.hold_reason, latched=True)
+        reason = HoldReason.NONE if task.phase == ForcePhase.DONE else task.hold_reason
+        held_pose = reason in POSITION_HOLDS
+        latched = reason != HoldReason.NONE and not held_pose
+        T_end = task.hold_pose if held_pose else x.T_d
+        self.commands.force_ended(self.last_src, T_end.copy(), self.plan_clock.s, reason, latched)
+        if latched:
             return
         self.force_task = None
         x.force_controlled = False
@@ -465,8 +463,10 @@ class ServoTaskDecompositionNode(Node):
             reason = HoldReason.OVERLOAD
         self.planning.step(src, running=reason == HoldReason.NONE)
         self.commands.follow(src, self.plan_clock, x.q if self.joint_space else x.T)
-        if self.commands.starting_force is not None:
-            self._start_segment()
+        piece = self.commands.starting_force
+        if piece is not None:
+            self.commands.starting_force = None
+            self._start_segment(piece)
         if isinstance(self.force_task, ForceTask):  # the task's set point first, the operator's share on it
             reason = self._force_task(reason)
             self._job_assignment(blend=reason == HoldReason.NONE)  # (not over a hold's pose)
