@@ -583,7 +583,8 @@ def test_a_restarted_executor_rests_where_the_arm_is_and_reports_its_commands_ab
             d = np.array([0.4, 0.3, -0.4, 0.4, 0.4, 0.4])
             cmd = arm.move_joints(start + d, duration=4.0)
             assert until(lambda: cmd.status == "active")
-            time.sleep(1.0)
+            # a quarter of the way (not a wall-clock wait: a lockstep run may finish the move within it)
+            assert until(lambda: np.abs(arm.state().q - start).max() > 0.1, 60)
             pid = int(arm.read("stats.executor")["pid"])
             at_kill = arm.state().q
             os.kill(pid, signal.SIGKILL)

@@ -117,7 +117,7 @@ def test_the_client_block_runs_as_written_against_an_idle_run(capsys: pytest.Cap
     """README "Commanding the arm from a program": every line against the idle PUMA (stepped in this process)."""
     from test_l2_commands import Q0, idle_config, stepped
 
-    (code,) = [body for lang, body in BLOCKS if lang == "python" and "nasrem.connect()" in body]
+    (code,) = [body for lang, body in BLOCKS if lang == "python" and "arm.move_joints(" in body]
     q1, q2 = Q0 + 0.1, Q0 - 0.05
     scope: dict[str, object] = {"np": np, "q1": q1, "q2": q2}
     with stepped(idle_config()):
@@ -125,6 +125,17 @@ def test_the_client_block_runs_as_written_against_an_idle_run(capsys: pytest.Cap
     assert scope["s"].q.shape == (6,)  # type: ignore[attr-defined]
     assert capsys.readouterr().out.strip() == "done"  # print(cmd.wait(timeout=10))
     assert scope["rec"]["q"].shape == (6,)  # type: ignore[index]
+
+
+def test_the_force_segment_block_runs_as_written_against_the_force_idle_run(capsys: pytest.CaptureFixture[str]) -> None:
+    """README "Contact: force segments": the block against configs/puma_force_idle.yaml (stepped here)."""
+    from test_force_segments import force_idle
+    from test_l2_commands import stepped
+
+    (code,) = [body for lang, body in BLOCKS if lang == "python" and "arm.force_segment(" in body]
+    with stepped(force_idle()):
+        exec(compile(code, "README.md", "exec"), {})
+    assert capsys.readouterr().out.strip() == "done"  # print(seg.wait(60))
 
 
 def test_the_readme_counts_the_demos_node_processes() -> None:
