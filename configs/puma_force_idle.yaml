@@ -22,6 +22,9 @@ plant:
       friction: 0.2
 sp:
   wrist: {window: 4}
+  # every 10th wrist reading while the force task does not read the wrench; every one from its
+  # approach to its retract (World Modeling asks SP for them from TD's feedback)
+  request: {wrist_rate_divider: 10}
 wm:
   dynamics: {period_s: 0.012}
 td:

@@ -40,7 +40,7 @@ from nasrem.soak import (
     repeat_trajectory,
     run_soak,
 )
-from nasrem.soak.goals import fault_goals
+from nasrem.soak.goals import fault_goals, wrist_stale_within_s
 
 ROOT = Path(__file__).resolve().parents[1]
 PUMA = ROOT / "configs" / "puma.yaml"
@@ -412,6 +412,21 @@ def test_wrist_dropout_degrades_force_based_functions_only(lockstep_soak: dict[s
     assert f["recovered"], f
     # The goals `make soak` judges in real time hold here, in lockstep.
     met = {k: c["ok"] for k, c in lockstep_soak["checks"].items() if not c["safety"] and ": " in k}
+    assert met and all(met.values()), met
+
+
+@pytest.mark.slow
+def test_a_wrist_dropout_read_at_every_tenth_sample_is_marked_stale_within_its_goal() -> None:
+    """configs/puma_force_idle.yaml, no force segment: World Modeling asks SP for every 10th wrist
+    reading, so a dropout is noticed up to 18 samples later than at every reading (38 ms, not 20).
+    One sample after a reading, it is noticed at the reading due 9 samples later plus the 10 ms."""
+    cfg = load_config(ROOT / "configs" / "puma_force_idle.yaml")
+    assert wrist_stale_within_s(cfg) == pytest.approx(0.038) and wrist_stale_within_s(load_config(PUMA)) == 0.02
+    options = SoakOptions(duration_s=3.0, faults=[parse_fault("sensor-dropout:wrist@1.401:0.5")], lockstep=True)
+    soak = run_soak(cfg, options, quiet=True)
+    f = fault(soak, "sensor-dropout:wrist@1.401:0.5")
+    assert f["sp"]["wrist_stale_after_s"] == 0.019, f["sp"]
+    met = {k: c["ok"] for k, c in soak["checks"].items() if not c["safety"] and ": " in k}
     assert met and all(met.values()), met
 
 

@@ -178,6 +178,16 @@ SCHEMA: dict[str, Any] = {
             "rate_divider": Field(
                 "int", 1, "update rate: SP processes every k-th reading (the servo rate / k)", 1, 1000
             ),
+            "wrist_rate_divider": Field(
+                "int",
+                1,
+                "update rate of the wrist readings while TD's law does not use the wrench: every k-th "
+                "processed reading (TD's feedback starts and ends the windows at every reading: a force "
+                "task's approach to its retract, force reflection to the operator); 1: every reading "
+                "always. Whether it is 1 is fixed for a run",
+                1,
+                100,
+            ),
         },
         "filter": {
             "kind": Field(

@@ -86,6 +86,7 @@ class SPRequestConfig:
     start_s: float  # [s] run time
     end_s: float | None  # [s] run time; None: continuous
     rate_divider: int  # [1]
+    wrist_rate_divider: int  # [1] the wrist's, outside TD's force windows
 
 
 @dataclass(frozen=True)

@@ -174,6 +174,8 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("max_velocity_rad_s", "f8"),
                 ("fault_after_cycles", "i4"),
                 ("wrist_window", "i4"),
+                # the wrist's update rate: every k-th processed reading (1 while TD's law uses the wrench)
+                ("wrist_rate_divider", "i4"),
                 ("origin", "u1"),  # REQUEST_FROM_*: the run's config, a nasrem set, or TD's feedback
                 ("sent", "i4", (3,)),  # requests sent so far, by origin (REQUEST_FROM_* index)
             ]
@@ -261,6 +263,9 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 # the run's tick by the holds (and a restarted executor continues the plan from here).
                 ("plan_time_s", "f8"),
                 ("plan_rate", "f8"),  # ds/dt: 1 running, 0 held, in between while resuming after a hold
+                # TD's law uses the wrist's wrench this tick (a force task from its approach to its
+                # retract, force reflection): World Modeling asks SP for every wrist reading (§2.1)
+                ("wrench_in_loop", "u1"),
             ]
         ),
         "td.command": _dt(
@@ -448,6 +453,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("valid", "u1", (n,)),
                 ("wrench", "f8", (6,)),
                 ("wrist_valid", "u1"),
+                ("wrist_tick", "i8"),  # the sample of the wrench's newest wrist reading (its update rate)
             ]
         ),
         # every status of every command (the broker's events): accepted, active, done, aborted, rejected

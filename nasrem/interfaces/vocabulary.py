@@ -143,6 +143,11 @@ class ForcePhase(IntEnum):
 #: Phases in which the force direction is force-controlled.
 FORCE_CONTROLLED_PHASES = frozenset({ForcePhase.PRESS, ForcePhase.SLIDE, ForcePhase.RELEASE})
 
+#: Phases in which the force task reads the wrench (contact, the force law, its safety checks).
+WRENCH_PHASES = frozenset(
+    {ForcePhase.APPROACH, ForcePhase.PRESS, ForcePhase.SLIDE, ForcePhase.RELEASE, ForcePhase.RETRACT}
+)
+
 
 # run.stop kinds: how the supervisor asks the executor to stop the arm.
 STOP_NONE = 0
@@ -153,7 +158,8 @@ STOP_NOW = 2  # hold at once (gravity compensation with damping: the arm brakes 
 # wm.sp_request origin: what made World Modeling send SP this request (§2.1).
 REQUEST_FROM_CONFIG = 0  # the run's configuration (sp.*), at start
 REQUEST_FROM_SET = 1  # a nasrem set sp.*
-REQUEST_FROM_FEEDBACK = 2  # Task Decomposition's feedback (sp.retune): its plan still or moving again
+# Task Decomposition's feedback: its plan still or moving again (sp.retune), the wrench in or out of its loop
+REQUEST_FROM_FEEDBACK = 2
 REQUEST_ORIGINS = {REQUEST_FROM_CONFIG: "config", REQUEST_FROM_SET: "set", REQUEST_FROM_FEEDBACK: "td_feedback"}
 
 

@@ -23,7 +23,8 @@ Each goal is ``{"ok": bool, "value": what was measured, "goal": the bound, "safe
 * ``sensor-nan`` / ``sensor-spike``: every corrupted reading SP saw is rejected, no other joint is
   marked invalid, no SP fault and no hold (a short fault is bridged), SP's output stays within 10 mrad
   of the truth, and the torque around it stays within its bound where judged.
-* ``sensor-dropout`` of the wrist: the wrist is marked stale within 20 ms and valid again within the
+* ``sensor-dropout`` of the wrist: the wrist is marked stale within 20 ms (plus twice the wrist's
+  reading period less one sample where World Modeling asks for every k-th reading) and valid again within the
   dropout plus 50 ms; the joints stay valid, no SP fault, no hold, and the joint tracking error during
   it is within 3 x that of the second before (at least 10 mrad).
 """
@@ -109,7 +110,7 @@ def _goals_of(
     if kind in ("sensor-nan", "sensor-spike"):
         return _reading_goals(f)
     if kind == "sensor-dropout":
-        return _dropout_goals(f)
+        return _dropout_goals(f, cfg)
     return {}
 
 
@@ -182,15 +183,23 @@ def _reading_goals(f: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return goals
 
 
-def _dropout_goals(f: dict[str, Any]) -> dict[str, dict[str, Any]]:
+def wrist_stale_within_s(cfg: dict[str, Any]) -> float:
+    """How soon a wrist dropout must be marked stale [s]: ``WRIST_STALE_WITHIN_S`` at every reading; at
+    every k-th (``sp.request``'s wrist rate outside TD's force windows) up to k - 1 samples more until
+    the first missing reading is due, and as many again in ``sp.wrist.dropout_after_s``'s allowance."""
+    req = cfg["sp"]["request"]
+    every = int(req["wrist_rate_divider"]) * int(req["rate_divider"])
+    return WRIST_STALE_WITHIN_S + 2 * (every - 1) / float(cfg["servo"]["rate_hz"])
+
+
+def _dropout_goals(f: dict[str, Any], cfg: dict[str, Any]) -> dict[str, dict[str, Any]]:
     sp, tr = f.get("sp", {}), f.get("tracking", {})
     stale, back = sp.get("wrist_stale_after_s"), sp.get("wrist_valid_again_after_s")
+    stale_within = wrist_stale_within_s(cfg)
     back_within = float(f.get("duration_s") or 0.0) + WRIST_BACK_AFTER_END_S
     rms_bound = max(DROPOUT_TRACKING_RATIO * (tr.get("rms_before") or 0.0), DROPOUT_TRACKING_FLOOR_RAD)
     return {
-        "wrist marked stale": _goal(
-            stale is not None and stale <= WRIST_STALE_WITHIN_S, stale, f"<= {WRIST_STALE_WITHIN_S} s"
-        ),
+        "wrist marked stale": _goal(stale is not None and stale <= stale_within, stale, f"<= {stale_within:g} s"),
         "wrist valid again": _goal(back is not None and back <= back_within, back, f"<= {back_within:g} s"),
         "joints unaffected": _goal(
             sp.get("joints_invalid_samples") == 0

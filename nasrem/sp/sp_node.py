@@ -113,12 +113,15 @@ class SensoryProcessingNode(Node):
         self.req_meta = ReadMeta()
         self.req_seq = 0
         self.start_tick, self.end_tick, self.rate_divider = 0, -1, 1
+        self.wrist_rate_divider = 1  # of the processed readings; 1 while TD's law uses the wrench
         self.ack = ctx.writer("sp.ack")
         self.joint_out = ctx.writer("sp.joint_state")
         self.wrist_out = ctx.writer("sp.wrist")
         self.hist = ctx.ring_writer("hist.sp")
         self.sample = self.hist.new_sample()
         self.last_wrist_good = -1
+        self.wrist_fresh = False
+        self.wrist_tick = -1
         self.last_src_tick = -2
         self.last_sim_ns = -1
         self.period_ns = ctx.schedule.period_ns
@@ -146,6 +149,7 @@ class SensoryProcessingNode(Node):
             return
         self.start_tick, self.end_tick = int(r["start_tick"]), int(r["end_tick"])
         self.rate_divider = max(1, int(r["rate_divider"]))
+        self.wrist_rate_divider = max(1, int(r["wrist_rate_divider"]))
         if params != self.joints.params:
             self.joints.set_parameters(params)
         window = max(1, int(r["wrist_window"]))
@@ -154,7 +158,10 @@ class SensoryProcessingNode(Node):
             self.wrist = WristSensoryProcessing(old.wrist, window, old.max_residual, old.residual_floor)
             self._wrist.window[...] = window
         end = "continuous" if self.end_tick < 0 else f"to tick {self.end_tick}"
-        said = f"readings from tick {self.start_tick} {end}, every {self.rate_divider}; filter and comparators set"
+        said = (
+            f"readings from tick {self.start_tick} {end}, every {self.rate_divider}, the wrist's every "
+            f"{self.wrist_rate_divider * self.rate_divider}; filter and comparators set"
+        )
         self._acknowledge(int(r["request_id"]), Status.OK, said, tick)
 
     def _acknowledge(self, request_id: int, status: int, message: str, tick: int) -> None:
@@ -196,16 +203,9 @@ class SensoryProcessingNode(Node):
         v.rejections_total[...] = j.rejections_total
         self.joint_out.publish(src, Status.ERROR if j.fault else Status.OK)
         # The wrist after the joints: the servo chain (the executor) starts on the joint state.
-        self.wrist.process(raw.gauges)
-        if self.wrist.valid:
-            self.last_wrist_good = src
-        w = self._wrist
-        wrist_fresh = self.last_wrist_good >= 0 and src - self.last_wrist_good <= self.dropout_ticks
-        w.src_tick[...] = src
-        w.wrench[:] = self.wrist.wrench
-        w.valid[...] = wrist_fresh
-        w.last_good_tick[...] = self.last_wrist_good
-        self.wrist_out.publish(src, Status.OK if wrist_fresh else Status.STALE)
+        every = self.wrist_rate_divider * self.rate_divider
+        if src % every == 0:
+            self._process_wrist(raw.gauges, src, every)
         h = self._hist
         h.tick[...] = src
         h.q_raw[:] = j.q_raw
@@ -213,5 +213,21 @@ class SensoryProcessingNode(Node):
         h.qd[:] = j.qd
         h.valid[:] = j.valid
         h.wrench[:] = self.wrist.wrench
-        h.wrist_valid[...] = wrist_fresh
+        h.wrist_valid[...] = self.wrist_fresh
+        h.wrist_tick[...] = self.wrist_tick
         self.hist.append(self.sample)
+
+    def _process_wrist(self, gauges: np.ndarray, src: int, every: int) -> None:
+        """The wrist's reading of sample ``src``, one in ``every`` samples: ``sp.wrist`` is stale once no
+        good reading came for ``sp.wrist.dropout_after_s`` after the one expected."""
+        self.wrist.process(gauges)
+        self.wrist_tick = src
+        if self.wrist.valid:
+            self.last_wrist_good = src
+        w = self._wrist
+        self.wrist_fresh = self.last_wrist_good >= 0 and src - self.last_wrist_good <= self.dropout_ticks + every - 1
+        w.src_tick[...] = src
+        w.wrench[:] = self.wrist.wrench
+        w.valid[...] = self.wrist_fresh
+        w.last_good_tick[...] = self.last_wrist_good
+        self.wrist_out.publish(src, Status.OK if self.wrist_fresh else Status.STALE)

@@ -38,6 +38,7 @@ from nasrem.interfaces.vocabulary import (
     STOP_CONTROLLED,
     STOP_NONE,
     STOP_NOW,
+    WRENCH_PHASES,
     ForcePhase,
     HoldReason,
     Mode,
@@ -496,8 +497,19 @@ class ServoTaskDecompositionNode(Node):
         self.command_out.publish(src, Status.OK if e.mode == Mode.RUNNING else Status.STALE)
         command_age_ns = self.clock.now_ns() - int(st.t_sample_ns)
         sup.commanded(int(st.sample), command_age_ns)
+        self._sp.wrench_in_loop[...] = self._wrench_in_loop()
         self.setpoint_out.publish(src, Status.OK)  # after td.command, which the chain waits for
         self._record(src, tick, command_age_ns)
+
+    def _wrench_in_loop(self) -> bool:
+        """TD's feedback to World Modeling (§2.1): the force task reads the wrench this cycle (from its
+        approach to its retract; force reflection to the operator until a safety event ends it)."""
+        task = self.force_task
+        if task is None:
+            return False
+        if isinstance(task, OperatorForce):
+            return task.phase != ForcePhase.ABORTED
+        return task.phase in WRENCH_PHASES
 
     def _record(self, src: int, tick: int, command_age_ns: int) -> None:
         x, e, h = self.inputs, self.executor, self._hist

@@ -59,12 +59,20 @@ SP_ACK_TIMEOUT_S = 1.0
 
 
 def sp_request_from_config(
-    req: Any, sp: SPConfig, rate_hz: float, request_id: int, origin: int = REQUEST_FROM_CONFIG, quiet: bool = False
+    req: Any,
+    sp: SPConfig,
+    rate_hz: float,
+    request_id: int,
+    origin: int = REQUEST_FROM_CONFIG,
+    quiet: bool = False,
+    wrench_in_loop: bool = False,
 ) -> None:
     """Fill a ``wm.sp_request`` value from ``sp.*`` at servo rate ``rate_hz`` [Hz]: start and end criteria
     (run time [s] in servo ticks; no end: continuous), the update rate, the filter and the comparators;
-    ``quiet``: the filter's process noise at rest (``sp.retune.still_accel_std_rad_s2``). ``origin``
-    (REQUEST_FROM_*) says why it is sent, and is counted in ``sent``."""
+    ``quiet``: the filter's process noise at rest (``sp.retune.still_accel_std_rad_s2``);
+    ``wrench_in_loop``: TD's law uses the wrench, so every wrist reading (else
+    ``sp.request.wrist_rate_divider``). ``origin`` (REQUEST_FROM_*) says why it is sent, and is counted
+    in ``sent``."""
     f, c, when = sp.filter, sp.comparator, sp.request
     req["origin"] = origin
     req["sent"][origin] += 1
@@ -81,6 +89,7 @@ def sp_request_from_config(
     req["max_velocity_rad_s"] = c.max_velocity_rad_s
     req["fault_after_cycles"] = c.fault_after_cycles
     req["wrist_window"] = sp.wrist.window
+    req["wrist_rate_divider"] = 1 if wrench_in_loop else when.wrist_rate_divider
 
 
 class CoordinatorNode(Node):
@@ -91,8 +100,13 @@ class CoordinatorNode(Node):
     def declare(cls, config: CoordinatorNodeConfig) -> Ports:
         """It monitors the supports at its own tick (not ahead of them) and follows TD's parameters and
         Level 2's obstacles of that tick; ``nasrem set sp.*`` requests come from outside. With
-        ``sp.retune`` it also reads TD's set point and SP's joint state of its tick (TD's feedback)."""
-        feedback = [Input("td.setpoint", 0), Input("sp.joint_state", 0)] if config.sp.retune.enabled else []
+        ``sp.retune`` it also reads TD's set point and SP's joint state of its tick, and with a wrist rate
+        divider TD's set point (TD's feedback)."""
+        feedback = []
+        if config.sp.retune.enabled or config.sp.request.wrist_rate_divider > 1:
+            feedback.append(Input("td.setpoint", 0))
+        if config.sp.retune.enabled:
+            feedback.append(Input("sp.joint_state", 0))
         return Ports(
             inputs=[
                 *feedback,
@@ -138,13 +152,17 @@ class CoordinatorNode(Node):
         self.inbox = RequestInbox(ctx, "wm.ack", cfg.document)
         self.request_id = 1
         self.sp = cfg.sp  # the sp section in force (what SP acknowledged)
-        # TD's feedback (sp.retune): whether the quieter filter was last asked for.
+        # TD's feedback: whether the quieter filter (sp.retune) and every wrist reading (TD's law uses
+        # the wrench) were last asked for.
         self.retune: FilterRetune | None = None
         self.quiet = False
+        self.wrench_in_loop = False
+        self.follows_wrench = cfg.sp.request.wrist_rate_divider > 1  # fixed for a run: it is an input
         if cfg.sp.retune.enabled:
             self.retune = FilterRetune(cfg.sp.retune, self.rate_hz)
-            self.feedback_setpoint = LatestValue(ctx.reader("td.setpoint"))
             self.feedback_joints = LatestValue(ctx.reader("sp.joint_state"))
+        if cfg.sp.retune.enabled or self.follows_wrench:
+            self.feedback_setpoint = LatestValue(ctx.reader("td.setpoint"))
         self._publish(-1)
 
     @staticmethod
@@ -207,16 +225,21 @@ class CoordinatorNode(Node):
         if key.startswith("sp.retune"):  # World Modeling's own parameters: applied here
             self._retune_set(rid, key, value, new, sp, tick)
             return
+        if (sp.request.wrist_rate_divider > 1) != self.follows_wrench:
+            why = "whether sp.request.wrist_rate_divider is 1 is fixed for a run; restart it"
+            self.inbox.answer(rid, Status.ERROR, f"{key}: {why}", tick)
+            return
         # sp.filter as configured (not quiet): TD's feedback may quieten it again once SP has answered
-        self._send_request(sp, REQUEST_FROM_SET, False, tick)
+        self._send_request(sp, REQUEST_FROM_SET, False, self.wrench_in_loop, tick)
         self.pending = (rid, key, value, new, sp, self.request_id, tick + self.ack_within_ticks)
 
-    def _send_request(self, sp: SPConfig, origin: int, quiet: bool, tick: int) -> None:
-        """A new ``wm.sp_request`` from ``sp`` (``quiet``: with the filter's process noise at rest)."""
+    def _send_request(self, sp: SPConfig, origin: int, quiet: bool, wrench_in_loop: bool, tick: int) -> None:
+        """A new ``wm.sp_request`` from ``sp`` (``quiet``: with the filter's process noise at rest;
+        ``wrench_in_loop``: with every wrist reading)."""
         self.request_id += 1
-        sp_request_from_config(self.request.value, sp, self.rate_hz, self.request_id, origin, quiet)
+        sp_request_from_config(self.request.value, sp, self.rate_hz, self.request_id, origin, quiet, wrench_in_loop)
         self.request.publish(tick, Status.OK)
-        self.quiet = quiet
+        self.quiet, self.wrench_in_loop = quiet, wrench_in_loop
 
     def _retune_set(self, rid: int, key: str, value: Any, new: dict[str, Any], sp: SPConfig, tick: int) -> None:
         """``nasrem set sp.retune.*``: its thresholds change at once; switching it on or off needs a
@@ -231,18 +254,26 @@ class CoordinatorNode(Node):
         self.inbox.answer(rid, Status.OK, f"{key} = {value!r} applied by World Modeling at tick {tick}", tick)
 
     def _follow_feedback(self, tick: int) -> None:
-        """TD's feedback (``sp.retune``): ask SP for the quieter filter while TD's plan is still and the
-        arm at rest, and for the configured one once either moves. Not while a set awaits SP's answer
-        (one request in flight at a time); the Kalman filter only (``none`` has no process noise)."""
-        if self.retune is None or self.pending is not None or self.sp.filter.kind != "kalman":
+        """TD's feedback (§2.1: a change of setting from TD's feedback on its results and its time
+        constraints). With ``sp.retune``, the quieter filter while TD's plan is still and the arm at
+        rest, the configured one once either moves (the Kalman filter only: ``none`` has no process
+        noise). With a wrist rate divider, every wrist reading from the tick TD's law takes the wrench
+        into its loop to the tick it lets it go, and every k-th one outside. Not while a set awaits SP's
+        answer (one request in flight at a time)."""
+        if self.pending is not None or not (self.retune is not None or self.follows_wrench):
             return
         self.feedback_setpoint.poll()
-        self.feedback_joints.poll()
-        if not (self.feedback_setpoint.published and self.feedback_joints.published):
+        if not self.feedback_setpoint.published:
             return
-        quiet = self.retune.update(tick, self.feedback_setpoint.value, self.feedback_joints.value)
-        if quiet != self.quiet:
-            self._send_request(self.sp, REQUEST_FROM_FEEDBACK, quiet, tick)
+        quiet, in_loop = self.quiet, self.wrench_in_loop
+        if self.follows_wrench:
+            in_loop = bool(self.feedback_setpoint.value["wrench_in_loop"])
+        if self.retune is not None and self.sp.filter.kind == "kalman":
+            self.feedback_joints.poll()
+            if self.feedback_joints.published:
+                quiet = self.retune.update(tick, self.feedback_setpoint.value, self.feedback_joints.value)
+        if quiet != self.quiet or in_loop != self.wrench_in_loop:
+            self._send_request(self.sp, REQUEST_FROM_FEEDBACK, quiet, in_loop, tick)
 
     def cycle(self, tick: int, t_ns: int) -> None:
         self._serve_request(tick)
