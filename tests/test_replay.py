@@ -53,6 +53,9 @@ def test_a_lockstep_recording_replays_bit_for_bit(tmp_path: Path, config: str) -
     assert r["identical"], r["first_difference"]
     assert r["cycles_compared"] == recorded["servo_cycles"]
     assert replayed["servo_digest"] == recorded["servo_digest"]
+    # every node consumed the same version of every input at every cycle
+    c = r["consumed"]
+    assert c["identical"] and {"sp", "kinematics", "dynamics", "executor"} <= set(c["nodes"]), c
 
 
 def test_a_run_whose_sp_filter_follows_tds_feedback_replays_bit_for_bit(tmp_path: Path) -> None:
@@ -264,7 +267,27 @@ def test_a_real_time_recording_replays_and_its_first_difference_is_attributed(tm
     if not r["identical_decisions"]:
         a = r["attribution"]
         assert a["cycle"] == r["first_differing_decision"]["cycle"]
-        assert a["cause"].startswith(("late sample", "stale term", "unexplained"))
+        assert a["cause"].startswith(("late sample", "stale term", "unexplained")) or a["consumed_before"], a
+        if a["consumed_before"]:  # a node that computed a sample from another input version names them
+            d = a["consumed_before"]
+            assert d["sample"] <= a["cycle"] and d["recorded_tick"] != d["replayed_tick"]
+            assert d["cause"].startswith(f"{d['node']} computed sample {d['sample']} from {d['input']} of tick")
+    # The executor computed each command from the state it consumed, and SP each state from the arm's
+    # sample it consumed: the consumption log agrees with the histories, row by row, in real time.
+    # (a row is a tick: the executor's cycle of tick t is consumed row t; its command for sample s is
+    # servo row s, which names t)
+    rec = read_recording(path)
+    ex, servo, t0 = rec.streams["consumed.executor"], rec.streams["servo"], int(rec.ticks[0])
+    rows = np.flatnonzero(rec.present["servo"])
+    assert len(rows) > 500
+    cycle_rows = servo["tick"][rows] - t0
+    rows, cycle_rows = rows[cycle_rows < rec.rows], cycle_rows[cycle_rows < rec.rows]  # (past the last row)
+    assert rec.present["consumed.executor"][cycle_rows].all()
+    assert np.array_equal(ex["sp.joint_state.tick"][cycle_rows], servo["src_tick"][rows])
+    sp = rec.streams["consumed.sp"]
+    took = set(sp["hw.sensors.tick"][rec.present["consumed.sp"]].tolist())
+    assert set(rec.streams["sp"]["tick"][rec.present["sp"]].tolist()) <= took
+    assert r["consumed"] is not None and r["consumed"]["cycles_compared"] > 0
 
 
 def test_step_runs_to_from_then_a_cycle_per_line(tmp_path: Path) -> None:

@@ -327,3 +327,10 @@ class Layout:
                 continue
             records.append(spec)
         return Layout(records=records, rings=self.rings, version=self.version)
+
+    def with_rings(self, extra: Iterable[RingSpec]) -> Layout:
+        """A new layout with ``extra`` rings appended (a name already declared raises :class:`GdsError`)."""
+        for spec in extra:
+            if spec.name in self._areas:
+                raise GdsError(f"ring {spec.name!r} is already declared in the layout")
+        return Layout(records=self.records, rings=[*self.rings, *extra], version=self.version)

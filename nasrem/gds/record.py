@@ -283,6 +283,10 @@ class RecordReader:
         self._out_mv: memoryview | None = None
         #: Metadata of the last read, updated in place by every :meth:`read`.
         self.meta = ReadMeta()
+        #: The sequence number and producer cycle of the last value a :meth:`read` copied, whichever
+        #: ``meta`` it filled (0, -1: none yet): what its node consumed (nasrem.runtime.consumption).
+        self.last_seq = 0
+        self.last_cycle = -1
 
     def new_value(self) -> np.ndarray:
         """A zeroed array of the record's dtype and shape ``()``, to pass to :meth:`read`."""
@@ -331,6 +335,8 @@ class RecordReader:
                         m.cycle = cycle
                         m.t_ns = t_ns
                         m.status = status
+                        self.last_seq = s1
+                        self.last_cycle = cycle
                     m.consistent = True
                     m.retries = tries
                     return m

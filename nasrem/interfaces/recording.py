@@ -9,6 +9,9 @@ of its record, named ``<stream>.<field>`` (``docs/recording.md`` lists them):
 - ``hw``: ``hist.hw`` (the plant's truth, the applied torque, latency, MuJoCo's contact force);
 - ``sp``: ``hist.sp`` (SP's filtered state and wrench);
 - ``servo``: ``hist.servo`` (the executor's set point, state, torque, mode, force task, ...);
+- ``consumed.<node>``: for each cycle of the node (at its tick), which version of each of its declared
+  inputs it consumed: ``<record>.seq`` (the value's sequence number) and ``<record>.tick`` (its producer's
+  tick) (:mod:`nasrem.runtime.consumption`; one stream per node that declares inputs);
 
 and ``requests`` (utf8, null on most rows): the ``nasrem set`` requests answered at that tick, a JSON
 list of ``{id, key, value, owner, status, message}`` (``owner``: td, wm, op or l2, whose cycle of that
@@ -48,6 +51,14 @@ STREAMS = {
     "sp": ("hist.sp", "tick"),
     "servo": ("hist.servo", "src_tick"),
 }
+#: The streams of the nodes' consumed inputs: ``consumed.<node>``, from ring ``hist.consumed.<node>``,
+#: keyed by the node's cycle tick.
+CONSUMED = "consumed."
+
+
+def stream_key(stream: str) -> str:
+    """The field that gives a sample of ``stream`` its tick."""
+    return STREAMS[stream][1] if stream in STREAMS else "tick"
 
 
 class RecordingError(NasremError):
@@ -130,6 +141,7 @@ class RecordingWriter:
         self._inputs: dict[int, list[dict[str, Any]]] = {}
         self.rows = 0
         self.samples = {s: 0 for s in dtypes}
+        self.late = 0  # samples that came after their row was written
 
     def add(self, stream: str, samples: np.ndarray) -> None:
         """A chunk of one stream's samples (tick order)."""
@@ -137,7 +149,7 @@ class RecordingWriter:
             return
         self._pending[stream].append(samples.copy())
         self.samples[stream] += len(samples)
-        self._latest[stream] = int(samples[STREAMS[stream][1]][-1])
+        self._latest[stream] = int(samples[stream_key(stream)][-1])
 
     def add_request(self, tick: int, request: dict[str, Any]) -> None:
         """A ``nasrem set`` request answered at ``tick`` (written with that tick's row)."""
@@ -150,9 +162,13 @@ class RecordingWriter:
         self._inputs.setdefault(max(int(tick), self._next), []).append(event)
 
     def flush(self, final: bool = False) -> None:
-        """Write the rows every stream has passed (all of them when ``final``)."""
-        latest = self._latest.values()
-        upto = max(latest) + 1 if final else min(latest) + 1 - self.FLUSH_MARGIN
+        """Write the rows every stream has passed (all of them when ``final``). The nodes' consumed
+        inputs do not hold the rows back (a node that never runs has none); a sample of theirs more
+        than ``FLUSH_MARGIN`` ticks late misses its row and is counted in ``late``."""
+        if final:  # (a node's last cycle may come after the arm's last sample: its row is written too)
+            upto = max(self._latest.values()) + 1
+        else:
+            upto = min(t for s, t in self._latest.items() if s in STREAMS) + 1 - self.FLUSH_MARGIN
         if upto <= self._next:
             return
         ticks = np.arange(self._next, upto, dtype=np.int64)
@@ -164,12 +180,14 @@ class RecordingWriter:
             pa.array(inputs, type=pa.utf8()),
         ]
         for stream, dtype in self.dtypes.items():
-            key = STREAMS[stream][1]
+            key = stream_key(stream)
             chunks = self._pending[stream]
             data = np.concatenate(chunks) if chunks else np.zeros(0, dtype=dtype)
             keep = data[key] >= upto
             self._pending[stream] = [data[keep]] if keep.any() else []
-            data = data[~keep & (data[key] >= self._next)]
+            in_rows = ~keep & (data[key] >= self._next)
+            self.late += int(np.count_nonzero(~keep & ~in_rows))
+            data = data[in_rows]
             rows = np.zeros(len(ticks), dtype=dtype)
             present = np.zeros(len(ticks), dtype=bool)
             idx = data[key] - self._next

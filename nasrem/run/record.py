@@ -17,8 +17,9 @@ from typing import Any
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.ring import RingReader
 from nasrem.initial import with_start_configuration
-from nasrem.interfaces.recording import STREAMS, RecordingWriter
+from nasrem.interfaces.recording import CONSUMED, STREAMS, RecordingWriter
 from nasrem.interfaces.records import INPUT_LOGS
+from nasrem.runtime import consumption
 
 READ_CHUNK = 4096
 #: The processes that answer nasrem set requests, each on its own ack record.
@@ -56,9 +57,15 @@ class RunRecorder:
         self._ack_values = {who: r.new_value() for who, r in self._ack_readers.items()}
         self._ack_seen = {who: 0 for who in ACK_OWNERS}
         dtypes = {}
-        for stream, (ring, _) in STREAMS.items():
+        rings = {stream: ring for stream, (ring, _) in STREAMS.items()}
+        # the nodes' consumed inputs, where the run logs them (nasrem.runtime.consumption)
+        for spec in gds.layout.rings:
+            if spec.name.startswith(consumption.PREFIX):
+                rings[CONSUMED + spec.name[len(consumption.PREFIX) :]] = spec.name
+        for stream, ring in rings.items():
             self.readers[stream] = gds.ring_reader(ring, start="oldest")
             dtypes[stream] = gds.layout.ring(ring).dtype
+        self.lost = {s: 0 for s in rings}
         meta = {
             "config": _jsonable(self.cfg),
             "robot": str(self.cfg["robot"]) if not isinstance(self.cfg["robot"], dict) else self.cfg["robot"],
@@ -140,6 +147,10 @@ class RunRecorder:
             "servo_cycles": servo_cycles,
             "lost": dict(self.lost),
             "lost_inputs": self.lost_inputs,
-            "lossless": not any(self.lost.values()) and not self.lost_inputs and w.samples["servo"] == servo_cycles,
+            "late": w.late,
+            "lossless": not any(self.lost.values())
+            and not self.lost_inputs
+            and not w.late
+            and w.samples["servo"] == servo_cycles,
             "bytes": self.path.stat().st_size,
         }

@@ -22,7 +22,7 @@ from typing import Any, TextIO
 from nasrem.config import load_config
 from nasrem.config.validation import parse_override
 from nasrem.errors import ConfigError
-from nasrem.interfaces.recording import Recording, RecordingError, read_recording
+from nasrem.interfaces.recording import CONSUMED, Recording, RecordingError, read_recording
 from nasrem.replay.compare import ReplayComparison
 from nasrem.requests import revalidate
 from nasrem.run.summary import check_output_folder, report_summary
@@ -101,7 +101,10 @@ def run_replay(
         comparison.drain()
         summary["replay"] = {"recording": str(path), **comparison.summary()}
 
-    return run(cfg, to_tick / rate_hz, quiet=quiet, on_poll=on_poll, on_end=on_end, rerun=rerun)
+    consumed = any(s.startswith(CONSUMED) for s in rec.streams)  # then held against the replay's own
+    return run(
+        cfg, to_tick / rate_hz, quiet=quiet, on_poll=on_poll, on_end=on_end, rerun=rerun, log_consumption=consumed
+    )
 
 
 class _Stepper:
@@ -181,6 +184,15 @@ def print_replay(r: dict[str, Any]) -> None:
     )
     if rp.get("attribution") and rp["recorded_clock"] == "realtime":
         print(f"  first deciding difference at cycle {rp['attribution']['cycle']}: {rp['attribution']['cause']}")
+    c = rp.get("consumed")
+    if c and not c["identical"] and c["first_difference"]:
+        d = c["first_difference"]
+        counts = ", ".join(f"{node} {sum(v.values())}" for node, v in sorted(c["differing_cycles"].items()))
+        print(
+            f"  inputs consumed otherwise than in the replay, samples per node: {counts}; first at sample "
+            f"{d['sample']}: {d['node']} took {d['input']} of tick {d['recorded_tick']}, the replay of tick "
+            f"{d['replayed_tick']}"
+        )
     if any(rp["missing_samples"].values()):
         print(f"  samples without a recorded row: {rp['missing_samples']}")
 

@@ -21,6 +21,7 @@ from nasrem.run.robot_check import check_before_the_first_torque
 from nasrem.run.status import StatusLine
 from nasrem.run.stopping import ControlledStop
 from nasrem.run.summary import build_summary
+from nasrem.runtime import consumption
 from nasrem.runtime.rt import CpuLatencyRequest
 from nasrem.runtime.supervisor import Health, Supervisor
 from nasrem.td.force_task import force_task_length_s
@@ -50,6 +51,7 @@ def run(
     rerun: RerunMode | None = None,
     record: str | Path | None = None,
     bridge: bool = False,
+    log_consumption: bool = False,
 ) -> dict[str, Any]:
     """Run the node set of ``cfg`` for ``duration_s`` (0: until stopped) and return the summary.
 
@@ -59,6 +61,8 @@ def run(
     ``rerun``: where the live view goes (:func:`nasrem.viewer.parse_rerun_option`); None or off: no viewer.
     ``record``: write the run's native recording there (:mod:`nasrem.run.record`, for ``nasrem replay``).
     ``bridge``: serve the run over Zenoh beside it (``cfg["bridge"]``, :mod:`nasrem.bridge`).
+    ``log_consumption``: log which input versions each node consumed (:mod:`nasrem.runtime.consumption`;
+    with ``record`` always).
     """
     log = (lambda m: None) if quiet else (lambda m: print(f"nasrem: {m}", file=sys.stderr))
     # The robot: what was defaulted or chosen for it, and its self-test before the first torque.
@@ -78,6 +82,8 @@ def run(
         )
     layout = build_node_layout(cfg)
     specs = build_node_specs(cfg)
+    if record is not None or log_consumption:  # the input versions each node consumed (a recording's, a replay's)
+        layout = layout.with_rings(consumption.ring_specs({s.name: s.ports for s in specs if s.ports is not None}))
     lockstep = cfg["clock"] == "lockstep"
     servo_ns = servo_period_ns(cfg)
     if rerun is not None and rerun.enabled:

@@ -78,6 +78,8 @@ class NodeContext:
     #: Beats the node's heartbeat (for a cycle that waits on purpose, e.g. a replay stepped by a person,
     #: so the supervisor does not take it for hung); None outside a runtime.
     heartbeat: Callable[[], None] | None = None
+    #: The readers opened through :meth:`reader`, by record (what the node consumed is read from them).
+    opened: dict[str, list[RecordReader]] = field(default_factory=dict)
 
     @property
     def run_id(self) -> str:
@@ -115,7 +117,9 @@ class NodeContext:
     def reader(self, record: str) -> RecordReader:
         """A reader of ``record`` (declared as an input, a watch, a wake-up or an output)."""
         self._allowed(record, "read")
-        return self._gds.reader(record)
+        r = self._gds.reader(record)
+        self.opened.setdefault(record, []).append(r)
+        return r
 
     def writer(self, record: str) -> RecordWriter:
         """The writer of ``record`` (declared as an output; the layout names this node its writer),

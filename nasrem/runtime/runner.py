@@ -29,7 +29,7 @@ from nasrem.errors import NasremError
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.layout import Layout
 from nasrem.gds.record import RecordReader
-from nasrem.runtime import rt
+from nasrem.runtime import consumption, rt
 from nasrem.runtime.clock import LockstepClock, RealTimeClock
 from nasrem.runtime.control import SUPERVISOR_RECORD, RunState
 from nasrem.runtime.lockstep import NodePlan
@@ -157,6 +157,7 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
 
     clock: RealTimeClock | LockstepClock
     node: Node | None = None
+    consumed: consumption.ConsumptionLog | None = None
     try:
         if lockstep:
             if params.plan is None:
@@ -191,6 +192,10 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
         node = made
         node.name = spec.name
         node.configure(ctx)
+        if spec.ports is not None and gds.layout.has(consumption.ring_name(spec.name)):  # recording
+            consumed = consumption.ConsumptionLog(
+                spec.ports, ctx.opened, gds.ring_writer(consumption.ring_name(spec.name))
+            )
     except Exception as exc:
         line = f"{type(exc).__name__}: {exc}" if not isinstance(exc, NasremError) else str(exc)
         _say(spec.name, f"setup failed: {line}")
@@ -223,6 +228,8 @@ def _run_attached(spec: NodeSpec, params: ChildParams, gds: GlobalDataSystem, re
             released.before()
             t0 = time.monotonic_ns()
             node.cycle(clock.tick, clock.t_ns)
+            if consumed is not None:
+                consumed.after_cycle(clock.tick)
             t1 = time.monotonic_ns()
             released.check(clock.tick)
             misses = clock.finish(t1)
