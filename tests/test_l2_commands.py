@@ -450,13 +450,34 @@ def _segments() -> set[str]:
     return {n for n in os.listdir("/dev/shm") if n.startswith("nasrem_")}
 
 
+def _of_my_runs(names: set[str]) -> set[str]:
+    """The segments among ``names`` of runs this test process started (a segment is named after its
+    supervisor's pid: here a ``nasrem run`` child), not of runs another test process has going."""
+    mine = set()
+    for n in names:
+        pid = n[len("nasrem_") :].split("_", 1)[0]
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == os.getpid():
+            mine.add(n)
+    return mine
+
+
+def _left_by(run: subprocess.Popen, before: set[str]) -> set[str]:
+    """What run ``run`` left in /dev/shm (its pid names its segments)."""
+    return {n for n in _segments() - before if n.startswith(f"nasrem_{run.pid}_")}
+
+
 def connect_when_running(before: set[str], name: str | None = None, timeout_s: float = 90.0) -> Arm:
     """A client of the run started after ``before`` was listed, once its executor runs."""
     from nasrem.client.local import ClientError
 
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        new = _segments() - before
+        new = _of_my_runs(_segments() - before)
         if len(new) == 1:
             try:
                 arm = Arm(next(iter(new)), name=name)
@@ -491,7 +512,7 @@ def idle_run(*args: str) -> Iterator[set[str]]:
         if run.poll() is None:
             run.kill()
             run.wait()
-    assert _segments() - before == set()  # nothing left in /dev/shm
+    assert _left_by(run, before) == set()  # nothing left in /dev/shm
 
 
 @pytest.mark.slow
@@ -601,7 +622,7 @@ def test_a_restarted_executor_rests_where_the_arm_is_and_reports_its_commands_ab
             assert arm.move_joints(start, duration=2.0).wait(60) == "done"
     finally:
         stop_run(run)
-    assert _segments() - before == set()
+    assert _left_by(run, before) == set()
 
 
 @pytest.mark.slow
