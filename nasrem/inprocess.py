@@ -59,6 +59,8 @@ class InProcessNodeSet:
         self.gds = GlobalDataSystem.create(layout, process="supervisor")
         self.handles: list[GlobalDataSystem] = []
         self.nodes: list[tuple[NodeSpec, Node, _InProcessClock]] = []
+        #: Each node's context (its readers: what a replay pins).
+        self.contexts: dict[str, NodeContext] = {}
         #: The last tick each node completed (-1: none yet).
         self.done: dict[str, int] = {s.name: -1 for s in specs}
         try:
@@ -71,6 +73,7 @@ class InProcessNodeSet:
                 node.name = spec.name
                 node.configure(ctx)
                 self.nodes.append((spec, node, clock))
+                self.contexts[spec.name] = ctx
         except BaseException:
             self.close()
             raise

@@ -58,3 +58,21 @@ def test_the_log_holds_the_newest_version_each_cycle_consumed_of_each_input() ->
             handle.close()
     finally:
         gds.close()
+
+
+def test_the_replays_version_store_forgets_old_versions_but_each_records_newest() -> None:
+    from nasrem.run.as_consumed import VersionStore
+
+    store = VersionStore()
+    try:
+        for tick in (-1, 0, 5, 10, 15):
+            store.keep("a.state", tick, 0, tick, bytes([tick & 0xFF]), seq=2 * (tick + 2))
+        store.keep("b.params", -1, 0, 0, b"p", seq=2)  # published once, consumed all run long
+        assert store.newest_before("a.state", 12) == (2 * 12, 10)
+        assert store.newest_before("a.state", -2) == (0, -1)
+        store.prune(before=11)
+        assert sorted(t for r, t in store.values if r == "a.state") == [10, 15]  # 10: the newest before 11
+        assert ("b.params", -1) in store.values
+        assert store.newest_before("a.state", 12) == (24, 10)
+    finally:
+        store.close()

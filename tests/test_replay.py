@@ -3,6 +3,7 @@ changed setting shows where and by how much; the recording is lossless; bad inpu
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -253,15 +254,41 @@ def test_a_level_2_commanded_run_replays_command_by_command(tmp_path: Path) -> N
     assert r["identical"], r["first_difference"]
 
 
-def test_a_real_time_recording_replays_and_its_first_difference_is_attributed(tmp_path: Path) -> None:
-    """A real-time run (no timing is asserted: whatever the host does, the report says why the lockstep
-    replay differs where it first does in a deciding field, and the timing fields are set apart)."""
+@pytest.fixture(scope="module")
+def realtime_recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """One second of configs/puma.yaml in real time, recorded."""
     cfg = load_config(ROOT / "configs" / "puma.yaml", ["servo.startup_budget=off"])
-    path = tmp_path / "rt.arrow"
+    path = tmp_path_factory.mktemp("rt") / "rt.arrow"
     recorded = run(cfg, 1.0, quiet=True, record=path)
     assert recorded["exit_code"] == 0 and recorded["recording"]["lossless"]
+    return path, recorded
+
+
+def test_a_real_time_recording_replays_input_by_input(realtime_recording: tuple[Path, dict[str, Any]]) -> None:
+    """Each node runs its recorded cycles fed the versions they consumed, and the executor its recorded
+    readings of the clock: every field of every cycle comes out as recorded, bit for bit, whatever the
+    host did then (late samples, stale terms, overload holds)."""
+    path, recorded = realtime_recording
     r = run_replay(str(path))["replay"]
-    assert r["recorded_clock"] == "realtime" and r["cycles_compared"] > 0
+    assert r["fed"] == "as_consumed" and r["unmet_pins"] == 0
+    assert r["cycles_compared"] == recorded["servo_cycles"] and not any(r["missing_samples"].values())
+    assert r["identical"], r["first_difference"]
+    # a changed gain differs, and says by how much
+    changed = run_replay(str(path), sets=["td.gains.kp=100"])["replay"]
+    assert changed["fed"] == "as_consumed" and not changed["identical"]
+    assert max(changed["max_abs_torque_difference_nm"]) > 0
+
+
+def test_a_real_time_recording_replayed_in_lockstep_has_its_first_difference_attributed(
+    realtime_recording: tuple[Path, dict[str, Any]],
+) -> None:
+    """The lockstep replay (no timing is asserted: whatever the host does, the report says why the
+    lockstep replay differs where it first does in a deciding field, and the timing fields are set apart)."""
+    path, _ = realtime_recording
+    summary = path.with_name("lockstep.json")
+    assert main(["replay", str(path), "--lockstep", "--quiet", "--summary", str(summary)]) == 0
+    r = json.loads(summary.read_text())["replay"]
+    assert r["fed"] == "lockstep" and r["recorded_clock"] == "realtime" and r["cycles_compared"] > 0
     assert not r["identical"]  # command_age_ns is wall-clock time in the recording, lockstep in the replay
     assert "command_age_ns" in r["differing_cycles"]["servo"]
     if not r["identical_decisions"]:

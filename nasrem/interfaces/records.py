@@ -482,6 +482,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("hold_reason", "u1"),
                 ("overload", "u1"),  # OVERLOAD_* bits in force
                 ("command_age_ns", "i8"),  # the sample's age when its command was published [ns]
+                ("state_age_ns", "i8"),  # its age when the executor judged it (its law's margin) [ns]
                 ("x_d", "f8", (3,)),  # desired tool position in C_z [m]
                 ("x", "f8", (3,)),  # tool position in C_z [m]
                 ("e_x", "f8", (6,)),

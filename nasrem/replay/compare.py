@@ -30,7 +30,7 @@ from nasrem.runtime import consumption
 COMPARED = ("sp", "servo")  # the streams the node set produces (the sensors are the replay's input)
 #: Fields that carry wall-clock time in a real-time run (the command's age, the executor's own tick next
 #: to the sample's): they differ in any lockstep replay of a real-time recording, and decide nothing.
-TIMING_FIELDS = {"servo": {"command_age_ns", "tick"}, "sp": set()}
+TIMING_FIELDS = {"servo": {"command_age_ns", "state_age_ns", "tick"}, "sp": set()}
 #: A node whose first declared input is one of these computes from that sample: its cycles are compared
 #: by it (SP from the arm's, the supports and the executor from SP's state).
 SAMPLE_INPUTS = ("hw.sensors", "sp.joint_state")
@@ -52,6 +52,7 @@ class ReplayComparison:
         self.to_tick = int(rec.ticks[-1]) if to_tick is None else to_tick
         self.readers: dict[str, RingReader] = {}
         self.compared = 0
+        self.last_cycle = -1  # the newest servo cycle compared
         self.first: dict[str, Any] | None = None
         self.differing_cycles: dict[str, dict[str, int]] = {s: {} for s in COMPARED}
         self.missing = {s: 0 for s in COMPARED}  # samples of the replay the recording has no row for
@@ -187,6 +188,7 @@ class ReplayComparison:
         want = self.rec.streams[stream][idx]
         if stream == "servo":
             self.compared += len(got)
+            self.last_cycle = max(self.last_cycle, int(ticks[-1]))
             self._servo_figures(got, want)
             self._ages[idx, 0] = got["dynamics_age_ticks"]
             self._ages[idx, 1] = got["kinematics_age_ticks"]

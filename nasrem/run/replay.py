@@ -16,15 +16,18 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any, TextIO
 
 from nasrem.config import load_config
 from nasrem.config.validation import parse_override
 from nasrem.errors import ConfigError
+from nasrem.inprocess import InProcessNodeSet
 from nasrem.interfaces.recording import CONSUMED, Recording, RecordingError, read_recording
 from nasrem.replay.compare import ReplayComparison
 from nasrem.requests import revalidate
+from nasrem.run.as_consumed import replay_as_consumed
 from nasrem.run.summary import check_output_folder, report_summary
 
 
@@ -65,10 +68,16 @@ def run_replay(
     rerun: Any = None,
     quiet: bool = True,
     step: TextIO | None = None,
+    lockstep: bool = False,
 ) -> dict[str, Any]:
     """Replay (or re-simulate) a recording; the run summary with its ``replay`` section. ``step``: a
     stream of lines (stdin for ``--step``): the replay runs to ``from_s`` and then advances a cycle per
-    empty line, N cycles for a line ``N``, to the end for ``c`` or at the end of the stream."""
+    empty line, N cycles for a line ``N``, to the end for ``c`` or at the end of the stream.
+
+    A real-time recording with its nodes' consumed inputs is replayed input by input
+    (:mod:`nasrem.run.as_consumed`: each node's recorded cycles, fed the versions they consumed),
+    unless ``lockstep`` (the node set in lockstep, each node taking the lockstep's versions), a
+    re-simulation, ``step`` or a viewer asks for the node set's processes."""
     from nasrem.run import run
 
     rec = read_recording(path)
@@ -85,6 +94,10 @@ def run_replay(
         raise ConfigError("--step", "steps through a replay, not a re-simulation")
     if not resimulate:
         cfg["replay"] = {"path": str(Path(path).resolve()), "rate": rate, "step": step is not None}
+    viewer = rerun is not None and getattr(rerun, "enabled", False)
+    consumed = any(s.startswith(CONSUMED) for s in rec.streams)
+    if consumed and rec.meta.get("clock") == "realtime" and not (lockstep or resimulate or step or viewer):
+        return _replay_as_consumed(rec, path, cfg, from_tick, to_tick, rate, quiet)
     comparison = ReplayComparison(rec, from_tick, to_tick, "resimulate" if resimulate else "replay")
     stepper = _Stepper(step, from_tick, to_tick) if step is not None else None
 
@@ -99,12 +112,35 @@ def run_replay(
         if not comparison.readers:
             comparison.attach(sup.gds)
         comparison.drain()
-        summary["replay"] = {"recording": str(path), **comparison.summary()}
+        summary["replay"] = {"recording": str(path), "fed": "lockstep", **comparison.summary()}
 
-    consumed = any(s.startswith(CONSUMED) for s in rec.streams)  # then held against the replay's own
+    # the recording's consumed inputs are held against the replay's own
     return run(
         cfg, to_tick / rate_hz, quiet=quiet, on_poll=on_poll, on_end=on_end, rerun=rerun, log_consumption=consumed
     )
+
+
+def _replay_as_consumed(
+    rec: Recording, path: str, cfg: dict[str, Any], from_tick: int, to_tick: int, rate: float, quiet: bool
+) -> dict[str, Any]:
+    """A real-time recording replayed input by input, in this process (``run_replay``)."""
+    comparison = ReplayComparison(rec, from_tick, to_tick, "replay")
+    t0 = time.monotonic()
+
+    def every(ns: InProcessNodeSet) -> None:
+        if not comparison.readers:
+            comparison.attach(ns.gds)
+        comparison.drain()
+        if not quiet:
+            print(f"nasrem: replayed to cycle {comparison.last_cycle} of {to_tick}", file=sys.stderr, flush=True)
+
+    ns, figures = replay_as_consumed(rec, cfg, to_tick, rate, every)
+    try:
+        every(ns)
+        replay = {"recording": str(path), "fed": "as_consumed", **figures, **comparison.summary()}
+    finally:
+        ns.close()
+    return {"exit_code": 0, "stop_reason": "", "wall_s": round(time.monotonic() - t0, 3), "replay": replay}
 
 
 class _Stepper:
@@ -160,6 +196,8 @@ class _Stepper:
 def print_replay(r: dict[str, Any]) -> None:
     rp = r["replay"]
     what = "re-simulation" if rp["mode"] == "resimulate" else "replay (open loop)"
+    if rp.get("fed") == "as_consumed":
+        what = "replay (open loop, each node fed the input versions it consumed in the recorded run)"
     if rp["identical"]:
         print(
             f"{what}: identical to the recording over {rp['cycles_compared']} cycles "
@@ -214,6 +252,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         rerun=parse_rerun_option(args.rerun or "off"),
         quiet=args.quiet or args.step,
         step=sys.stdin if args.step else None,
+        lockstep=args.lockstep,
     )
     print_replay(summary)
     if report_summary(summary, args.summary, "nasrem: replay"):
@@ -236,6 +275,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--resimulate", action="store_true", help="run the plant again with the changes (closed loop) instead"
+    )
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="a real-time recording: run the node set in lockstep (each node takes the lockstep's input "
+        "versions) instead of feeding each node the versions it consumed",
     )
     p.add_argument("--summary", metavar="PATH", help="write the summary (with its replay section) as JSON here")
     p.add_argument("--rerun", metavar="MODE", help="live view of the replay, as for nasrem run (default off)")

@@ -172,6 +172,7 @@ class ServoTaskDecompositionNode(Node):
             self.force_task = OperatorForce(params, self.dt) if teleop else ForceTask(params, self.dt)
             self.inputs.force_direction[:] = params.direction
         self._wrench_valid = False
+        self._state_age_ns = 0  # the age [ns] of the sample of this cycle when it was judged
         self._cycles = 0  # cycles computed so far (the start-up rule of _current_at_start)
         # Freshness limits [ticks].
         stale = cfg.wm.stale_after_periods
@@ -458,7 +459,8 @@ class ServoTaskDecompositionNode(Node):
         self.commands.take(src, self.plan_clock)
         reason = HoldReason.STOPPED if self.plan_clock.stopped else self._hold_reason(src)
         sup = self.supervisor
-        if sup.state_too_old(self.clock.now_ns() - int(st.t_sample_ns)) and reason == HoldReason.NONE:
+        self._state_age_ns = self._sample_age_ns(int(st.t_sample_ns))
+        if sup.state_too_old(self._state_age_ns) and reason == HoldReason.NONE:
             reason = HoldReason.STALE_STATE  # never run the law on a state older than its margin allows
         elif sup.causes and reason == HoldReason.NONE:
             reason = HoldReason.OVERLOAD
@@ -495,11 +497,16 @@ class ServoTaskDecompositionNode(Node):
         c.overload[...] = sup.causes
         c.algorithm[...] = e.algorithm_id
         self.command_out.publish(src, Status.OK if e.mode == Mode.RUNNING else Status.STALE)
-        command_age_ns = self.clock.now_ns() - int(st.t_sample_ns)
+        command_age_ns = self._sample_age_ns(int(st.t_sample_ns))
         sup.commanded(int(st.sample), command_age_ns)
         self._sp.wrench_in_loop[...] = self._wrench_in_loop()
         self.setpoint_out.publish(src, Status.OK)  # after td.command, which the chain waits for
         self._record(src, tick, command_age_ns)
+
+    def _sample_age_ns(self, t_sample_ns: int) -> int:
+        """The age [ns] now of the arm's sample taken at ``t_sample_ns``, on the node's clock (the two
+        wall-clock readings the executor's decisions depend on: a replay feeds the recorded ones)."""
+        return self.clock.now_ns() - t_sample_ns
 
     def _wrench_in_loop(self) -> bool:
         """TD's feedback to World Modeling (§2.1): the force task reads the wrench this cycle (from its
@@ -526,6 +533,7 @@ class ServoTaskDecompositionNode(Node):
         h.hold_reason[...] = e.hold_reason
         h.overload[...] = self.supervisor.causes
         h.command_age_ns[...] = command_age_ns
+        h.state_age_ns[...] = self._state_age_ns
         if not self.joint_space:
             h.x_d[:] = self._x_plan  # joint space: NaN, set in configure
         h.e_x[:] = e.e_x
