@@ -315,3 +315,22 @@ def test_damped_inverse_matches_the_textbook_formula_and_refuses_a_rank_loss_wit
     with pytest.raises(SingularConfiguration):
         pseudoinverse(J)
     assert np.all(np.isfinite(damped_inverse(J, 0.01)))
+
+
+def test_the_inverse_computes_into_given_arrays_as_into_its_own() -> None:
+    """The kinematics support's J_inv and N straight into its record's (aligned) fields: the same numbers
+    as into its own arrays, in those arrays, and wrong shapes refused."""
+    from nasrem.interfaces.records import record_dtypes
+
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(6, 7))
+    value = np.zeros((), dtype=record_dtypes(7)["wm.kinematics"])
+    into = InverseSupport(6, 7, out_J_inv=value["J_inv"], out_N=value["N"])
+    own = InverseSupport(6, 7)
+    into.update(J)
+    own.update(J)
+    np.testing.assert_array_equal(value["J_inv"], own.J_inv)
+    np.testing.assert_array_equal(value["N"], own.N)
+    assert np.shares_memory(into.J_inv, value) and np.shares_memory(into.N, value)
+    with pytest.raises(ValueError, match="out_J_inv"):
+        InverseSupport(6, 7, out_J_inv=np.zeros((6, 7)))

@@ -83,8 +83,10 @@ VALUE_BYTES = 256
 MESSAGE_BYTES = 200
 
 
-def _dt(fields: list[tuple[Any, ...]]) -> np.dtype:
-    return np.dtype(fields)
+def _dt(fields: list[tuple[Any, ...]], align: bool = False) -> np.dtype:
+    """A record's dtype (packed; ``align``: each field at its natural alignment, for arrays that numpy
+    and LAPACK compute into in place)."""
+    return np.dtype(fields, align=align)
 
 
 def _l2_client(n: int) -> np.dtype:
@@ -191,8 +193,10 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("c_o_kind", "i4"),  # the operator's C_o (CZ_KINDS), from op.params
             ]
         ),
+        # aligned: the kinematics support computes T, J, J_inv and N straight into its fields
         "wm.kinematics": _dt(
-            [
+            align=True,
+            fields=[
                 ("src_tick", "i8"),
                 ("cz_kind", "i4"),
                 ("q", "f8", (n,)),  # the joint state the terms were computed at
@@ -205,7 +209,7 @@ def record_dtypes(dof: int) -> dict[str, np.dtype]:
                 ("damping", "f8"),  # λ of the singularity-robust inverse
                 ("wrench", "f8", (6,)),  # wrist wrench at the tool point in C_z axes
                 ("wrench_valid", "u1"),
-            ]
+            ],
         ),
         "wm.dynamics": _dt(
             [

@@ -119,7 +119,17 @@ class InverseSupport:
     positive definite (J has lost rank) has w = 0. Only when w < w0 is J Jᵀ + λ I factorised again.
     """
 
-    def __init__(self, rows: int, dof: int, w0: float = 0.01, lambda_max: float = 0.02) -> None:
+    def __init__(
+        self,
+        rows: int,
+        dof: int,
+        w0: float = 0.01,
+        lambda_max: float = 0.02,
+        out_J_inv: np.ndarray | None = None,
+        out_N: np.ndarray | None = None,
+    ) -> None:
+        """``out_J_inv`` (N x k, C-ordered) and ``out_N`` (N x N): arrays J_inv and N are computed into
+        (e.g. a record's fields, so that nothing is copied after); default: its own."""
         self.rows, self.dof = rows, dof
         self.w0, self.lambda_max = w0, lambda_max
         self.JJt = np.zeros((rows, rows))
@@ -127,9 +137,13 @@ class InverseSupport:
         # solution X of (J Jᵀ + λI) X = J, whose transpose is J_inv (a C-ordered view, no copy).
         self._L = np.zeros((rows, rows), order="F")
         self._L_diag = self._L.reshape(-1, order="F")[:: rows + 1]  # a view of L's diagonal
-        self._X = np.zeros((rows, dof), order="F")
+        if out_J_inv is not None and (out_J_inv.shape != (dof, rows) or not out_J_inv.flags.c_contiguous):
+            raise ValueError(f"out_J_inv: expected a C-ordered ({dof}, {rows}) array, got {out_J_inv.shape}")
+        if out_N is not None and out_N.shape != (dof, dof):
+            raise ValueError(f"out_N: expected a ({dof}, {dof}) array, got {out_N.shape}")
+        self._X = np.zeros((rows, dof), order="F") if out_J_inv is None else out_J_inv.T
         self.J_inv = self._X.T
-        self.N = np.zeros((dof, dof))
+        self.N = np.zeros((dof, dof)) if out_N is None else out_N
         self._eye = np.eye(dof)
         self._potrf, self._potrs = _POTRF, _POTRS
         self.w = 0.0

@@ -86,7 +86,11 @@ class CzKinematics:
 
     TOOL_FRAME = "cz_tool"
 
-    def __init__(self, robot: Robot, cz: CoordinateSystem) -> None:
+    def __init__(
+        self, robot: Robot, cz: CoordinateSystem, out_T: np.ndarray | None = None, out_J: np.ndarray | None = None
+    ) -> None:
+        """``out_T`` (4 x 4) and ``out_J`` (6 x N): arrays T and J are computed into (e.g. a record's
+        fields, so that nothing is copied after); default: its own."""
         self.robot = robot
         self.model = pin.Model(robot.model)  # a copy: its cz_tool frame moves with T_ee
         flange = self.model.frames[robot.flange_id]
@@ -95,9 +99,14 @@ class CzKinematics:
         )
         self.data = self.model.createData()
         self.dof = robot.dof
-        self.T = np.eye(4)
+        if out_T is not None and out_T.shape != (4, 4):
+            raise ValueError(f"out_T: expected a (4, 4) array, got {out_T.shape}")
+        if out_J is not None and out_J.shape != (6, self.dof):
+            raise ValueError(f"out_J: expected a (6, {self.dof}) array, got {out_J.shape}")
+        self.T = np.eye(4) if out_T is None else out_T
+        self.T[...] = np.eye(4)
         self._T_world = np.eye(4)
-        self.J = np.zeros((6, self.dof))
+        self.J = np.zeros((6, self.dof)) if out_J is None else out_J
         self.z_dot = np.zeros(6)
         self.wrench = np.zeros(6)
         self._R_world_tool, self._p_world_tool = self._placement_views()

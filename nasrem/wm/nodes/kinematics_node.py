@@ -62,14 +62,16 @@ class KinematicsNode(Node):
         self._state = FieldViews(self.state.value)
         self._wrist = FieldViews(self.wrist.value)
         self._out = FieldViews(self.out.value)
-        self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg.td.C_z))
+        # T, J, J_inv and N are computed straight into the record's fields (nothing copied per cycle).
+        v = self._out
+        self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg.td.C_z), out_T=v.T, out_J=v.J)
         self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]  # rewritten only when C_z changes
         self._wrench_in_record = False  # the record's wrench fields hold a valid wrench (else zeros)
         # SP reports the wrench in the wrist sensor's frame; C_z's wrench is the tool's on the environment.
         self.contact = ContactWrench(self.robot, self.kin.cz.T_ee)
         self._wrench_point = np.zeros(6)
         self.damping = k = cfg.wm.kinematics
-        self.inverse = InverseSupport(6, self.robot.dof, w0=k.w0, lambda_max=k.lambda_max)
+        self.inverse = self._full_inverse()
         # wm.kinematics.inverse block_triangular (a spherical wrist, checked by validation): J⁻¹ from the
         # wrist-centre Jacobian where the arm is away from singularities, with the tool's lever r from the
         # wrist centre (constant in the tool frame; rotated into J's axes every cycle).
@@ -87,6 +89,11 @@ class KinematicsNode(Node):
         # The terms at the initial configuration, before the first cycle (the executor starts with them).
         q0 = np.array(cfg.start_q, dtype=float)
         self._compute(q0, np.zeros_like(q0), None, -1)
+
+    def _full_inverse(self) -> InverseSupport:
+        """The inverse of all six task rows, computed into the record's J_inv and N."""
+        k, v = self.damping, self._out
+        return InverseSupport(6, self.robot.dof, w0=k.w0, lambda_max=k.lambda_max, out_J_inv=v.J_inv, out_N=v.N)
 
     def _set_lever(self) -> None:
         """The tool point's offset from the wrist centre, in tool axes [m], for the tool of C_z."""
@@ -106,7 +113,10 @@ class KinematicsNode(Node):
         self.rows = rows.copy()
         self.all_rows = bool(rows.all())
         k = self.damping
-        self.inverse = InverseSupport(int(rows.sum()), self.robot.dof, w0=k.w0, lambda_max=k.lambda_max)
+        if self.all_rows:
+            self.inverse = self._full_inverse()
+        else:
+            self.inverse = InverseSupport(int(rows.sum()), self.robot.dof, w0=k.w0, lambda_max=k.lambda_max)
         self.J_task = np.zeros((int(rows.sum()), self.robot.dof))
 
     def cycle(self, tick: int, t_ns: int) -> None:
@@ -150,25 +160,23 @@ class KinematicsNode(Node):
         v = self._out
         v.src_tick[...] = src
         v.q[...] = q
-        v.T[...] = kin.T
         n6 = min(6, kin.z_dot.shape[0])
         v.z_dot[:n6] = kin.z_dot[:n6]
-        v.J[...] = kin.J
-        status = Status.OK
+        status = Status.OK  # (T and J are in the record already)
         if self.active & SUPPORT_INVERSE:
             inv: InverseSupport | BlockTriangularInverse = self.inverse
             if self.all_rows and self.block is not None and self._block_inverse(kin):
                 inv = self.block
                 v.J_inv[...] = inv.J_inv
+                v.N[...] = inv.N
             elif self.all_rows:
-                self.inverse.update(kin.J)
-                v.J_inv[...] = self.inverse.J_inv
+                self.inverse.update(kin.J)  # (into the record's J_inv and N)
             else:
                 np.compress(self.rows, kin.J, axis=0, out=self.J_task)
                 self.inverse.update(self.J_task)
                 v.J_inv[...] = 0.0
                 v.J_inv[:, self.rows] = self.inverse.J_inv
-            v.N[...] = inv.N
+                v.N[...] = inv.N
             v.manipulability[...] = inv.w
             v.damping[...] = inv.lam
             if inv.lam > 0.0:
