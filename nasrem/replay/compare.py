@@ -17,6 +17,8 @@ lockstep gives it (a late sample, a stale term), by node, input and cycle.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -101,21 +103,19 @@ class ReplayComparison:
 
     def drain(self) -> None:
         for stream, reader in self.readers.items():
-            buf = self._bufs[stream]
-            while True:
-                n, _ = reader.read_new(buf)
-                if n:
-                    self._compare(stream, buf[:n])
-                if n < len(buf):
-                    break
+            self._read_all(reader, self._bufs[stream], partial(self._compare, stream))
         for node, reader in self.consumption_readers.items():
-            buf = self._bufs[CONSUMED + node]
-            while True:
-                n, _ = reader.read_new(buf)
-                if n:
-                    self._compare_consumed(node, buf[:n])
-                if n < len(buf):
-                    break
+            self._read_all(reader, self._bufs[CONSUMED + node], partial(self._compare_consumed, node))
+
+    @staticmethod
+    def _read_all(reader: RingReader, buf: np.ndarray, compare: Callable[[np.ndarray], None]) -> None:
+        """Everything new in ``reader``'s ring, chunk by chunk, through ``compare``."""
+        while True:
+            n, _ = reader.read_new(buf)
+            if n:
+                compare(buf[:n])
+            if n < len(buf):
+                break
 
     def _compare_consumed(self, node: str, got: np.ndarray) -> None:
         """Node ``node``'s cycles of the replay against the recorded ones that computed from the same

@@ -28,7 +28,8 @@ _NO_DATA = Status.NO_DATA
 
 
 class VersionStore:
-    """Every value published in this process, by record and producer tick (the last one of a tick)."""
+    """Every value published in this process, by record and producer tick (the last one of a tick): while
+    it is open, ``RecordWriter.publish`` keeps a copy of each (:meth:`close` restores it)."""
 
     def __init__(self) -> None:
         self.values: dict[tuple[str, int], tuple[int, int, bytes]] = {}  # -> (status, t_ns, bytes)
