@@ -72,15 +72,18 @@ class ReplayComparison:
         self._ages = np.full((n, 2), -1, dtype=np.int64)
         # The nodes' consumed inputs (not the arm's: in a replay the recording stands in for it).
         self.consumers = [s[len(CONSUMED) :] for s in rec.streams if s.startswith(CONSUMED) and s != CONSUMED + "arm"]
-        # per node that computes from a sample: the recorded row of the first cycle that took each sample
+        # per node that computes from a sample: the field of that sample's tick (its first input's), and
+        # the recorded row of the first cycle that took each sample
+        self._sample_field: dict[str, str] = {}
         self._recorded_by_sample: dict[str, dict[int, int]] = {}
         for node in self.consumers:
             stream = CONSUMED + node
             names = rec.streams[stream].dtype.names or ()
             if len(names) < 2 or names[1][: -len(".seq")] not in SAMPLE_INPUTS:
                 continue
+            self._sample_field[stream] = field = names[1][: -len(".seq")] + ".tick"
             rows = np.flatnonzero(rec.present[stream])
-            keys = rec.streams[stream][names[1][: -len(".seq")] + ".tick"][rows]
+            keys = rec.streams[stream][field][rows]
             _, first = np.unique(keys, return_index=True)
             self._recorded_by_sample[stream] = {int(keys[i]): int(rows[i]) for i in first if keys[i] >= 0}
         self._last_key: dict[str, int] = {}
@@ -124,9 +127,9 @@ class ReplayComparison:
         the first cycle that took it, and the producer tick of each other input it consumed (sequence
         numbers count publications, which a replay numbers otherwise)."""
         stream = CONSUMED + node
-        first = f"{got.dtype.names[1][: -len('.seq')]}.tick" if got.dtype.names and len(got.dtype.names) > 1 else None
-        if first is None or stream not in self._recorded_by_sample:
-            return
+        if stream not in self._recorded_by_sample or got.dtype != self.rec.streams[stream].dtype:
+            return  # (not a node that computes from a sample, or its inputs were declared otherwise then)
+        first = self._sample_field[stream]
         want_by_sample = self._recorded_by_sample[stream]
         keys = got[first].astype(np.int64)
         new = np.ones(len(keys), dtype=bool)  # the first cycle of each sample (keys never decrease)
@@ -140,8 +143,6 @@ class ReplayComparison:
         if not len(got):
             return
         want = self.rec.streams[stream][rows]
-        if want.dtype != got.dtype:
-            return  # (its inputs were declared otherwise then: nothing to hold against)
         self.consumed_compared += len(got)
         for name in got.dtype.names or ():
             if not name.endswith(".tick") or name in ("tick", first):
