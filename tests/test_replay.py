@@ -345,3 +345,33 @@ def test_samples_the_recording_has_no_row_for_are_counted_not_compared() -> None
     got["src_tick"] = [0, 1, 2]
     cmp._compare("servo", got)
     assert cmp.missing["servo"] == 3 and cmp.compared == 0 and not cmp.summary()["identical"]
+
+
+def test_a_field_an_earlier_recording_lacks_is_named_not_a_traceback() -> None:
+    """A recording made before hist.servo had state_age_ns: the other fields are compared, the missing
+    one is named, and the replay does not call itself identical."""
+    from nasrem.interfaces.recording import Recording
+    from nasrem.interfaces.records import record_dtypes
+    from nasrem.replay.compare import ReplayComparison
+
+    dts = record_dtypes(6)
+    servo = dts["hist.servo"]
+    older = np.dtype([(n, servo.fields[n][0]) for n in servo.names if n != "state_age_ns"])
+    rows = 4
+    streams = {
+        "sensors": np.zeros(rows, dtype=dts["hist.sensors"]),
+        "hw": np.zeros(rows, dtype=dts["hist.hw"]),
+        "sp": np.zeros(rows, dtype=dts["hist.sp"]),
+        "servo": np.zeros(rows, dtype=older),
+    }
+    streams["servo"]["src_tick"] = np.arange(-1, rows - 1)
+    present = {s: np.ones(rows, dtype=bool) for s in streams}
+    rec = Recording("x", {"rate_hz": "1000"}, {}, np.arange(-1, rows - 1), streams, present, {}, {})
+    cmp = ReplayComparison(rec)
+    got = np.zeros(3, dtype=servo)
+    got["src_tick"] = [0, 1, 2]
+    got["state_age_ns"] = 12345
+    cmp._compare("servo", got)
+    s = cmp.summary()
+    assert cmp.compared == 3 and s["first_difference"] is None
+    assert s["fields_not_recorded"] == {"servo": ["state_age_ns"]} and not s["identical"]

@@ -58,6 +58,7 @@ class ReplayComparison:
         self.first: dict[str, Any] | None = None
         self.differing_cycles: dict[str, dict[str, int]] = {s: {} for s in COMPARED}
         self.missing = {s: 0 for s in COMPARED}  # samples of the replay the recording has no row for
+        self.not_recorded: dict[str, set[str]] = {s: set() for s in COMPARED}  # fields it has none of
         dof = rec.streams["servo"]["tau"].shape[1]
         self.tau_max = np.zeros(dof)
         self.tau_sq = np.zeros(dof)
@@ -198,7 +199,11 @@ class ReplayComparison:
             bad_then = ~want["valid"].astype(bool).all(axis=1) | ~want["wrist_valid"].astype(bool)
             self.sp_invalid["replayed"] += int(bad_now.sum())
             self.sp_invalid["recorded"] += int(bad_then.sum())
+        recorded = want.dtype.names or ()
         for name in got.dtype.names or ():
+            if name not in recorded:  # (a recording by an earlier nasrem: a field it did not have)
+                self.not_recorded[stream].add(name)
+                continue
             a, b = np.ascontiguousarray(got[name]), np.ascontiguousarray(want[name])
             # bit for bit (a NaN equals a NaN of the same bits): the fields' bytes per cycle
             differs = (a.view(np.uint8).reshape(len(a), -1) != b.view(np.uint8).reshape(len(b), -1)).any(axis=1)
@@ -238,7 +243,12 @@ class ReplayComparison:
                 self.hold_reasons[which][name] = self.hold_reasons[which].get(name, 0) + 1
 
     def summary(self) -> dict[str, Any]:
-        identical = self.first is None and self.compared > 0 and not any(self.missing.values())
+        identical = (
+            self.first is None
+            and self.compared > 0
+            and not any(self.missing.values())
+            and not any(self.not_recorded.values())
+        )
         expected = self.to_tick - max(self.from_tick, int(self.rec.ticks[0])) + 1
         out: dict[str, Any] = {
             "mode": self.mode,
@@ -252,6 +262,7 @@ class ReplayComparison:
             "first_difference": self.first,
             "differing_cycles": {s: d for s, d in self.differing_cycles.items() if d},
             "missing_samples": self.missing,
+            "fields_not_recorded": {s: sorted(f) for s, f in self.not_recorded.items() if f},
             "max_abs_torque_difference_nm": [round(float(x), 9) for x in self.tau_max],
             "rms_torque_difference_nm": [
                 round(math.sqrt(float(x) / self.tau_n), 9) if self.tau_n else None for x in self.tau_sq

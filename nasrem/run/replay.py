@@ -233,6 +233,8 @@ def print_replay(r: dict[str, Any]) -> None:
         )
     if any(rp["missing_samples"].values()):
         print(f"  samples without a recorded row: {rp['missing_samples']}")
+    if rp.get("fields_not_recorded"):
+        print(f"  fields the recording has not (an earlier nasrem made it): {rp['fields_not_recorded']}")
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
