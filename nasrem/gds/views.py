@@ -4,10 +4,13 @@ Indexing a structured value by field name (``value["q"]``) builds a new view obj
 microsecond); a cycle that touches twenty fields pays twenty of them. :class:`FieldViews` makes the
 views once, in ``configure``: ``f = FieldViews(writer.value)``, then ``f.q[:] = q`` and
 ``f.tick[...] = k`` in the cycle write straight into the staging value (or read from a reader's copy).
+:class:`FieldCopies` goes one step further for the copies a cycle makes every time between the same
+arrays (a node's state into its record and its history sample): each pair as a byte copy.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -58,3 +61,37 @@ class LatestValue:
     @property
     def published(self) -> bool:
         return self._seen > 0
+
+
+def _byte_view(a: np.ndarray, what: str) -> memoryview:
+    if not a.flags.c_contiguous:
+        raise ValueError(f"{what}: a byte copy needs a contiguous array")
+    return a.reshape(-1).view(np.uint8).data
+
+
+# Pairs of dtypes whose values have the same bytes: numpy's bool is one byte, 0 or 1.
+_SAME_BYTES = {(np.dtype(bool), np.dtype(np.uint8)), (np.dtype(np.uint8), np.dtype(bool))}
+
+
+class FieldCopies:
+    """``dst[...] = src`` for fixed pairs of arrays, as byte copies: :meth:`copy` once per cycle.
+
+    numpy's ``dst[:] = src`` costs 0.4-0.7 µs for a 6-vector (about 1 µs from bool into a uint8 field: a
+    cast), a memoryview byte copy about a third of that. The pairs must have the same shape and dtype
+    (or bool and uint8) and be contiguous. The copies hold the arrays themselves: an owner that rebinds
+    a source (makes a new array) builds its copies again.
+    """
+
+    def __init__(self, pairs: Iterable[tuple[np.ndarray, np.ndarray]]) -> None:
+        self._pairs: list[tuple[memoryview, memoryview]] = []
+        for i, (dst, src) in enumerate(pairs):
+            if dst.shape != src.shape or (dst.dtype != src.dtype and (dst.dtype, src.dtype) not in _SAME_BYTES):
+                raise ValueError(f"pair {i}: {src.dtype} {src.shape} into {dst.dtype} {dst.shape}: not the same bytes")
+            if not dst.flags.writeable:
+                raise ValueError(f"pair {i}: the destination is read-only")
+            self._pairs.append((_byte_view(dst, f"pair {i} destination"), _byte_view(src, f"pair {i} source")))
+
+    def copy(self) -> None:
+        """Every pair's source into its destination."""
+        for dst, src in self._pairs:
+            dst[:] = src

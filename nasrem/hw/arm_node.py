@@ -46,7 +46,7 @@ from nasrem.config.nodes import ArmNodeConfig
 from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
-from nasrem.gds.views import FieldViews, LatestValue
+from nasrem.gds.views import FieldCopies, FieldViews, LatestValue
 from nasrem.hw.sim_arm import PlantOptions, SimulatedArm
 from nasrem.interfaces.vocabulary import (
     DRIVE_BRAKING,
@@ -125,6 +125,20 @@ class ArmNode(Node):
         self.fault = LatestValue(ctx.reader("fault.sensor"))
         self._out = FieldViews(self.sensors.value)
         self._hist = FieldViews(self.sample)
+        a, o, h = self.arm, self._out, self._hist
+        self._sensed = FieldCopies([(o.qd, a.qd_meas), (o.tau, a.tau_meas), (o.gauges, a.gauges)])
+        self._truth = FieldCopies([(o.q_true, a.q), (o.qd_true, a.qd), (o.tau_applied, a.tau_applied)])
+        self._hist_copies = FieldCopies(
+            [
+                (h.q_true, a.q),
+                (h.qd_true, a.qd),
+                (h.tau_applied, a.tau_applied),
+                (h.qd_meas, a.qd_meas),
+                (h.tau_meas, a.tau_meas),
+                (h.wrench_true, a.wrench_true),
+                (h.contact_force, a.contact_force),
+            ]
+        )
         self.cpr_over_2pi = self.arm.encoder_counts_per_rev / (2 * np.pi)
         self.gear = np.array([lk.motor.gear_ratio for lk in desc.links])
         self._publish(-1, ctx.clock.now_ns())
@@ -200,15 +214,11 @@ class ArmNode(Node):
         v.sim_time_ns[...] = sim_ns
         v.t_sample_ns[...] = t_sample_ns
         v.counts[:] = arm.counts
-        v.qd[:] = arm.qd_meas
-        v.tau[:] = arm.tau_meas
-        v.gauges[:] = arm.gauges
+        self._sensed.copy()  # qd, tau, gauges
         self.fault.poll()
         if self.fault.published:
             self._inject(tick, self.sensors.value)
-        v.q_true[:] = arm.q
-        v.qd_true[:] = arm.qd
-        v.tau_applied[:] = arm.tau_applied
+        self._truth.copy()  # q_true, qd_true, tau_applied
         v.cmd_tick[...] = cmd_tick
         v.drive_state[...] = state
         v.cmd_age_cycles[...] = self.cmd_age
@@ -222,13 +232,7 @@ class ArmNode(Node):
         s.tick[...] = tick
         s.sim_time_ns[...] = sim_ns
         s.t_sample_ns[...] = t_sample_ns
-        s.q_true[:] = arm.q
-        s.qd_true[:] = arm.qd
-        s.tau_applied[:] = arm.tau_applied
-        s.qd_meas[:] = arm.qd_meas
-        s.tau_meas[:] = arm.tau_meas
-        s.wrench_true[:] = arm.wrench_true
-        s.contact_force[:] = arm.contact_force
+        self._hist_copies.copy()  # q_true, qd_true, tau_applied, qd_meas, tau_meas, wrench_true, contact_force
         s.contact_depth_m[...] = arm.contact_depth_m
         s.cmd_tick[...] = cmd_tick  # braking: the arm's own tick
         s.drive_state[...] = state

@@ -183,6 +183,8 @@ class SimulatedArm:
         self._noisy = options.velocity_noise_std > 0 or options.torque_noise_std > 0 or options.gauge_noise_std > 0
         self._noise_block = np.zeros((1024, 2 * self.dof + N_GAUGES))
         self._noise_i = len(self._noise_block)
+        self._noise_scaled = np.zeros(self.dof)
+        self._gauge_noise_scaled = np.zeros(N_GAUGES)
         # Views of MjData made once (each attribute access builds a new array object).
         d = self.data
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
@@ -314,12 +316,15 @@ class SimulatedArm:
         np.rint(c, out=c)
         self.counts[:] = c
         noise = self._next_noise() if self._noisy else None
-        self.qd_meas[:] = self._qvel
-        self.tau_meas[:] = self._actuator_force
-        if noise is not None:
-            o = self.opt
-            self.qd_meas += o.velocity_noise_std * noise[:n]
-            self.tau_meas += o.torque_noise_std * noise[n : 2 * n]
+        if noise is None:
+            self.qd_meas[:] = self._qvel
+            self.tau_meas[:] = self._actuator_force
+        else:  # measured = true + std z, through a preallocated scratch (no temporaries)
+            o, z = self.opt, self._noise_scaled
+            np.multiply(noise[:n], o.velocity_noise_std, out=z)
+            np.add(self._qvel, z, out=self.qd_meas)
+            np.multiply(noise[n : 2 * n], o.torque_noise_std, out=z)
+            np.add(self._actuator_force, z, out=self.tau_meas)
         # MuJoCo's force/torque sensors: what the last link exerts on the tool body, in the tool frame.
         self._wrench_force[:] = self._force
         self._wrench_torque[:] = self._torque
@@ -329,7 +334,9 @@ class SimulatedArm:
             self.contact_depth_m = self._depth_max
             self.in_contact = self._depth_max > 0.0 or bool(self._force_sum.any())
         if noise is not None and self.opt.gauge_noise_std > 0:
-            self.gauges += self.opt.gauge_noise_std * noise[2 * n :]
+            g = self._gauge_noise_scaled
+            np.multiply(noise[2 * n :], self.opt.gauge_noise_std, out=g)
+            self.gauges += g
 
     def _contact_now(self) -> None:
         """The tool tip's force on the environment and its penetration after the last MuJoCo step."""

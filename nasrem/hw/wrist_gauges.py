@@ -50,6 +50,6 @@ class WristGauges:
 
     def readings(self, wrench_tool: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Fill ``out`` (k,) with the readings the wrench [f; m] (tool frame, about the tool origin) makes."""
-        np.matmul(self._readings_per_load, wrench_tool, out=out)
+        np.dot(self._readings_per_load, wrench_tool, out=out)
         out += self._offsets
         return out

@@ -26,6 +26,7 @@ The classes here hold no process code: :mod:`nasrem.sp.sp_node` runs them on the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -370,7 +371,7 @@ class WristSensoryProcessing:
         self.wrench = np.zeros(6)
         self._finite = np.zeros(wrist.n_gauges, dtype=bool)
         self.valid = False
-        R = wrist.calibration
+        R = self._calibration = wrist.calibration
         self._residual_map = np.ascontiguousarray(np.eye(R.shape[1]) - np.linalg.pinv(R) @ R)
         self.max_residual = float(max_residual)
         self.residual_floor = float(residual_floor)
@@ -386,13 +387,15 @@ class WristSensoryProcessing:
         if np.count_nonzero(self._finite) != self._finite.size:
             self.valid = False
             return
-        np.subtract(gauges, self.wrist.offsets, out=self._d)
-        np.matmul(self._residual_map, self._d, out=self._r)
-        if float(np.linalg.norm(self._r)) > self.max_residual * float(np.linalg.norm(self._d)) + self.residual_floor:
+        r, d = self._r, self._d
+        np.subtract(gauges, self.wrist.offsets, out=d)
+        np.dot(self._residual_map, d, out=r)
+        # ‖r‖ > k ‖d‖ + floor, the norms as √(x·x): np.linalg.norm's Python wrapper costs µs here
+        if math.sqrt(np.dot(r, r)) > self.max_residual * math.sqrt(np.dot(d, d)) + self.residual_floor:
             self.inconsistent += 1
             self.valid = False
             return
-        self.wrist.wrench_from_gauges(gauges, out=self._rows[self.count % self.window])
+        np.dot(self._calibration, d, out=self._rows[self.count % self.window])  # F = R_w (W - W_0)
         self.count += 1
         n = min(self.count, self.window)
         np.add.reduce(self._filled[n], axis=0, out=self.wrench)

@@ -23,7 +23,7 @@ from nasrem.config.nodes import SPNodeConfig
 from nasrem.description.robot_description import RobotDescription
 from nasrem.gds.record import ReadMeta
 from nasrem.gds.status import Status
-from nasrem.gds.views import FieldViews
+from nasrem.gds.views import FieldCopies, FieldViews
 from nasrem.requests import publish_ack
 from nasrem.runtime.node import Node, NodeContext
 from nasrem.runtime.ports import Ports
@@ -131,6 +131,19 @@ class SensoryProcessingNode(Node):
         self._hist = FieldViews(self.sample)
         self._ids_copied = False
         self._wrist.window[...] = self.wrist.window  # changes only with a WM request
+        j, v = self.joints, self._joint
+        self._joint_copies = FieldCopies(
+            [(v.q, j.q), (v.qd, j.qd), (v.tau, j.tau), (v.valid, j.valid), (v.reject_flags, j.reject_flags)]
+        )
+        self._make_hist_copies()
+
+    def _make_hist_copies(self) -> None:
+        """The history sample's copies of the joints' and the wrist's state (again when the wrist's
+        processing is replaced: a new window)."""
+        j, h = self.joints, self._hist
+        self._hist_copies = FieldCopies(
+            [(h.q_raw, j.q_raw), (h.q, j.q), (h.qd, j.qd), (h.valid, j.valid), (h.wrench, self.wrist.wrench)]
+        )
 
     def _apply_request(self, tick: int) -> None:
         """A new ``wm.sp_request``: applied, or refused with the request in force kept; either way SP's
@@ -157,6 +170,7 @@ class SensoryProcessingNode(Node):
             old = self.wrist
             self.wrist = WristSensoryProcessing(old.wrist, window, old.max_residual, old.residual_floor)
             self._wrist.window[...] = window
+            self._make_hist_copies()
         end = "continuous" if self.end_tick < 0 else f"to tick {self.end_tick}"
         said = (
             f"readings from tick {self.start_tick} {end}, every {self.rate_divider}, the wrist's every "
@@ -194,11 +208,7 @@ class SensoryProcessingNode(Node):
         v.src_tick[...] = src
         v.sample[...] = sim_ns // self.period_ns
         v.t_sample_ns[...] = raw.t_sample_ns
-        v.q[:] = j.q
-        v.qd[:] = j.qd
-        v.tau[:] = j.tau
-        v.valid[:] = j.valid
-        v.reject_flags[:] = j.reject_flags
+        self._joint_copies.copy()  # q, qd, tau, valid, reject_flags
         v.fault[...] = j.fault
         v.rejections_total[...] = j.rejections_total
         self.joint_out.publish(src, Status.ERROR if j.fault else Status.OK)
@@ -208,11 +218,7 @@ class SensoryProcessingNode(Node):
             self._process_wrist(raw.gauges, src, every)
         h = self._hist
         h.tick[...] = src
-        h.q_raw[:] = j.q_raw
-        h.q[:] = j.q
-        h.qd[:] = j.qd
-        h.valid[:] = j.valid
-        h.wrench[:] = self.wrist.wrench
+        self._hist_copies.copy()  # q_raw, q, qd, valid, wrench
         h.wrist_valid[...] = self.wrist_fresh
         h.wrist_tick[...] = self.wrist_tick
         self.hist.append(self.sample)

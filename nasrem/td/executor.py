@@ -132,6 +132,7 @@ class ServoExecutor:
         self._was_force = False
         self._b = np.zeros(dof)
         self._tmp = np.zeros(dof)
+        self._work = (np.zeros(dof), np.zeros(dof))  # computed_torque's scratch
         self._neg_limits = -self.torque_limits
         self._abs = np.zeros(dof)
         self._blend_step = np.zeros(dof)
@@ -219,8 +220,10 @@ class ServoExecutor:
         elif alg == "pd_gravity":
             pd_gravity_torque(self.e, self.ed, x.g, self.pd_kp, self.pd_kv, out=out)
         elif alg == "computed_torque":
-            np.matmul(x.C, x.qd, out=self._b)
-            computed_torque(x.A, self._b, x.g, self.e, self.ed, x.qdd_d, self.kp, self.kv, x.friction, out=out)
+            np.dot(x.C, x.qd, out=self._b)
+            computed_torque(
+                x.A, self._b, x.g, self.e, self.ed, x.qdd_d, self.kp, self.kv, x.friction, out=out, work=self._work
+            )
         elif alg == "feedforward":
             feedforward_torque(x.tau_model, self.e, self.ed, self.pd_kp, self.pd_kv, out=out)
         elif alg == "operational_space":

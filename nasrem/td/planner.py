@@ -100,16 +100,17 @@ class _PiecewiseQuintic:
         self._rows = tuple(self._out)  # views of p, v, a, j (made once)
 
     def eval(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
-        if t <= self.t_knots[0]:
+        knots = self._knots  # (Python floats: a comparison with a numpy scalar costs µs)
+        if t <= knots[0]:
             pos[:] = self.points[0]
             vel[:] = acc[:] = jerk[:] = 0.0
             return
-        if t >= self.t_knots[-1]:
+        if t >= knots[-1]:
             pos[:] = self.points[-1]
             vel[:] = acc[:] = jerk[:] = 0.0
             return
-        i = bisect.bisect_right(self._knots, t) - 1
-        tau = t - self._knots[i]
+        i = bisect.bisect_right(knots, t) - 1
+        tau = t - knots[i]
         # [p; v; a; j] = B(τ) C: the monomial basis and its derivatives times the segment's
         # coefficients, one small matrix product instead of ~20 vector temporaries per call.
         t2 = tau * tau
@@ -120,7 +121,7 @@ class _PiecewiseQuintic:
         self._basis_flat[self._basis_index] = (
             tau, t2, t3, t4, t4 * tau, 2 * tau, 3 * t2, 4 * t3, 5 * t4, 6 * tau, 12 * t2, 20 * t3, 24 * tau, 60 * t2
         )  # fmt: skip
-        np.matmul(self._basis, self.coeffs[i], out=self._out)
+        np.dot(self._basis, self.coeffs[i], out=self._out)  # (np.matmul's ufunc path is slower for 4x6)
         p, v, a, j = self._rows
         pos[:] = p
         vel[:] = v

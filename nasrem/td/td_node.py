@@ -28,7 +28,7 @@ from nasrem.config.nodes import ExecutorNodeConfig
 from nasrem.config.sections import GainsConfig, RunSections, TDConfig
 from nasrem.errors import ConfigError
 from nasrem.gds.status import Status
-from nasrem.gds.views import FieldViews, LatestValue
+from nasrem.gds.views import FieldCopies, FieldViews, LatestValue
 from nasrem.initial import coordinate_system
 from nasrem.interfaces.vocabulary import (
     ALGORITHM_IDS,
@@ -210,6 +210,17 @@ class ServoTaskDecompositionNode(Node):
         self._x_meas = self.inputs.T[:3, 3]
         self._x_plan = self.inputs.T_d[:3, 3]
         self._hist.x_d[:] = np.nan  # joint space: FK(q_d) offline; a Cartesian plan writes it every cycle
+        # The copies every cycle makes between the same arrays, as byte copies (nasrem.gds.views).
+        x, st, k, d, h, e = self.inputs, self._st, self._kin, self._dyn, self._hist, self.executor
+        self._state_copies = FieldCopies([(x.q, st.q), (x.qd, st.qd)])
+        self._kinematics_copies = FieldCopies([(x.T, k.T), (x.wrench, k.wrench)])
+        self._task_copies = FieldCopies([(x.J, k.J), (x.J_inv, k.J_inv), (x.N_kin, k.N)])
+        self._dynamics_copies = FieldCopies(
+            [(getattr(x, f), getattr(d, f)) for f in ("A", "C", "g", "tau_model", "Lambda", "mu", "p", "N_T")]
+        )
+        from_inputs = [(getattr(h, f), getattr(x, f)) for f in ("q_d", "qd_d", "q", "qd", "tau_avd", "f_d")]
+        from_executor = [(getattr(h, f), getattr(e, f)) for f in ("tau", "tau_demand", "e_x")]
+        self._hist_copies = FieldCopies(from_inputs + from_executor)
         # A request on cmd.request is looked for only when its sequence moved (see _serve_request).
         self._requests = self.inbox.requests.reader
         self._requests_seq = -1
@@ -331,14 +342,10 @@ class ServoTaskDecompositionNode(Node):
     def _copy_kinematics(self) -> None:
         """The kinematics record's terms into the executor's inputs: T always (``hist.servo``'s x), the
         Jacobian, its inverse and null-space projector only where the command uses them."""
-        x, k = self.inputs, self._kin
-        x.T[:] = k.T
-        x.wrench[:] = k.wrench
-        self._wrench_valid = bool(k.wrench_valid)
+        self._kinematics_copies.copy()  # T, wrench
+        self._wrench_valid = bool(self._kin.wrench_valid)
         if self.needs_kinematics:
-            x.J[:] = k.J
-            x.J_inv[:] = k.J_inv
-            x.N_kin[:] = k.N
+            self._task_copies.copy()  # J, J_inv, N
 
     def _current_at_start(self, q_terms: np.ndarray) -> bool:
         """In the first ``START_CYCLES`` cycles, a support's terms computed at a configuration the arm is
@@ -437,20 +444,11 @@ class ServoTaskDecompositionNode(Node):
             return  # no new sample since the last command
         self.last_src = src
         x = self.inputs
-        x.q[:] = st.q
-        x.qd[:] = st.qd
+        self._state_copies.copy()  # x.q, x.qd
         if self.kin.poll():
             self._copy_kinematics()
         if self.dyn.poll():  # every dynamics period: copy the terms only when they changed
-            d = self._dyn
-            x.A[:] = d.A
-            x.C[:] = d.C
-            x.g[:] = d.g
-            x.tau_model[:] = d.tau_model
-            x.Lambda[:] = d.Lambda
-            x.mu[:] = d.mu
-            x.p[:] = d.p
-            x.N_T[:] = d.N_T
+            self._dynamics_copies.copy()  # A, C, g, tau_model, Lambda, mu, p, N_T
         if self.uses_avoidance and self.avd.poll():
             x.tau_avd[:] = self.avd.value["tau_avd"]
         self._serve_request(tick)
@@ -522,13 +520,7 @@ class ServoTaskDecompositionNode(Node):
         x, e, h = self.inputs, self.executor, self._hist
         h.tick[...] = tick
         h.src_tick[...] = src
-        h.q_d[:] = x.q_d
-        h.qd_d[:] = x.qd_d
-        h.q[:] = x.q
-        h.qd[:] = x.qd
-        h.tau[:] = e.tau
-        h.tau_demand[:] = e.tau_demand
-        h.tau_avd[:] = x.tau_avd
+        self._hist_copies.copy()  # q_d, qd_d, q, qd, tau_avd, f_d; tau, tau_demand, e_x
         h.mode[...] = e.mode
         h.hold_reason[...] = e.hold_reason
         h.overload[...] = self.supervisor.causes
@@ -536,8 +528,6 @@ class ServoTaskDecompositionNode(Node):
         h.state_age_ns[...] = self._state_age_ns
         if not self.joint_space:
             h.x_d[:] = self._x_plan  # joint space: NaN, set in configure
-        h.e_x[:] = e.e_x
-        h.f_d[:] = x.f_d
         h.wrench[:] = x.wrench if self._wrench_valid else np.nan
         h.force_phase[...] = self.force_task.phase if self.force_task is not None else 0
         h.dynamics_age_ticks[...] = src - int(self._dyn.src_tick) if self.dyn.published else -1

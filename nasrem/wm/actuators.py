@@ -153,7 +153,7 @@ class ActuatorTransmission:
         s = self._scratch
         np.multiply(counts, _TWO_PI, out=s)
         np.divide(s, counts_per_rev_motor, out=s)
-        return np.matmul(self._K, s, out=out)
+        return np.dot(self._K, s, out=out)
 
     def joint_to_counts(
         self, theta: npt.ArrayLike, counts_per_rev_motor: npt.ArrayLike, out: IntArray | None = None

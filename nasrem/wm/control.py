@@ -47,12 +47,22 @@ def _out(out: np.ndarray | None, n: int) -> np.ndarray:
 
 
 def pd_acceleration(
-    e: np.ndarray, ed: np.ndarray, Kp: Gain, Kv: Gain, acc_d: np.ndarray | None = None, out: np.ndarray | None = None
+    e: np.ndarray,
+    ed: np.ndarray,
+    Kp: Gain,
+    Kv: Gain,
+    acc_d: np.ndarray | None = None,
+    out: np.ndarray | None = None,
+    tmp: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The servo acceleration Kp e + Kv ė (+ the desired acceleration) [rad/s² or m/s²]."""
-    out = _out(out, e.shape[0])
+    """The servo acceleration Kp e + Kv ė (+ the desired acceleration) [rad/s² or m/s²].
+
+    ``tmp`` (like ``e``): scratch for Kv ė, so that a caller passing ``out`` and ``tmp`` allocates nothing.
+    """
+    n = e.shape[0]
+    out = _out(out, n)
     _apply_gain(Kp, e, out)
-    out += Kv @ ed if np.ndim(Kv) == 2 else np.multiply(Kv, ed)
+    out += _apply_gain(Kv, ed, _out(tmp, n))
     if acc_d is not None:
         out += acc_d
     return out
@@ -83,16 +93,19 @@ def computed_torque(
     Kv: Gain,
     friction: np.ndarray | None = None,
     out: np.ndarray | None = None,
+    work: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Joint-space computed torque τ = A [Kp e + Kv ė + θ̈_d] + b + g [- friction] [N m] (§4.3).
 
     ``A`` (N,N) [kg m²], ``b`` = C θ̇ and ``g`` (N,) [N m] at the measured state; ``friction`` the friction
     torque acting on the joints at θ̇ (it is compensated by subtracting it). Gains in [1/s²], [1/s].
+    ``work``: two scratch arrays (N,), so that a caller passing ``out`` and ``work`` allocates nothing.
     """
     n = b.shape[0]
     out = _out(out, n)
-    v = pd_acceleration(e, ed, Kp, Kv, qdd_d, np.empty(n))
-    np.matmul(A, v, out=out)
+    v_buf, tmp = (np.empty(n), None) if work is None else work
+    v = pd_acceleration(e, ed, Kp, Kv, qdd_d, v_buf, tmp)
+    np.dot(A, v, out=out)
     out += b
     out += g
     if friction is not None:

@@ -74,6 +74,9 @@ class FrictionModel:
         self.has_friction = bool(np.any(self.viscous != 0) or np.any(self._sym != 0) or np.any(self._asym != 0))
         self._sign = np.zeros(n)
         self._tmp = np.zeros(n)
+        # The terms' coefficients negated once: -(a + b + c) = (-a) + (-b) + (-c) exactly (IEEE rounding
+        # is symmetric), one ufunc call fewer per cycle.
+        self._neg_sym, self._neg_asym, self._neg_viscous = -self._sym, -self._asym, -self.viscous
         self._inv_smoothing = 1.0 / smoothing_rad_s if smoothing_rad_s > 0.0 else 0.0
 
     @classmethod
@@ -90,13 +93,12 @@ class FrictionModel:
             np.tanh(self._sign, out=self._sign)
         else:
             np.sign(qd, out=self._sign)
-        np.multiply(self._sym, self._sign, out=out)
+        np.multiply(self._neg_sym, self._sign, out=out)
         np.abs(self._sign, out=self._sign)
-        np.multiply(self._asym, self._sign, out=self._tmp)
+        np.multiply(self._neg_asym, self._sign, out=self._tmp)
         out += self._tmp
-        np.multiply(self.viscous, qd, out=self._tmp)
+        np.multiply(self._neg_viscous, qd, out=self._tmp)
         out += self._tmp
-        np.negative(out, out=out)
         return out
 
 

@@ -66,6 +66,7 @@ class KinematicsNode(Node):
         v = self._out
         self.kin = CzKinematics(self.robot, coordinate_system(self.robot, cfg.td.C_z), out_T=v.T, out_J=v.J)
         self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]  # rewritten only when C_z changes
+        self._set_z_dot_views()
         self._wrench_in_record = False  # the record's wrench fields hold a valid wrench (else zeros)
         # SP reports the wrench in the wrist sensor's frame; C_z's wrench is the tool's on the environment.
         self.contact = ContactWrench(self.robot, self.kin.cz.T_ee)
@@ -94,6 +95,12 @@ class KinematicsNode(Node):
         """The inverse of all six task rows, computed into the record's J_inv and N."""
         k, v = self.damping, self._out
         return InverseSupport(6, self.robot.dof, w0=k.w0, lambda_max=k.lambda_max, out_J_inv=v.J_inv, out_N=v.N)
+
+    def _set_z_dot_views(self) -> None:
+        """The record's ż and the first (up to six) entries of C_z's ż, as views made once per C_z
+        (set_coordinates sizes ż anew: N for joint, 6 for the Cartesian systems)."""
+        n6 = min(6, self.kin.z_dot.shape[0])
+        self._z_dot_out, self._z_dot_in = self._out.z_dot[:n6], self.kin.z_dot[:n6]
 
     def _set_lever(self) -> None:
         """The tool point's offset from the wrist centre, in tool axes [m], for the tool of C_z."""
@@ -126,6 +133,7 @@ class KinematicsNode(Node):
             if self.block is not None:
                 self._set_lever()
             self._out.cz_kind[...] = CZ_KINDS[self.kin.cz.kind]
+            self._set_z_dot_views()
             self._set_rows(self.params.value["task_rows"].astype(bool))
         if self.activation.poll():
             self.active = int(self.activation.value["active"])
@@ -160,8 +168,7 @@ class KinematicsNode(Node):
         v = self._out
         v.src_tick[...] = src
         v.q[...] = q
-        n6 = min(6, kin.z_dot.shape[0])
-        v.z_dot[:n6] = kin.z_dot[:n6]
+        self._z_dot_out[...] = self._z_dot_in
         status = Status.OK  # (T and J are in the record already)
         if self.active & SUPPORT_INVERSE:
             inv: InverseSupport | BlockTriangularInverse = self.inverse
