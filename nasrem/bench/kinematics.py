@@ -96,10 +96,10 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
                 zdot = qd if joint_cz else np.dot(J, qd, out=zdot_b)
                 np.dot(J, J.T, out=JJt_b)
                 L_b[...] = JJt_b
-                _, info = potrf(L_b, lower=1, clean=0, overwrite_a=1)
+                _, info = potrf(L_b, 1, 0, 1)  # lower, clean, overwrite_a: by position, as the node
                 wm = math.prod(L_diag.tolist()) if info == 0 else 0.0
                 X_b[...] = J
-                potrs(L_b, X_b, lower=1, overwrite_b=1)
+                potrs(L_b, X_b, 1, 1)  # lower, overwrite_b
                 np.dot(X_b.T, J, out=N_b)
                 np.subtract(eye, N_b, out=N_b)
                 lapack_out.update(T=T, J=J, J_inv=X_b.T, N=N_b, w=wm, zdot=zdot)

@@ -161,6 +161,7 @@ def _gds_reader_main(name: str, n: int, conn: Connection) -> None:
     r = gds.reader("bench.data")
     ack = gds.writer("bench.ack")
     out = r.new_value()
+    stamp = ack.value["stamp_ns"]
     lat = np.empty(n, dtype=np.int64)
     conn.send("ready")
     seq = r.seq()
@@ -169,7 +170,7 @@ def _gds_reader_main(name: str, n: int, conn: Connection) -> None:
         meta = r.read(out)
         t = time.monotonic_ns()
         lat[i] = t - meta.t_ns
-        ack.value["stamp_ns"] = t
+        stamp[...] = t
         ack.publish(meta.cycle, Status.OK, t)
         seq = meta.seq
     conn.send(lat)
@@ -183,13 +184,14 @@ def bench_gds_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
     rng = random.Random(1)
     with GlobalDataSystem.create(layout, process=_WRITER) as gds:
         w = gds.writer("bench.data")
+        stamp = w.value["stamp_ns"]  # a field view made once, as nodes make them (nasrem.gds.views)
         ack = gds.reader("bench.ack")
         with reader_process(_gds_reader_main, gds.name, n) as parent:
             rtt = np.empty(n, dtype=np.int64)
             for i in range(n):
                 time.sleep(rng.uniform(2e-4, 5e-4))
                 t0 = time.monotonic_ns()
-                w.value["stamp_ns"] = t0
+                stamp[...] = t0
                 w.publish(i, Status.OK, t0)
                 ack.wait_cycle_until(i, t0 + 5_000_000_000)
                 rtt[i] = time.monotonic_ns() - t0

@@ -155,7 +155,9 @@ class InverseSupport:
         L[...] = self.JJt
         if lam > 0.0:
             self._L_diag += lam
-        return int(self._potrf(L, lower=1, clean=0, overwrite_a=1)[1])
+        # f2py's arguments by position (a, lower, clean, overwrite_a): its keyword parsing costs about as
+        # much as the 6x6 factorisation itself.
+        return int(self._potrf(L, 1, 0, 1)[1])
 
     def update(self, J: np.ndarray) -> None:
         """w, λ, J_inv and N for the k x N Jacobian J (SingularConfiguration if λ_max = 0 and J lost rank)."""
@@ -171,7 +173,7 @@ class InverseSupport:
         # (J Jᵀ + λI) X = J  →  J_inv = Xᵀ
         X, N = self._X, self.N
         X[...] = J
-        self._potrs(self._L, X, lower=1, overwrite_b=1)  # info ≠ 0 only for invalid arguments
+        self._potrs(self._L, X, 1, 1)  # (c, b, lower, overwrite_b); info ≠ 0 only for invalid arguments
         np.dot(self.J_inv, J, out=N)
         np.subtract(self._eye, N, out=N)
 

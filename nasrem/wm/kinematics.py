@@ -136,6 +136,9 @@ class CzKinematics:
         self.T_ref_world = cz.T_w @ T_wb_inv
         self.R_ref_world = self.T_ref_world[:3, :3].copy()
         self._ref_is_world = bool(np.array_equal(self.T_ref_world, np.eye(4)))
+        # Views of the pose the frame placement is written into (slicing per cycle builds new arrays).
+        T = self.T if self._ref_is_world else self._T_world
+        self._T_rotation, self._T_translation = T[:3, :3], T[:3, 3]
         self.T_ee = cz.T_ee.copy()
         flange = self.model.frames[self.robot.flange_id]
         self.model.frames[self.frame_id].placement = flange.placement * pin.SE3(np.ascontiguousarray(self.T_ee))
@@ -153,11 +156,10 @@ class CzKinematics:
         R, p = self._R_world_tool, self._p_world_tool
         if R is None or p is None:
             R, p = M.rotation, M.translation
-        T = self.T if self._ref_is_world else self._T_world
-        T[:3, :3] = R
-        T[:3, 3] = p
+        self._T_rotation[...] = R
+        self._T_translation[...] = p
         if not self._ref_is_world:
-            np.dot(self.T_ref_world, T, out=self.T)
+            np.dot(self.T_ref_world, self._T_world, out=self.T)
 
     def update(self, q: np.ndarray, qd: np.ndarray, wrench_tool: np.ndarray | None = None) -> None:
         """Recompute T, J, ż (and the wrench in C_z when given) for the joint state (q, qd)."""
