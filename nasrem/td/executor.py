@@ -132,7 +132,11 @@ class ServoExecutor:
         self._was_force = False
         self._b = np.zeros(dof)
         self._tmp = np.zeros(dof)
-        self._work = (np.zeros(dof), np.zeros(dof))  # computed_torque's scratch
+        self._tmp2 = np.zeros(dof)
+        # The control laws' scratch (nasrem.wm.control), so that no law allocates in the cycle.
+        self._work = (np.zeros(dof), np.zeros(dof))
+        self._posture_work = (np.zeros(dof), np.zeros(dof), np.zeros(dof), np.zeros(dof))
+        self._cartesian_work = (np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(dof))
         self._neg_limits = -self.torque_limits
         self._abs = np.zeros(dof)
         self._blend_step = np.zeros(dof)
@@ -230,7 +234,9 @@ class ServoExecutor:
             pose_error(x.T, x.T_d, out=self.e_x)
             np.matmul(x.J, x.qd, out=self.xd)
             np.subtract(x.xd_d, self.xd, out=self.ed_x)
-            posture_torque(x.q, x.qd, self.posture, self.k_posture, self.kv_posture, x.A, out=self._tau_posture)
+            posture_torque(
+                x.q, x.qd, self.posture, self.k_posture, self.kv_posture, x.A, self._tau_posture, self._posture_work
+            )
             cartesian_computed_torque(
                 x.J,
                 x.Lambda,
@@ -244,6 +250,7 @@ class ServoExecutor:
                 x.N_T,
                 self._tau_posture,
                 out=out,
+                work=self._cartesian_work,
             )
             out -= x.friction
         elif alg == "hybrid_force":
@@ -260,8 +267,8 @@ class ServoExecutor:
                 # Redundancy resolution: joint rates toward the posture, in the task's null space.
                 np.subtract(self.posture, x.q, out=self._tmp)
                 self._tmp *= self.k_posture_rate
-                self.qd_cmd += x.N_kin @ self._tmp
-            self.q_cmd += self.qd_cmd * self.period_s
+                self.qd_cmd += np.matmul(x.N_kin, self._tmp, out=self._tmp2)
+            self.q_cmd += np.multiply(self.qd_cmd, self.period_s, out=self._tmp)
             np.subtract(self.q_cmd, x.q, out=self.e)
             np.subtract(self.qd_cmd, x.qd, out=self.ed)
             pd_gravity_torque(self.e, self.ed, x.g, self.pd_kp, self.pd_kv, out=out)
@@ -302,7 +309,9 @@ class ServoExecutor:
         F += x.mu
         F += x.p
         np.matmul(x.J.T, F, out=out)
-        posture_torque(x.q, x.qd, self.posture, self.k_posture, self.kv_posture, x.A, out=self._tau_posture)
+        posture_torque(
+            x.q, x.qd, self.posture, self.k_posture, self.kv_posture, x.A, self._tau_posture, self._posture_work
+        )
         np.matmul(x.N_T, self._tau_posture, out=self._tmp)
         out += self._tmp
         out -= x.friction

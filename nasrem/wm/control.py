@@ -139,6 +139,7 @@ def cartesian_computed_torque(
     N_T: np.ndarray | None = None,
     tau_posture: np.ndarray | None = None,
     out: np.ndarray | None = None,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Cartesian (operational-space) computed torque [N m] (§4.3, Khatib 1987):
 
@@ -146,19 +147,21 @@ def cartesian_computed_torque(
 
     ``J`` (k,N) task Jacobian, ``Lambda`` = A′ (k,k), ``mu`` = b′, ``p`` = g′ (k,) in the same C_z;
     ``e_x`` (k,) e.g. :func:`pose_error`, ``ed_x`` = ẋ_d - J θ̇. ``N_T`` (N,N) = (I - J̄ J)ᵀ and
-    ``tau_posture`` (N,) together add a null-space torque (both or neither).
+    ``tau_posture`` (N,) together add a null-space torque (both or neither). ``work``: scratch
+    arrays (k,), (k,), (k,) and (N,), so that a caller passing ``out`` and ``work`` allocates nothing.
     """
+    if (N_T is None) != (tau_posture is None):
+        raise ValueError("a null-space posture torque needs both N_T and tau_posture")
     k, n = J.shape
     out = _out(out, n)
-    F = pd_acceleration(e_x, ed_x, Kp, Kv, xdd_d, np.empty(k))
-    F = Lambda @ F
+    a, tmp, F, tmp_n = (np.empty(k), None, np.empty(k), np.empty(n)) if work is None else work
+    pd_acceleration(e_x, ed_x, Kp, Kv, xdd_d, a, tmp)
+    np.matmul(Lambda, a, out=F)
     F += mu
     F += p
     np.matmul(J.T, F, out=out)
-    if (N_T is None) != (tau_posture is None):
-        raise ValueError("a null-space posture torque needs both N_T and tau_posture")
     if N_T is not None and tau_posture is not None:
-        out += N_T @ tau_posture
+        out += np.matmul(N_T, tau_posture, out=tmp_n)
     return out
 
 
@@ -170,14 +173,19 @@ def posture_torque(
     Kv: Gain,
     A: np.ndarray | None = None,
     out: np.ndarray | None = None,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Joint PD toward a rest posture, τ0 = [A] (Kp (θ_rest - θ) - Kv θ̇) [N m], for Nᵀ τ0.
 
-    With ``A`` the gains are accelerations ([1/s²], [1/s]); without, torques per radian.
+    With ``A`` the gains are accelerations ([1/s²], [1/s]); without, torques per radian. ``work``: four
+    scratch arrays (N,), so that a caller passing ``out`` and ``work`` allocates nothing.
     """
     n = q.shape[0]
     out = _out(out, n)
-    v = pd_acceleration(q_rest - q, -qd, Kp, Kv, None, np.empty(n))
+    e, ed, v_buf, tmp = (np.empty(n), np.empty(n), np.empty(n), None) if work is None else work
+    np.subtract(q_rest, q, out=e)
+    np.negative(qd, out=ed)
+    v = pd_acceleration(e, ed, Kp, Kv, None, v_buf, tmp)
     if A is None:
         np.copyto(out, v)
     else:
