@@ -18,6 +18,7 @@ import pytest
 
 from nasrem.cli import main
 from nasrem.config import load_config
+from nasrem.gds.cleanup import list_segments
 from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.nodeset import build_node_layout
 from nasrem.operator.set_command import EXIT_NO_ANSWER
@@ -77,7 +78,6 @@ def test_teleop_without_a_terminal_exits_2_with_one_line(idle_run: GlobalDataSys
 def only_segments_of(monkeypatch: pytest.MonkeyPatch, pids: set[int]) -> None:
     """Let inspect see only the segments created by ``pids`` (other runs on the host are not this test's)."""
     import nasrem.gds.inspect as inspect_module
-    from nasrem.gds.cleanup import list_segments
 
     def mine() -> list:
         return [s for s in list_segments() if s.header is not None and s.header.creator_pid in pids]
@@ -95,7 +95,8 @@ def test_inspect_without_a_name_shows_the_records_of_the_only_live_run(monkeypat
         segment = None
         deadline = time.monotonic() + 120  # a liveness bound, not a speed one
         while segment is None and time.monotonic() < deadline and proc.poll() is None:
-            names = [n for n in os.listdir("/dev/shm") if n.startswith(f"nasrem_{proc.pid}_")]
+            # The segment once its header is complete (the file exists before: inspect skips it then).
+            names = [s.name for s in list_segments() if s.header is not None and s.header.creator_pid == proc.pid]
             segment = names[0] if names else None
             time.sleep(0.1)
         assert segment, f"the run did not create its segment: {proc.stderr.read() if proc.poll() is not None else ''}"
