@@ -348,7 +348,8 @@ def test_hold_stands_the_arm_on_its_path_resume_goes_on_and_abort_drops_the_rest
         assert until(lambda: long.status == "active")
         time.sleep(0.2)
         assert arm.hold() == "ok"
-        assert until(lambda: np.abs(arm.state().qd).max() < 1e-2)
+        # At rest (the hold's last creep at 1e-2 rad/s could still cover the 2 mrad below), then standing.
+        assert until(lambda: np.abs(arm.state().qd).max() < 2e-3)
         held_at = arm.state().q
         time.sleep(0.5)
         assert np.abs(arm.state().q - held_at).max() < 2e-3 and long.status == "active"
