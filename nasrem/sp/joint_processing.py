@@ -371,7 +371,7 @@ class WristSensoryProcessing:
         self.wrench = np.zeros(6)
         self._finite = np.zeros(wrist.n_gauges, dtype=bool)
         self.valid = False
-        R = self._calibration = wrist.calibration
+        R = wrist.calibration
         self._residual_map = np.ascontiguousarray(np.eye(R.shape[1]) - np.linalg.pinv(R) @ R)
         self.max_residual = float(max_residual)
         self.residual_floor = float(residual_floor)
@@ -395,7 +395,7 @@ class WristSensoryProcessing:
             self.inconsistent += 1
             self.valid = False
             return
-        np.dot(self._calibration, d, out=self._rows[self.count % self.window])  # F = R_w (W - W_0)
+        self.wrist.wrench_from_deviation(d, out=self._rows[self.count % self.window])  # (d = W - W_0, above)
         self.count += 1
         n = min(self.count, self.window)
         np.add.reduce(self._filled[n], axis=0, out=self.wrench)

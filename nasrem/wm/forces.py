@@ -168,7 +168,11 @@ class StrainGaugeWrist:
     def wrench_from_gauges(self, W: npt.ArrayLike, out: FloatArray | None = None) -> FloatArray:
         """Wrench [f; m] in the sensor frame [N, N m] from the K gauge readings: R_w (W - offsets)."""
         np.subtract(W, self._offsets, out=self._W)
-        return np.dot(self._R_w, self._W, out=out)
+        return self.wrench_from_deviation(self._W, out)
+
+    def wrench_from_deviation(self, D: np.ndarray, out: FloatArray | None = None) -> FloatArray:
+        """The same from readings already less their offsets, D = W - offsets (K,): R_w D [N, N m]."""
+        return np.dot(self._R_w, D, out=out)
 
     def gauges_from_wrench(self, F: npt.ArrayLike, out: FloatArray | None = None) -> FloatArray:
         """Gauge readings that the wrench F [f; m] produces: R_w⁺ F + offsets (minimum norm for K > 6)."""
