@@ -20,6 +20,8 @@ command interface, :mod:`nasrem.l2`) at their rates.
 from __future__ import annotations
 
 import importlib
+import os
+from dataclasses import replace
 from typing import Any
 
 from nasrem.config.nodes import node_config
@@ -107,6 +109,27 @@ def build_node_layout(cfg: dict[str, Any], extra_records: list[RecordSpec] | Non
     return build_layout(cfg["dof"], layout_writers(cfg), extra_records)
 
 
+def lockstep_chain_cpus(cfg: dict[str, Any]) -> dict[str, tuple[int]]:
+    """``servo.lockstep_pairs``: in lockstep, the CPU of each servo-chain node; empty in real time, when
+    off, or with fewer than two CPUs to use.
+
+    The arm and SP share one CPU, kinematics and the executor the other. In lockstep each node waits
+    for the one before it, so the chain runs one node at a time and a hand-off between processes on
+    one core costs a context switch, not a wake-up of the other core. Measured on the project's
+    2-core VM (docs/benchmarks.md, "Lockstep placement"): 6-19 % more lockstep cycles per second than
+    letting the scheduler place them. In real time the same pinning lowered the sensor-to-torque p99
+    but tripled the arm's misses, so real-time runs are left to the scheduler.
+    """
+    if cfg["clock"] != "lockstep" or not cfg["servo"]["lockstep_pairs"]:
+        return {}
+    cores = cfg["servo"]["cores"]
+    cpus = [int(c) for c in cores] if cores else sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return {}
+    first, second = (cpus[0],), (cpus[1],)
+    return {"arm": first, "sp": first, "kinematics": second, "executor": second}
+
+
 def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     """The NodeSpecs of the run, in start order (the arm last, so it starts when everyone listens).
 
@@ -126,6 +149,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
     affinity = tuple(int(c) for c in cores) if cores else None
     rt_servo = RtOptions(cpus=affinity, priority=prio or None)
     rt_slow = RtOptions(cpus=affinity, priority=(prio - 1) if prio > 1 else None)
+    pairs = lockstep_chain_cpus(cfg)
     policy = RestartPolicy()
     # The slow nodes run half a servo period after the tick, when the chain is done, so they do not
     # take a core from it (docs/benchmarks.md); in lockstep a sub-tick phase rounds down.
@@ -164,7 +188,7 @@ def build_node_specs(cfg: dict[str, Any]) -> list[NodeSpec]:
                     period, phase, wake_on=declared.wake_on, inputs=declared.inputs, wake_on_any=declared.wake_on_any
                 ),
                 restart_policy=policy,
-                rt=rt_slow if n in slow else rt_servo,
+                rt=rt_slow if n in slow else replace(rt_servo, cpus=pairs[n]) if n in pairs else rt_servo,
                 ports=declared,
             )
         )

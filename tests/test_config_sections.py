@@ -141,3 +141,31 @@ def test_the_operators_script_and_the_payload_filter_are_checked_by_validation()
     with pytest.raises(ConfigError) as err:
         load_config(CONFIGS / "puma.yaml", ["wm.payload.estimate=true", "wm.payload.filter_hz=50"])
     assert err.value.key == "wm.payload.filter_hz"
+
+
+CHAIN = ("arm", "sp", "kinematics", "executor")
+
+
+@pytest.mark.parametrize(
+    ("clock", "overrides", "expected"),
+    [
+        ("lockstep", {}, ((0,), (0,), (1,), (1,))),  # the first two CPUs the run may use
+        ("lockstep", {"cores": [3, 5]}, ((3,), (3,), (5,), (5,))),
+        ("lockstep", {"cores": [1]}, ((1,),) * 4),  # one core: nothing to pair
+        ("lockstep", {"lockstep_pairs": False}, (None,) * 4),
+        ("realtime", {}, (None,) * 4),
+        ("realtime", {"cores": [0, 1]}, ((0, 1),) * 4),
+    ],
+)
+def test_lockstep_pins_the_chain_pairwise_and_nothing_else(
+    clock: str, overrides: dict[str, Any], expected: tuple[Any, ...], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1, 2})
+    cfg = load_config(CONFIGS / "puma.yaml")
+    cfg["clock"] = clock
+    cfg["servo"].update(overrides)
+    specs = {spec.name: spec for spec in build_node_specs(cfg)}
+    assert tuple(specs[n].rt.cpus for n in CHAIN) == expected
+    # The nodes outside the chain keep the node set's own pinning (servo.cores, or none).
+    cores = tuple(overrides["cores"]) if "cores" in overrides else None
+    assert {spec.rt.cpus for n, spec in specs.items() if n not in CHAIN} == {cores}

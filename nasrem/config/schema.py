@@ -76,6 +76,13 @@ SCHEMA: dict[str, Any] = {
             "the latency supervisor then holds the arm when the chain is starved)",
         ),
         "cores": Field("vector", None, "CPUs to pin the node set to", nullable=True),
+        "lockstep_pairs": Field(
+            "bool",
+            True,
+            "in lockstep, pin the arm and SP to one CPU and kinematics and the executor to another (the first "
+            "two of servo.cores, or of the CPUs the run may use): two of the chain's four hand-offs then stay "
+            "on one core (off: the scheduler places them)",
+        ),
         "realtime_priority": Field("int", 0, "SCHED_FIFO priority of the servo-rate nodes (0: off)", 0, 99),
         "cpu_dma_latency_us": Field(
             "int",

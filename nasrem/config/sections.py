@@ -49,6 +49,7 @@ class ServoConfig:
     rate_hz: float  # [Hz]
     startup_budget: bool
     cores: tuple[int, ...] | None
+    lockstep_pairs: bool
     realtime_priority: int
     cpu_dma_latency_us: int  # [us]
     overload: OverloadConfig
