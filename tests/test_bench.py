@@ -69,6 +69,8 @@ def test_kinematics_bench_runs_the_real_node_and_the_bare_math_agrees(config: Pa
     assert all(r["bare_matches_node"].values()), r
     assert r["node_cycle_us"] > 0 and r["bare_us"] > 0 and r["ratio"] > 0
     assert r["runtime_bookkeeping_us"] > 0
+    # The floor is the bare math plus a read and a publish the node really made.
+    assert r["read_us"] > 0 and r["publish_us"] > 0 and r["floor_vs_bare_lapack"] > 1.0
     assert my_segments() == before
 
 

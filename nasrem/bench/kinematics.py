@@ -14,6 +14,7 @@ from nasrem.gds.global_data_system import GlobalDataSystem
 from nasrem.gds.status import Status
 from nasrem.inprocess import InProcessNodeSet
 from nasrem.runtime.stats import CycleStats, stats_record_name
+from nasrem.wm.inverses import singularity_robust_lambda
 
 
 # -- kinematics support vs bare Pinocchio ----------------------------------------------------------
@@ -29,8 +30,13 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
     from Pinocchio, in ``LOCAL`` axes for an ``end_effector`` C_z, rotated into the C_z reference
     frame only when it is not the robot's world; J Jᵀ, w, J⁺, N): ``bare`` with numpy's array API
     (``det``, ``solve``; the issue's reference, → ``ratio``), and ``bare_lapack`` with the same
-    LAPACK Cholesky calls (``potrf`` / ``potrs``) the node makes, into preallocated arrays: the
-    strictest reference, whose ratio is the node's own overhead (→ ``ratio_vs_bare_lapack``).
+    LAPACK Cholesky calls (``potrf`` / ``potrs``, and the damped factor near a singularity) the node
+    makes, into preallocated arrays: the strictest reference, whose ratio is the node's own overhead
+    (→ ``ratio_vs_bare_lapack``). Like the node's, each of its calls follows SP's publish of the state
+    (outside the timed region), so both meet the same caches; ``bare_lapack_back_to_back_us`` is the
+    same reference called back to back.
+    Beside it, the node's reader reading SP's state and its writer publishing ``wm.kinematics``, each
+    alone: ``floor_vs_bare_lapack`` is the ratio of a node whose cycle were that and the math.
     """
     from nasrem.wm.robot import Robot
 
@@ -84,6 +90,8 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
             zdot_b = np.zeros(6)
             lapack_out: dict[str, Any] = {}
 
+            w0, lambda_max = node.damping.w0, node.damping.lambda_max  # type: ignore[attr-defined]
+
             def bare_lapack(q: np.ndarray, qd: np.ndarray) -> None:
                 pin.computeJointJacobians(model, data, q)
                 M = pin.updateFramePlacement(model, data, tool)
@@ -98,6 +106,10 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
                 L_b[...] = JJt_b
                 _, info = potrf(L_b, 1, 0, 1)  # lower, clean, overwrite_a: by position, as the node
                 wm = math.prod(L_diag.tolist()) if info == 0 else 0.0
+                if wm < w0:  # near a singularity: the damped factor, as the node
+                    L_b[...] = JJt_b
+                    np.add(L_diag, singularity_robust_lambda(wm, w0, lambda_max), out=L_diag)
+                    potrf(L_b, 1, 0, 1)
                 X_b[...] = J
                 potrs(L_b, X_b, 1, 1)  # lower, overwrite_b
                 np.dot(X_b.T, J, out=N_b)
@@ -133,11 +145,16 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
             node_ns: list[float] = []
             bare_ns: list[float] = []
             lapack_ns: list[float] = []
+            lapack_hot_ns: list[float] = []
             # Where the node's time goes: its own C_z kinematics and inverse objects, called alone in
             # the same rounds (the rest is reading SP's state, copying into the record, publishing).
             inv = getattr(node, "inverse", None)
             kin_ns: list[float] = []
             inv_ns: list[float] = []
+            # The least a node can add to its math: one read of its input (SP's state, just published)
+            # and one publish of its output, by the node's own reader and writer.
+            read_ns: list[float] = []
+            publish_ns: list[float] = []
             for _ in range(rounds):
                 total = 0
                 for i in range(inner):
@@ -153,7 +170,25 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
                 t0 = clock()
                 for i in range(inner):
                     bare_lapack(states[i], rates[i])
-                lapack_ns.append((clock() - t0) / inner)
+                lapack_hot_ns.append((clock() - t0) / inner)
+                total = 0
+                for i in range(inner):  # each call after SP's publish, as the node's
+                    publish(i)
+                    t0 = clock()
+                    bare_lapack(states[i], rates[i])
+                    total += clock() - t0
+                lapack_ns.append(total / inner)
+                total = 0
+                for i in range(inner):
+                    publish(i)
+                    t0 = clock()
+                    node.state.poll()  # type: ignore[attr-defined]
+                    total += clock() - t0
+                read_ns.append(total / inner)
+                t0 = clock()
+                for _ in range(inner):
+                    node.out.publish(tick[0], Status.OK)  # type: ignore[attr-defined]
+                publish_ns.append((clock() - t0) / inner)
                 if inv is not None:
                     t0 = clock()
                     for i in range(inner):
@@ -183,6 +218,7 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
     node_med = statistics.median(node_ns)
     bare_med = statistics.median(bare_ns)
     lapack_med = statistics.median(lapack_ns)
+    read_med, publish_med = statistics.median(read_ns), statistics.median(publish_ns)
     return {
         "robot": cfg["robot"],
         "cz": kin.cz.kind,
@@ -191,7 +227,12 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
         "bare_us": round(bare_med / 1e3, 2),
         "ratio": round(node_med / bare_med, 3),
         "bare_lapack_us": round(lapack_med / 1e3, 2),
+        "bare_lapack_back_to_back_us": round(statistics.median(lapack_hot_ns) / 1e3, 2),
         "ratio_vs_bare_lapack": round(node_med / lapack_med, 3),
+        "read_us": round(read_med / 1e3, 2),
+        "publish_us": round(publish_med / 1e3, 2),
+        # The ratio of a node that did nothing but the math, one read and one publish.
+        "floor_vs_bare_lapack": round((lapack_med + read_med + publish_med) / lapack_med, 3),
         "runtime_bookkeeping_us": round(bookkeeping_ns / 1e3, 2),
         "ratio_with_bookkeeping": round((node_med + bookkeeping_ns) / bare_med, 3),
         "breakdown": breakdown,

@@ -33,8 +33,14 @@ def format_report(r: dict[str, Any]) -> str:
         )
         if "bare_lapack_us" in k:
             lines.append(
-                f"  {'':<10} the same LAPACK calls as the node, bare: {k['bare_lapack_us']:.1f} us "
-                f"(node / that {k['ratio_vs_bare_lapack']:.2f}: reading, copying, publishing)"
+                f"  {'':<10} the same LAPACK calls as the node, bare: {k['bare_lapack_us']:.1f} us after each "
+                f"publish, {k.get('bare_lapack_back_to_back_us', float('nan')):.1f} back to back "
+                f"(node / the first {k['ratio_vs_bare_lapack']:.2f}: reading, copying, publishing)"
+            )
+        if "floor_vs_bare_lapack" in k:
+            lines.append(
+                f"  {'':<10} one read of SP's state {k['read_us']:.1f} us, one publish {k['publish_us']:.1f} us: "
+                f"the math and those alone would be {k['floor_vs_bare_lapack']:.2f} of the bare calls"
             )
         if k.get("breakdown"):
             b = k["breakdown"]
