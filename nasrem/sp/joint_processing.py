@@ -34,6 +34,7 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 
 from nasrem.config.sections import SPConfig
+from nasrem.sp.kernels import joint_good_sample
 from nasrem.wm.actuators import ActuatorTransmission
 from nasrem.wm.forces import StrainGaugeWrist
 
@@ -189,7 +190,13 @@ class JointSensoryProcessing:
         self._bad_v = np.zeros(n, dtype=bool)
         self._counts_finite = np.zeros(n, dtype=bool)
         self._designs: dict[tuple[str, float | None, float, float], Any] = {}
+        self._K = transmission.matrix
+        self._motor = np.zeros(n)
         self.set_parameters(params)
+        # The kernel compiled (or loaded from its cache) now, for these arrays' types, not in a cycle;
+        # on the zero state the call leaves it zero.
+        zeros = np.zeros(n)
+        self._good_sample(zeros, zeros, zeros, dt)
 
     def set_parameters(self, params: FilterParameters) -> None:
         """Apply a new WM request (outside the cycle's hot path: it designs the gain unless prepared)."""
@@ -246,25 +253,29 @@ class JointSensoryProcessing:
         elif gap != self._gain_gap:
             self._use_gap(gap)
         dt = self.dt * gap
-        self._z_qd[:] = qd_meas
-        self._tau_meas[:] = tau_meas
-        finite = self._counts_finite
-        np.isfinite(counts, out=finite)
-        if np.count_nonzero(finite) != self.n or not self.initialised:  # a dead channel, or the first sample
-            self._process_suspect(counts, dt)
+        # Every reading good, the common case: conversion, prediction, checks and update in one kernel.
+        if not self.initialised or not self._good_sample(counts, qd_meas, tau_meas, dt):
+            self._z_qd[:] = qd_meas
+            self._tau_meas[:] = tau_meas
+            np.isfinite(counts, out=self._counts_finite)
+            self._process_suspect(counts, dt)  # a dead channel, a suspect reading, or the first sample
             return
-        self.transmission.counts_to_joint(counts, self.cpr, out=self.q_raw)
-        if not self._predict_and_check(dt):
-            self._process_suspect(counts, dt)
-            return
-        self._update()
-        self.tau[:] = self._tau_meas
         if not self._clean:
             self.reject_flags[:] = 0
             self.valid[:] = True
             self.rejected_in_row[:] = 0
             self.fault = False
             self._clean = True
+
+    def _good_sample(self, counts: np.ndarray, qd_meas: np.ndarray, tau_meas: np.ndarray, dt: float) -> bool:
+        """:func:`~nasrem.sp.kernels.joint_good_sample` on this processing's arrays: the readings, the
+        prediction and, when every reading is believable, the updated state and torque (True)."""
+        return bool(
+            joint_good_sample(
+                counts, qd_meas, tau_meas, self._K, self.cpr, dt, self.x, self._readings, self._x_pred,
+                self._low, self._high, self._gain_q, self._gain_qd, self.tau, self._motor,
+            )
+        )  # fmt: skip
 
     def _predict_and_check(self, dt: float) -> bool:
         """The WM's prediction (for the comparators) and the innovations; True when every reading is
