@@ -38,11 +38,7 @@ def numpy_process(sp: JointSensoryProcessing, counts: np.ndarray, qd: np.ndarray
     sp._update()
     sp.tau[:] = sp._tau_meas
     if not sp._clean:
-        sp.reject_flags[:] = 0
-        sp.valid[:] = True
-        sp.rejected_in_row[:] = 0
-        sp.fault = False
-        sp._clean = True
+        sp._mark_clean()
 
 
 def transmissions() -> dict[str, ActuatorTransmission]:

@@ -260,8 +260,13 @@ def teleop_terminal(port: int, name: str) -> Iterator[tuple[subprocess.Popen[str
 
 
 def _held_line(proc: subprocess.Popen[str]) -> str:
+    """The client's word that it holds the device (after the keys' help): printed once the terminal
+    reads keys one by one, so keys typed after it are not discarded by the switch."""
     assert proc.stderr is not None
-    return proc.stderr.readline().strip()
+    while line := proc.stderr.readline():
+        if line.startswith("nasrem"):
+            return line.strip()
+    return ""
 
 
 class Servo:

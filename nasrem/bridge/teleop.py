@@ -20,9 +20,9 @@ def cmd_remote_teleop(args: argparse.Namespace) -> int:
     endpoint = str(args.target)[len("zenoh:") :]
     name = args.name or f"teleop-{os.getpid()}"
     with RemoteArm(endpoint, name=name, user=args.user, password=args.password) as arm, arm.input_device() as device:
-        print(f"nasrem teleop: {name} holds the input device of run {arm.run} at {endpoint}", file=sys.stderr)
         drive(
             KeyboardDevice(device, args.step if args.step is not None else DEFAULT_STEP, args.force_step),
             lambda: "let go of the input device: the set point holds where it is (stop the run on its host)",
+            ready=f"nasrem teleop: {name} holds the input device of run {arm.run} at {endpoint}",
         )
     return 0

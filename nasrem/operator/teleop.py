@@ -111,14 +111,17 @@ def require_terminal() -> None:
         raise UsageError("teleop reads single key presses from a terminal, and stdin is not one: run it in a terminal")
 
 
-def drive(device: KeyboardDevice, on_stop: Callable[[], str]) -> None:
+def drive(device: KeyboardDevice, on_stop: Callable[[], str], ready: str = "") -> None:
     """Read keys from the terminal into ``device`` until ``q``, ``x`` (then ``on_stop()``'s text is
-    printed) or the terminal closes; the offsets and press on one status line."""
+    printed) or the terminal closes; the offsets and press on one status line. ``ready`` is printed
+    once keys are read one by one: switching the terminal over discards what was typed before it."""
     print(__doc__.split("\n\n", 2)[2].strip() if __doc__ else "", file=sys.stderr)
     fd = sys.stdin.fileno()
     old = termios.tcgetattr(fd)
     try:
         tty.setcbreak(fd)
+        if ready:
+            print(ready, file=sys.stderr)
         while (key := sys.stdin.read(1)) and device.press(key):  # "": the terminal closed
             if key == "x":
                 sys.stderr.write("\n" + on_stop() + "\n")

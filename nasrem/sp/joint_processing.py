@@ -261,11 +261,15 @@ class JointSensoryProcessing:
             self._process_suspect(counts, dt)  # a dead channel, a suspect reading, or the first sample
             return
         if not self._clean:
-            self.reject_flags[:] = 0
-            self.valid[:] = True
-            self.rejected_in_row[:] = 0
-            self.fault = False
-            self._clean = True
+            self._mark_clean()
+
+    def _mark_clean(self) -> None:
+        """Every reading good after a suspect one: the flags, counts in a row and fault cleared (once)."""
+        self.reject_flags[:] = 0
+        self.valid[:] = True
+        self.rejected_in_row[:] = 0
+        self.fault = False
+        self._clean = True
 
     def _good_sample(self, counts: np.ndarray, qd_meas: np.ndarray, tau_meas: np.ndarray, dt: float) -> bool:
         """:func:`~nasrem.sp.kernels.joint_good_sample` on this processing's arrays: the readings, the
