@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 from nasrem.bridge.remote import RemoteArm
 from nasrem.operator.teleop import DEFAULT_STEP, KeyboardDevice, drive, require_terminal
