@@ -116,9 +116,10 @@ def lockstep_chain_cpus(cfg: dict[str, Any]) -> dict[str, tuple[int]]:
     The arm and SP share one CPU, kinematics and the executor the other. In lockstep each node waits
     for the one before it, so the chain runs one node at a time and a hand-off between processes on
     one core costs a context switch, not a wake-up of the other core. Measured on the project's
-    2-core VM (docs/benchmarks.md, "Lockstep placement"): 6-19 % more lockstep cycles per second than
-    letting the scheduler place them. In real time the same pinning lowered the sensor-to-torque p99
-    but tripled the arm's misses, so real-time runs are left to the scheduler.
+    2-core VM (docs/benchmarks.md, "Lockstep placement"): 3-19 % more lockstep cycles per second than
+    letting the scheduler place them. In real time the same pinning lowered the compute per node, but
+    no pairing won on the sensor-to-torque p99 or the misses, and the arm's misses rose, so real-time
+    runs are left to the scheduler.
     """
     if cfg["clock"] != "lockstep" or not cfg["servo"]["lockstep_pairs"]:
         return {}

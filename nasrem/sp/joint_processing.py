@@ -141,6 +141,8 @@ class JointSensoryProcessing:
       the same order, as joint by joint with the 2x2 gain: the same numbers to the bit).
 
     Only a suspect reading (or the first one) takes the per-reason comparators and the fault bookkeeping.
+    The common case runs as one compiled kernel over the same arrays (:mod:`nasrem.sp.kernels`); the
+    numpy operations above remain the per-reason path's.
     """
 
     def __init__(
