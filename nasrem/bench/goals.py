@@ -12,7 +12,7 @@ GOALS: dict[str, tuple[str, float, str]] = {
     "ratios.wm_kinematics_vs_bare_lapack": (
         "<=",
         1.3,
-        "kinematics node within 1.3x of the same LAPACK calls made bare",
+        "kinematics node within 1.3x of its math as LAPACK calls made bare",
     ),
     # (A blocking hand-off under 1/4 of a Pipe round trip is below the interpreter's own futex wake-up,
     # docs/benchmarks.md; the goal is that floor.)

@@ -37,6 +37,10 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
     same reference called back to back.
     Beside it, the node's reader reading SP's state and its writer publishing ``wm.kinematics``, each
     alone: ``floor_vs_bare_lapack`` is the ratio of a node whose cycle were that and the math.
+
+    The node makes its inverse in one compiled call (:mod:`nasrem.wm.kernels`), not the LAPACK calls:
+    ``bare_compiled`` is the same Pinocchio calls and that kernel, bare, after each publish, and
+    ``ratio_vs_bare_compiled`` the node over it: what the node adds to its own math.
     """
     from nasrem.wm.robot import Robot
 
@@ -116,6 +120,24 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
                 np.subtract(eye, N_b, out=N_b)
                 lapack_out.update(T=T, J=J, J_inv=X_b.T, N=N_b, w=wm, zdot=zdot)
 
+            from nasrem.wm.kernels import singularity_robust_inverse
+
+            JJt_c, L_c, J_inv_c, N_c = np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((n, 6)), np.zeros((n, n))
+            compiled_out: dict[str, Any] = {}
+
+            def bare_compiled(q: np.ndarray, qd: np.ndarray) -> None:
+                pin.computeJointJacobians(model, data, q)
+                M = pin.updateFramePlacement(model, data, tool)
+                J = pin.getFrameJacobian(model, data, tool, axes)
+                T = M.homogeneous if ref_is_world else np.dot(T_ref, M.homogeneous)
+                if rotate:
+                    np.dot(R_ref, J[:3], out=J_b[:3])
+                    np.dot(R_ref, J[3:], out=J_b[3:])
+                    J = J_b
+                zdot = qd if joint_cz else np.dot(J, qd, out=zdot_b)
+                wm, _, _ = singularity_robust_inverse(J, w0, lambda_max, JJt_c, L_c, J_inv_c, N_c)
+                compiled_out.update(T=T, J=J, J_inv=J_inv_c, N=N_c, w=wm, zdot=zdot)
+
             tick = [0]
 
             def publish(i: int) -> None:
@@ -131,10 +153,12 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
             out.read(kin_value)
             bare(states[0], rates[0])
             bare_lapack(states[0], rates[0])
+            bare_compiled(states[0], rates[0])
             check = {}
             for key, atol in (("T", 1e-9), ("J", 1e-9), ("J_inv", 1e-6), ("N", 1e-6)):
-                check[key] = bool(np.allclose(kin_value[key], bare_out[key], atol=atol)) and bool(
-                    np.allclose(kin_value[key], lapack_out[key], atol=atol)
+                check[key] = all(
+                    bool(np.allclose(kin_value[key], ref[key], atol=atol))
+                    for ref in (bare_out, lapack_out, compiled_out)
                 )
             clock = time.perf_counter_ns
             for i in range(3 * inner):  # warm-up: caches, first-call paths
@@ -142,10 +166,12 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
                 node.cycle(tick[0], 0)
                 bare(states[i % inner], rates[i % inner])
                 bare_lapack(states[i % inner], rates[i % inner])
+                bare_compiled(states[i % inner], rates[i % inner])
             node_ns: list[float] = []
             bare_ns: list[float] = []
             lapack_ns: list[float] = []
             lapack_hot_ns: list[float] = []
+            compiled_ns: list[float] = []
             # Where the node's time goes: its own C_z kinematics and inverse objects, called alone in
             # the same rounds (the rest is reading SP's state, copying into the record, publishing).
             inv = getattr(node, "inverse", None)
@@ -178,6 +204,13 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
                     bare_lapack(states[i], rates[i])
                     total += clock() - t0
                 lapack_ns.append(total / inner)
+                total = 0
+                for i in range(inner):
+                    publish(i)
+                    t0 = clock()
+                    bare_compiled(states[i], rates[i])
+                    total += clock() - t0
+                compiled_ns.append(total / inner)
                 total = 0
                 for i in range(inner):
                     publish(i)
@@ -229,6 +262,8 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
         "bare_lapack_us": round(lapack_med / 1e3, 2),
         "bare_lapack_back_to_back_us": round(statistics.median(lapack_hot_ns) / 1e3, 2),
         "ratio_vs_bare_lapack": round(node_med / lapack_med, 3),
+        "bare_compiled_us": round(statistics.median(compiled_ns) / 1e3, 2),
+        "ratio_vs_bare_compiled": round(node_med / statistics.median(compiled_ns), 3),
         "read_us": round(read_med / 1e3, 2),
         "publish_us": round(publish_med / 1e3, 2),
         # The ratio of a node that did nothing but the math, one read and one publish.

@@ -33,9 +33,15 @@ def format_report(r: dict[str, Any]) -> str:
         )
         if "bare_lapack_us" in k:
             lines.append(
-                f"  {'':<10} the same LAPACK calls as the node, bare: {k['bare_lapack_us']:.1f} us after each "
+                f"  {'':<10} the math as LAPACK calls from Python, bare: {k['bare_lapack_us']:.1f} us after each "
                 f"publish, {k.get('bare_lapack_back_to_back_us', float('nan')):.1f} back to back "
-                f"(node / the first {k['ratio_vs_bare_lapack']:.2f}: reading, copying, publishing)"
+                f"(node / the first {k['ratio_vs_bare_lapack']:.2f})"
+            )
+        if "bare_compiled_us" in k:
+            lines.append(
+                f"  {'':<10} the node's own math (Pinocchio and the compiled inverse), bare: "
+                f"{k['bare_compiled_us']:.1f} us (node / it {k['ratio_vs_bare_compiled']:.2f}: reading, copying, "
+                "publishing)"
             )
         if "floor_vs_bare_lapack" in k:
             lines.append(

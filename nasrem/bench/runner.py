@@ -80,6 +80,7 @@ def run_bench(
         "gds_handoff_vs_python_futex": round(report["gds"]["ratio_vs_python_futex"]["median"], 3),
         "gds_spin_handoff_vs_pipe": report["gds"]["ratio_spinning_reader"],
         "wm_kinematics_vs_bare_lapack": kin[0]["ratio_vs_bare_lapack"],
+        "wm_kinematics_vs_bare_compiled": kin[0]["ratio_vs_bare_compiled"],
         "lateness_p99_vs_cyclictest": round(rt_["ratio_lateness_p99"]["median"], 3),
         "block_triangular_vs_sr": report["inverses"]["ratio"],
     }

@@ -113,10 +113,11 @@ class InverseSupport:
     ``update(J)`` computes, without allocating: w (manipulability), λ (Nakamura), J_inv (the damped
     inverse, exactly J⁺ or J⁻¹ away from singularities, where λ = 0) and N = I - J_inv J.
 
-    It calls LAPACK's Cholesky factorisation and solve (``potrf`` / ``potrs``) directly, in place (the
-    array-API wrappers, and ``np.linalg.det``, cost several µs each for a 6x6). The manipulability
-    comes from the same factor, J Jᵀ = L Lᵀ: w = √det(J Jᵀ) = ∏ L_ii; a J Jᵀ that is not numerically
-    positive definite (J has lost rank) has w = 0. Only when w < w0 is J Jᵀ + λ I factorised again.
+    The arithmetic is one compiled call (:func:`nasrem.wm.kernels.singularity_robust_inverse`): made
+    as numpy and LAPACK calls it is nine calls that cost more than their flops. The manipulability
+    comes from the Cholesky factor, J Jᵀ = L Lᵀ: w = √det(J Jᵀ) = ∏ L_ii; a J Jᵀ that is not
+    numerically positive definite (J has lost rank) has w = 0. Only when w < w0 is J Jᵀ + λ I
+    factorised again.
     """
 
     def __init__(
@@ -128,54 +129,32 @@ class InverseSupport:
         out_J_inv: np.ndarray | None = None,
         out_N: np.ndarray | None = None,
     ) -> None:
-        """``out_J_inv`` (N x k, C-ordered) and ``out_N`` (N x N): arrays J_inv and N are computed into
-        (e.g. a record's fields, so that nothing is copied after); default: its own."""
+        """``out_J_inv`` (N x k) and ``out_N`` (N x N): arrays J_inv and N are computed into (e.g. a
+        record's fields, so that nothing is copied after); default: its own."""
+        # Imported here: numba's import (0.4 s) and the kernel's load stay out of processes that only
+        # use the array-API functions above.
+        from nasrem.wm.kernels import singularity_robust_inverse
+
         self.rows, self.dof = rows, dof
         self.w0, self.lambda_max = w0, lambda_max
         self.JJt = np.zeros((rows, rows))
-        # LAPACK works in place on Fortran-ordered arrays: the factor L (lower triangle) and the
-        # solution X of (J Jᵀ + λI) X = J, whose transpose is J_inv (a C-ordered view, no copy).
-        self._L = np.zeros((rows, rows), order="F")
-        self._L_diag = self._L.reshape(-1, order="F")[:: rows + 1]  # a view of L's diagonal
-        if out_J_inv is not None and (out_J_inv.shape != (dof, rows) or not out_J_inv.flags.c_contiguous):
-            raise ValueError(f"out_J_inv: expected a C-ordered ({dof}, {rows}) array, got {out_J_inv.shape}")
+        self._L = np.zeros((rows, rows))  # the Cholesky factor of J Jᵀ (+ λ I), lower triangle
+        if out_J_inv is not None and out_J_inv.shape != (dof, rows):
+            raise ValueError(f"out_J_inv: expected a ({dof}, {rows}) array, got {out_J_inv.shape}")
         if out_N is not None and out_N.shape != (dof, dof):
             raise ValueError(f"out_N: expected a ({dof}, {dof}) array, got {out_N.shape}")
-        self._X = np.zeros((rows, dof), order="F") if out_J_inv is None else out_J_inv.T
-        self.J_inv = self._X.T
+        self.J_inv = np.zeros((dof, rows)) if out_J_inv is None else out_J_inv
         self.N = np.zeros((dof, dof)) if out_N is None else out_N
-        self._eye = np.eye(dof)
-        self._potrf, self._potrs = _POTRF, _POTRS
+        self._kernel = singularity_robust_inverse
         self.w = 0.0
         self.lam = 0.0
 
-    def _factor(self, lam: float) -> int:
-        """L Lᵀ = J Jᵀ + λ I into ``_L``; LAPACK's info (0: done, > 0: not positive definite)."""
-        L = self._L
-        L[...] = self.JJt
-        if lam > 0.0:
-            self._L_diag += lam
-        # f2py's arguments by position (a, lower, clean, overwrite_a): its keyword parsing costs about as
-        # much as the 6x6 factorisation itself.
-        return int(self._potrf(L, 1, 0, 1)[1])
-
     def update(self, J: np.ndarray) -> None:
         """w, λ, J_inv and N for the k x N Jacobian J (SingularConfiguration if λ_max = 0 and J lost rank)."""
-        np.dot(J, J.T, out=self.JJt)
-        info = self._factor(0.0)
-        w = math.prod(self._L_diag.tolist()) if info == 0 else 0.0
-        lam = 0.0 if w >= self.w0 else singularity_robust_lambda(w, self.w0, self.lambda_max)
+        w, lam, ok = self._kernel(J, self.w0, self.lambda_max, self.JJt, self._L, self.J_inv, self.N)
         self.w, self.lam = w, lam
-        if lam > 0.0:
-            info = self._factor(lam)
-        if info != 0:
+        if not ok:
             raise SingularConfiguration(f"J Jᵀ + λI is not positive definite (λ = {lam:.3g}, w = {w:.3g})")
-        # (J Jᵀ + λI) X = J  →  J_inv = Xᵀ
-        X, N = self._X, self.N
-        X[...] = J
-        self._potrs(self._L, X, 1, 1)  # (c, b, lower, overwrite_b); info ≠ 0 only for invalid arguments
-        np.dot(self.J_inv, J, out=N)
-        np.subtract(self._eye, N, out=N)
 
 
 def _inverse3(A: np.ndarray, out: np.ndarray) -> float:
