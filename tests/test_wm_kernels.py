@@ -11,6 +11,8 @@ its scale, κ = κ(J Jᵀ + λI) (measured on these states ≤ 5.7 ε κ, the Pa
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -96,3 +98,16 @@ def test_the_factor_is_choleskys_and_refuses_what_is_not_positive_definite() -> 
     assert not cholesky_lower(A, 0.0, L)
     A[3, 3] = np.nan
     assert not cholesky_lower(A, 0.0, L)
+
+
+def test_the_kernel_is_loaded_with_the_node_modules_not_in_a_cycle() -> None:
+    """The executor builds a support in a cycle when C_o changes (and the kinematics node when the task
+    rows do); the kernel's first load in a process takes 0.1-0.3 s, a stall the overload supervisor
+    answers with a hold. So importing the node modules (what the fork server preloads) loads it."""
+    code = (
+        "import sys; import nasrem.td.td_node, nasrem.wm.nodes.kinematics_node; "
+        "kernels = sys.modules.get('nasrem.wm.kernels'); "
+        "print(kernels is not None and len(kernels.singularity_robust_inverse.overloads))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert out.stdout.split() == ["1"]  # loaded, with its one declared signature

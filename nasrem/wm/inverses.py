@@ -21,6 +21,11 @@ import scipy.linalg as sla  # LAPACK's potrf, potrs
 
 from nasrem.errors import SingularConfiguration
 
+# Imported with this module, not when a support is built: a support may be built in a cycle (a change
+# of C_o or of the task rows), and the kernel's first load in a process takes 0.1-0.3 s. The node
+# processes' fork server imports it once for all of them.
+from nasrem.wm.kernels import singularity_robust_inverse
+
 #: Below this reciprocal condition number an exact inverse is refused.
 RCOND_MIN = 1e-10
 
@@ -131,10 +136,6 @@ class InverseSupport:
     ) -> None:
         """``out_J_inv`` (N x k) and ``out_N`` (N x N): arrays J_inv and N are computed into (e.g. a
         record's fields, so that nothing is copied after); default: its own."""
-        # Imported here: numba's import (0.4 s) and the kernel's load stay out of processes that only
-        # use the array-API functions above.
-        from nasrem.wm.kernels import singularity_robust_inverse
-
         self.rows, self.dof = rows, dof
         self.w0, self.lambda_max = w0, lambda_max
         self.JJt = np.zeros((rows, rows))
