@@ -39,6 +39,7 @@ import numpy as np
 
 from nasrem.config.sections import GainsConfig
 from nasrem.interfaces.vocabulary import ALGORITHM_IDS, CARTESIAN_ALGORITHMS, POSITION_HOLDS, HoldReason, Mode
+from nasrem.td.kernels import computed_torque_demand, limit_demand
 from nasrem.wm.control import (
     cartesian_computed_torque,
     computed_torque,
@@ -138,12 +139,6 @@ class ServoExecutor:
         self._posture_work = (np.zeros(dof), np.zeros(dof), np.zeros(dof), np.zeros(dof))
         self._cartesian_work = (np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(dof))
         self._neg_limits = -self.torque_limits
-        self._abs = np.zeros(dof)
-        self._blend_step = np.zeros(dof)
-        self._over = np.zeros(dof, dtype=bool)
-        # An all-False bool array's bytes: ``a.tobytes() != _no_flags`` is a.any() without numpy's
-        # Python-level reduction wrappers (a few µs a cycle on arrays this small).
-        self._no_flags = bytes(dof)
         self.mode = Mode.STARTING
         self.hold_reason = HoldReason.NO_DATA
         self.saturation_cycles = 0
@@ -165,6 +160,8 @@ class ServoExecutor:
         self.k_posture_rate = float(gains.k_posture_rate)
         self.pd_kp = np.asarray(gains.pd_kp, dtype=float)
         self.pd_kv = np.asarray(gains.pd_kv, dtype=float)
+        # The compiled computed torque takes diagonal gains, one per joint (scalars and matrices: numpy).
+        self._diagonal_gains = self.kp.shape == (self.dof,) and self.kv.shape == (self.dof,)
         self.kf_force = float(gains.kf_force)
         self.ki_force = float(gains.ki_force)
         self.kv_force = float(gains.kv_force)
@@ -193,36 +190,46 @@ class ServoExecutor:
             self.mode = Mode.RUNNING
             self.hold_reason = HoldReason.NONE
             self._control(x)
-        demand, lim = self.tau_demand, self.torque_limits
-        np.add(demand, x.tau_avd, out=demand)
+        # The tail, one compiled call (nasrem.td.kernels.limit_demand): τ_avd, the bumpless blend, the
+        # saturation count and the clip to [-lim, lim].
         key = (self.algorithm_id, self.mode + 8 * x.force_controlled)  # (a switch into force control blends too)
-        if self._have_last and key != self._last_key and self.blend_cycles:
-            np.subtract(self._last_demand, demand, out=self._blend_offset)
+        start_blend = bool(self._have_last and key != self._last_key and self.blend_cycles)
+        if start_blend:
             self._blend_left = self.blend_cycles
         self._last_key = key
+        blend_factor = 0.0
         if self._blend_left > 0:
-            np.multiply(self._blend_offset, self._blend_left / self.blend_cycles, out=self._blend_step)
-            demand += self._blend_step
+            blend_factor = self._blend_left / self.blend_cycles
             self._blend_left -= 1
-        self._last_demand[:] = demand
-        self._have_last = True
-        np.abs(demand, out=self._abs)
-        np.greater(self._abs, lim, out=self._over)
-        if self._over.tobytes() != self._no_flags:
+        if limit_demand(
+            self.tau_demand,
+            x.tau_avd,
+            self._last_demand,
+            self._blend_offset,
+            start_blend,
+            blend_factor,
+            self.torque_limits,
+            self._neg_limits,
+            self.tau,
+        ):
             self.saturation_cycles += 1
-        # Clipped to [-lim, lim] (np.clip's result, without its wrapper and the -lim temporary).
-        np.minimum(demand, lim, out=self.tau)
-        np.maximum(self.tau, self._neg_limits, out=self.tau)
+        self._have_last = True
         return self.tau
 
     def _control(self, x: ServoInputs) -> None:
         alg, out = self.algorithm, self.tau_demand
-        np.subtract(x.q_d, x.q, out=self.e)
-        np.subtract(x.qd_d, x.qd, out=self.ed)
+        if alg != "computed_torque" or not self._diagonal_gains:  # (else the kernel makes e and ė)
+            np.subtract(x.q_d, x.q, out=self.e)
+            np.subtract(x.qd_d, x.qd, out=self.ed)
         if alg == "pd":
             pd_torque(self.e, self.ed, self.pd_kp, self.pd_kv, out=out)
         elif alg == "pd_gravity":
             pd_gravity_torque(self.e, self.ed, x.g, self.pd_kp, self.pd_kv, out=out)
+        elif alg == "computed_torque" and self._diagonal_gains:  # one compiled call (nasrem.td.kernels)
+            computed_torque_demand(
+                x.q_d, x.q, x.qd_d, x.qd, x.qdd_d, x.A, x.C, x.g, x.friction, self.kp, self.kv,
+                self.e, self.ed, self._b, self._work[0], out,
+            )  # fmt: skip
         elif alg == "computed_torque":
             np.dot(x.C, x.qd, out=self._b)
             computed_torque(
