@@ -119,3 +119,51 @@ def test_one_gain_for_every_joint_takes_the_numpy_law() -> None:
     random_inputs(np.random.default_rng(3), x, 0.0)
     tau = e.compute(x, HoldReason.NONE)
     np.testing.assert_array_equal(tau, numpy_computed_torque(e, x))
+
+
+def numpy_quintic(c: np.ndarray, tau: float) -> np.ndarray:
+    """[p; v; a; j] at τ as the monomial basis and its derivatives times the coefficients (the planner's
+    numpy formulation before the kernel)."""
+    B = np.array(
+        [
+            [1, tau, tau**2, tau**3, tau**4, tau**5],
+            [0, 1, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4],
+            [0, 0, 2, 6 * tau, 12 * tau**2, 20 * tau**3],
+            [0, 0, 0, 6, 24 * tau, 60 * tau**2],
+        ]
+    )
+    return B @ c
+
+
+def test_the_compiled_quintic_is_the_basis_product() -> None:
+    """Each of p, v, a, j to 1e-14 of the sum of its terms' magnitudes (measured ≤ 4.8e-16 of it)."""
+    from nasrem.td.kernels import quintic_segment
+
+    rng = np.random.default_rng(4)
+    out = np.zeros((4, 7))
+    for _ in range(300):
+        c = rng.normal(size=(6, 7)) * rng.uniform(0.1, 100, size=(6, 1))
+        tau = float(rng.uniform(0.0, 3.0))
+        quintic_segment(c, tau, *out)
+        want = numpy_quintic(c, tau)
+        scale = numpy_quintic(np.abs(c), tau)
+        np.testing.assert_array_less(np.abs(out - want), 1e-14 * scale + 1e-300)
+
+
+def test_the_compiled_friction_is_numpys_to_the_bit() -> None:
+    """The unsmoothed friction (joint-space laws): the kernel sums sym sign + asym |sign| + viscous θ̇ in
+    numpy's order, with numpy's sign at 0, -0 and NaN; the smoothed one (Cartesian laws) stays numpy's."""
+    from nasrem.wm.dynamics import FrictionModel
+
+    rng = np.random.default_rng(5)
+    f = FrictionModel(rng.uniform(0, 3, N), rng.uniform(0, 2, N), -rng.uniform(0, 2, N))
+    out = np.zeros(N)
+    for i in range(300):
+        qd = rng.normal(size=N) * 10.0 ** rng.uniform(-12, 1, N)
+        qd[i % N] = (0.0, -0.0, np.nan, 1e-320, -1e-320, 5.0)[i % 6]
+        f.compute(qd, out)
+        sign = np.sign(qd)
+        want = f._neg_sym * sign
+        want += f._neg_asym * np.abs(sign)
+        want += f._neg_viscous * qd
+        np.testing.assert_array_equal(out, want)

@@ -108,3 +108,25 @@ def limit_demand(
         t = lim if d > lim else d
         tau[j] = neg_limits[j] if t < neg_limits[j] else t
     return over
+
+
+@njit(
+    "void(float64[:,:], float64, float64[:], float64[:], float64[:], float64[:])",
+    cache=True,
+    nogil=True,
+)
+def quintic_segment(
+    c: np.ndarray, tau: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray
+) -> None:
+    """A quintic segment z(τ) = Σ c_k τ^k and its first three derivatives at τ [s] into pos, vel [/s],
+    acc [/s²], jerk [/s³] (N,); ``c``: (6, N) coefficients, row k the τ^k term's."""
+    t2 = tau * tau
+    t3 = t2 * tau
+    t4 = t3 * tau
+    t5 = t4 * tau
+    for j in range(c.shape[1]):
+        c0, c1, c2, c3, c4, c5 = c[0, j], c[1, j], c[2, j], c[3, j], c[4, j], c[5, j]
+        pos[j] = c0 + tau * c1 + t2 * c2 + t3 * c3 + t4 * c4 + t5 * c5
+        vel[j] = c1 + 2.0 * tau * c2 + 3.0 * t2 * c3 + 4.0 * t3 * c4 + 5.0 * t4 * c5
+        acc[j] = 2.0 * c2 + 6.0 * tau * c3 + 12.0 * t2 * c4 + 20.0 * t3 * c5
+        jerk[j] = 6.0 * c3 + 24.0 * tau * c4 + 60.0 * t2 * c5

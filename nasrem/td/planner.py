@@ -28,6 +28,7 @@ import numpy as np
 
 from nasrem.config.sections import TrajectoryConfig
 from nasrem.errors import ConfigError
+from nasrem.td.kernels import quintic_segment
 from nasrem.wm.representations import matrix_to_angle_axis, rpy_to_matrix
 
 #: Peak speed and acceleration of a quintic rest-to-rest move of length d over T: 15/8 d/T and
@@ -90,14 +91,6 @@ class _PiecewiseQuintic:
         ]
         self._knots = [float(x) for x in self.t_knots]
         self._coeff_stack = np.stack(self.coeffs)  # (segments, 6, dof), for positions()
-        self._basis = np.zeros((4, 6))
-        self._basis[0, 0], self._basis[1, 1], self._basis[2, 2], self._basis[3, 3] = 1.0, 1.0, 2.0, 6.0
-        # The basis' time-dependent entries, flat (row-major) indices: one fancy-index store per call
-        # instead of fourteen item stores.
-        self._basis_flat = self._basis.reshape(-1)
-        self._basis_index = np.array([1, 2, 3, 4, 5, 8, 9, 10, 11, 15, 16, 17, 22, 23])
-        self._out = np.zeros((4, points.shape[1]))
-        self._rows = tuple(self._out)  # views of p, v, a, j (made once)
 
     def eval(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
         knots = self._knots  # (Python floats: a comparison with a numpy scalar costs µs)
@@ -110,23 +103,8 @@ class _PiecewiseQuintic:
             vel[:] = acc[:] = jerk[:] = 0.0
             return
         i = bisect.bisect_right(knots, t) - 1
-        tau = t - knots[i]
-        # [p; v; a; j] = B(τ) C: the monomial basis and its derivatives times the segment's
-        # coefficients, one small matrix product instead of ~20 vector temporaries per call.
-        t2 = tau * tau
-        t3 = t2 * tau
-        t4 = t3 * tau
-        # The rows: [1, τ, τ², τ³, τ⁴, τ⁵], [0, 1, 2τ, 3τ², 4τ³, 5τ⁴], [0, 0, 2, 6τ, 12τ², 20τ³],
-        # [0, 0, 0, 6, 24τ, 60τ²].
-        self._basis_flat[self._basis_index] = (
-            tau, t2, t3, t4, t4 * tau, 2 * tau, 3 * t2, 4 * t3, 5 * t4, 6 * tau, 12 * t2, 20 * t3, 24 * tau, 60 * t2
-        )  # fmt: skip
-        np.dot(self._basis, self.coeffs[i], out=self._out)  # (np.matmul's ufunc path is slower for 4x6)
-        p, v, a, j = self._rows
-        pos[:] = p
-        vel[:] = v
-        acc[:] = a
-        jerk[:] = j
+        # [p; v; a; j] at τ in one compiled call (nasrem.td.kernels): as numpy calls it was five.
+        quintic_segment(self.coeffs[i], t - knots[i], pos, vel, acc, jerk)
 
     def positions(self, t: np.ndarray) -> np.ndarray:
         """Positions at many times at once, (n, dof) for t of shape (n,) [s]: what :meth:`eval` gives

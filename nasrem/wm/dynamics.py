@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from nasrem.wm.kernels import coulomb_viscous_friction
+
 if TYPE_CHECKING:
     from nasrem.wm.robot import Robot
 
@@ -88,11 +90,11 @@ class FrictionModel:
         if not self.has_friction:
             out[:] = 0.0
             return out
-        if self._inv_smoothing:
-            np.multiply(qd, self._inv_smoothing, out=self._sign)
-            np.tanh(self._sign, out=self._sign)
-        else:
-            np.sign(qd, out=self._sign)
+        if not self._inv_smoothing:  # one compiled call (nasrem.wm.kernels), the same sums in the same order
+            coulomb_viscous_friction(qd, self._neg_sym, self._neg_asym, self._neg_viscous, out)
+            return out
+        np.multiply(qd, self._inv_smoothing, out=self._sign)
+        np.tanh(self._sign, out=self._sign)  # (numpy's tanh: its SIMD kernels decide the last bits)
         np.multiply(self._neg_sym, self._sign, out=out)
         np.abs(self._sign, out=self._sign)
         np.multiply(self._neg_asym, self._sign, out=self._tmp)

@@ -1,4 +1,4 @@
-"""The kinematics support's per-cycle arithmetic on small matrices as a compiled kernel (numba).
+"""World Modeling's per-cycle arithmetic on small matrices as compiled kernels (numba).
 
 The singularity-robust inverse of a k x N Jacobian (k, N ≤ 7 on the shipped arms) is a few hundred
 flops: J Jᵀ, its Cholesky factor, the damped factor near a singularity, two triangular solves and
@@ -110,3 +110,16 @@ def singularity_robust_inverse(
                 s += J_inv[r, i] * J[i, c]
             N[r, c] = (1.0 if r == c else 0.0) - s
     return w, lam, 1.0
+
+
+@njit("void(float64[:], float64[:], float64[:], float64[:], float64[:])", cache=True, nogil=True)
+def coulomb_viscous_friction(
+    qd: np.ndarray, neg_sym: np.ndarray, neg_asym: np.ndarray, neg_viscous: np.ndarray, out: np.ndarray
+) -> None:
+    """τ_f = (-sym) sign θ̇ + (-asym) |sign θ̇| + (-B G²) θ̇ [N m] into ``out`` (N,), summed in that order
+    (:meth:`nasrem.wm.dynamics.FrictionModel.compute` without smoothing); sign as numpy's (0 at ±0, NaN
+    at NaN)."""
+    for j in range(qd.shape[0]):
+        v = qd[j]
+        s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else (0.0 if v == 0.0 else v))
+        out[j] = (neg_sym[j] * s + neg_asym[j] * abs(s)) + neg_viscous[j] * v
