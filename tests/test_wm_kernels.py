@@ -103,13 +103,15 @@ def test_the_factor_is_choleskys_and_refuses_what_is_not_positive_definite() -> 
 def test_the_kernel_is_loaded_with_the_node_modules_not_in_a_cycle() -> None:
     """The executor builds a support in a cycle when C_o changes (and the kinematics node when the task
     rows do); a kernel's first load in a process takes 0.1-0.3 s, a stall the overload supervisor
-    answers with a hold. So importing the node modules (what the fork server preloads) loads the
-    inverse's kernel and the executor's (:mod:`nasrem.td.kernels`)."""
+    answers with a hold. So importing the node modules (what the fork server preloads) loads every
+    kernel: World Modeling's, the executor's (:mod:`nasrem.td.kernels`) and the arm's
+    (:mod:`nasrem.hw.kernels`)."""
     code = (
-        "import sys; import nasrem.td.td_node, nasrem.wm.nodes.kinematics_node; "
-        "wm, td = sys.modules.get('nasrem.wm.kernels'), sys.modules.get('nasrem.td.kernels'); "
-        "print(wm is not None and len(wm.singularity_robust_inverse.overloads), "
-        "td is not None and len(td.computed_torque_demand.overloads) + len(td.limit_demand.overloads))"
+        "import sys; import nasrem.td.td_node, nasrem.wm.nodes.kinematics_node, nasrem.hw.arm_node; "
+        "from numba.core.registry import CPUDispatcher; "
+        "mods = [sys.modules.get(f'nasrem.{m}.kernels') for m in ('wm', 'td', 'hw')]; "
+        "print(*[m is not None and all(len(f.overloads) == 1 for f in vars(m).values() "
+        "if isinstance(f, CPUDispatcher)) for m in mods])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
-    assert out.stdout.split() == ["1", "2"]  # loaded, each with its one declared signature
+    assert out.stdout.split() == ["True"] * 3  # loaded, each kernel with its one declared signature

@@ -38,6 +38,7 @@ from nasrem.description.mjcf import (
     load_plant,
 )
 from nasrem.description.robot_description import RobotDescription
+from nasrem.hw.kernels import clip_command, sense_joints
 from nasrem.hw.wrist_gauges import WristGauges
 from nasrem.interfaces.vocabulary import N_GAUGES
 
@@ -179,11 +180,10 @@ class SimulatedArm:
         coupling = desc.sensors.encoders.coupling
         self._joint_to_motor: np.ndarray | None = None if coupling is None else np.linalg.inv(np.array(coupling))
         self._q_motor_side = np.zeros(self.dof)
-        self._counts_f = np.zeros(self.dof)
         self._noisy = options.velocity_noise_std > 0 or options.torque_noise_std > 0 or options.gauge_noise_std > 0
         self._noise_block = np.zeros((1024, 2 * self.dof + N_GAUGES))
         self._noise_i = len(self._noise_block)
-        self._noise_scaled = np.zeros(self.dof)
+        self._no_noise = np.zeros(0)
         self._gauge_noise_scaled = np.zeros(N_GAUGES)
         # Views of MjData made once (each attribute access builds a new array object).
         d = self.data
@@ -191,11 +191,6 @@ class SimulatedArm:
         self._qfrc_applied, self._actuator_force = d.qfrc_applied, d.actuator_force
         self._force = d.sensordata[self._adr_force : self._adr_force + 3]
         self._torque = d.sensordata[self._adr_torque : self._adr_torque + 3]
-        self._wrench_force, self._wrench_torque = self.wrench_true[:3], self.wrench_true[3:]
-        self._clipped = np.zeros(self.dof, dtype=bool)
-        # An all-False bool array's bytes: ``a.tobytes() != _no_flags`` is a.any() without numpy's
-        # Python-level wrappers (array_equal, any: microseconds a step on arrays this small).
-        self._no_flags = bytes(self.dof)
         self._neg_limits = -self.torque_limits
         self._neg_bias = -self.coulomb_bias
         self._inv_smoothing = 1.0 / options.coulomb_smoothing_rad_s
@@ -229,11 +224,8 @@ class SimulatedArm:
     def step(self, tau_cmd: np.ndarray) -> None:
         """Apply τ_cmd [N m] (clipped to the torque limits) for one period and integrate."""
         lim, applied = self.torque_limits, self.tau_applied
-        np.minimum(tau_cmd, lim, out=applied)
-        np.maximum(applied, self._neg_limits, out=applied)
         # Clipping changed something (NaN != NaN: a NaN command counts as changed).
-        np.not_equal(applied, tau_cmd, out=self._clipped)
-        if self._clipped.tobytes() != self._no_flags:
+        if clip_command(tau_cmd, lim, self._neg_limits, applied):
             np.greater(np.abs(tau_cmd), lim, out=self.saturated)
             self.any_saturated = bool(self.saturated.any())
             if self.any_saturated:
@@ -306,28 +298,20 @@ class SimulatedArm:
     def sense(self) -> None:
         """Fill ``counts``, ``qd_meas``, ``tau_meas``, ``gauges`` (and ``wrench_true``) from the plant."""
         n = self.dof
-        # Encoders: the motor angle quantised to whole counts, counts = round(G C⁻¹ θ cpr / 2π).
-        c = self._counts_f
+        # Encoders: the motor angle quantised to whole counts, counts = round(G C⁻¹ θ cpr / 2π); the
+        # velocity and torque readings, measured = true + std z; the wrist's true wrench: one call.
         q = self._qpos
         if self._joint_to_motor is not None:
             np.matmul(self._joint_to_motor, self._qpos, out=self._q_motor_side)
             q = self._q_motor_side
-        np.multiply(q, self._counts_per_rad, out=c)
-        np.rint(c, out=c)
-        self.counts[:] = c
         noise = self._next_noise() if self._noisy else None
-        if noise is None:
-            self.qd_meas[:] = self._qvel
-            self.tau_meas[:] = self._actuator_force
-        else:  # measured = true + std z, through a preallocated scratch (no temporaries)
-            o, z = self.opt, self._noise_scaled
-            np.multiply(noise[:n], o.velocity_noise_std, out=z)
-            np.add(self._qvel, z, out=self.qd_meas)
-            np.multiply(noise[n : 2 * n], o.torque_noise_std, out=z)
-            np.add(self._actuator_force, z, out=self.tau_meas)
-        # MuJoCo's force/torque sensors: what the last link exerts on the tool body, in the tool frame.
-        self._wrench_force[:] = self._force
-        self._wrench_torque[:] = self._torque
+        o = self.opt
+        sense_joints(
+            q, self._counts_per_rad, self.counts, self._qvel, self._actuator_force,
+            noise is not None, self._no_noise if noise is None else noise,
+            o.velocity_noise_std, o.torque_noise_std,
+            self.qd_meas, self.tau_meas, self._force, self._torque, self.wrench_true,
+        )  # fmt: skip
         self.wrist.readings(self.wrench_true, out=self.gauges)
         if self.tip_geom >= 0:
             self.contact_force[:] = self._force_sum
