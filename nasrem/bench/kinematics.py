@@ -29,9 +29,9 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
     Two bare references, both computing what the node computes (the tool frame's pose and Jacobian
     from Pinocchio, in ``LOCAL`` axes for an ``end_effector`` C_z, rotated into the C_z reference
     frame only when it is not the robot's world; J Jᵀ, w, J⁺, N): ``bare`` with numpy's array API
-    (``det``, ``solve``; the issue's reference, → ``ratio``), and ``bare_lapack`` with the same
-    LAPACK Cholesky calls (``potrf`` / ``potrs``, and the damped factor near a singularity) the node
-    makes, into preallocated arrays: the strictest reference, whose ratio is the node's own overhead
+    (``det``, ``solve``; the issue's reference, → ``ratio``), and ``bare_lapack`` with LAPACK's Cholesky
+    calls (``potrf`` / ``potrs``, and the damped factor near a singularity) into preallocated arrays,
+    as the node made them before its kernel: the math as the fewest calls from Python
     (→ ``ratio_vs_bare_lapack``). Like the node's, each of its calls follows SP's publish of the state
     (outside the timed region), so both meet the same caches; ``bare_lapack_back_to_back_us`` is the
     same reference called back to back.
@@ -281,7 +281,7 @@ def bench_kinematics(cfg: dict[str, Any], rounds: int, inner: int, seed: int = 0
 def bench_inverses(rounds: int, inner: int, seed: int = 0) -> dict[str, Any]:
     """The kinematics support's two J⁻¹ for the PUMA (a tool beyond its spherical wrist), alternating in
     rounds on the same Jacobians away from singularities: the singularity-robust inverse with its
-    null-space projector (:class:`~nasrem.wm.inverses.InverseSupport`, LAPACK's Cholesky) and the
+    null-space projector (:class:`~nasrem.wm.inverses.InverseSupport`, a compiled Cholesky) and the
     block-triangular one (:class:`~nasrem.wm.inverses.BlockTriangularInverse`, two 3x3 adjugates); the
     median over rounds of the mean µs per update. → ``ratios.block_triangular_vs_sr``."""
     from nasrem.wm.inverses import BlockTriangularInverse, InverseSupport
