@@ -1,14 +1,17 @@
 """World Modeling's per-cycle arithmetic on small matrices as compiled kernels (numba).
 
-The singularity-robust inverse of a k x N Jacobian (k, N ≤ 7 on the shipped arms) is a few hundred
-flops: J Jᵀ, its Cholesky factor, the damped factor near a singularity, two triangular solves and
-N = I - J⁺ J. Made as numpy and LAPACK calls from Python it is nine calls, each costing more than its
-arithmetic (0.3-1.5 µs against tens of ns); here it is one call. The factorisation is the textbook
-Cholesky–Crout recurrence (LAPACK's unblocked ``potf2`` does the same operations; its sums may run in
-another order), so the results agree with LAPACK's to the last bits, not bit for bit
-(``tests/test_wm_kernels.py`` holds them to 1e-12 relative).
+- :func:`singularity_robust_inverse` (behind :class:`nasrem.wm.inverses.InverseSupport`): the
+  singularity-robust inverse of a k x N Jacobian (k, N ≤ 7 on the shipped arms) is a few hundred flops:
+  J Jᵀ, its Cholesky factor, the damped factor near a singularity, two triangular solves and
+  N = I - J⁺ J. Made as numpy and LAPACK calls from Python it is nine calls, each costing more than its
+  arithmetic (0.3-1.5 µs against tens of ns); here it is one call. The factorisation is the textbook
+  Cholesky–Crout recurrence (LAPACK's unblocked ``potf2`` does the same operations; its sums may run in
+  another order), so the results agree with LAPACK's to the rounding of the Cholesky route, not bit
+  for bit (``tests/test_wm_kernels.py``).
+- :func:`coulomb_viscous_friction` (behind :meth:`nasrem.wm.dynamics.FrictionModel.compute` without
+  smoothing): five ufunc calls as one, in their order, equal to the bit.
 
-The signature is declared, with layout-agnostic arrays: the kernel is compiled, or loaded from
+The signatures are declared, with layout-agnostic arrays: the kernels are compiled, or loaded from
 ``cache=True``'s files beside this module, when the module is first imported, and never in a cycle.
 """
 
