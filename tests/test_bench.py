@@ -217,3 +217,22 @@ def test_the_bridge_bench_refuses_runs_too_short_for_its_commands() -> None:
     check_duration(15.0, 10)
     with pytest.raises(NasremError, match="--duration 8 s is too short for 10 commands: at least 12 s"):
         check_duration(8.0, 10)
+
+
+def test_each_lockstep_run_is_set_against_the_references_around_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The host's speed moves between the runs: run i's ratio uses the in-process rates and probes taken
+    just before and just after it, and the reported ratios are the medians over the runs."""
+    from nasrem.bench import runner
+    from nasrem.bench.goals import BenchPlan
+
+    references = iter([1000.0, 2000.0, 3000.0, 4000.0])
+    probes = iter([100.0, 80.0, 60.0, 40.0])
+    rates = iter([900.0, 1500.0, 3150.0])
+    monkeypatch.setattr(runner, "_one_process_ticks_per_s", lambda cfg, ticks: next(references))
+    monkeypatch.setattr(runner, "interpreter_probe_ns", lambda: next(probes))
+    monkeypatch.setattr(runner, "bench_lockstep", lambda cfg, s, n: {"runs": [{"cycles_per_s": next(rates)}]})
+    ls = runner._bracketed_lockstep({}, BenchPlan.quick())
+    assert ls["vs_inprocess"] == [0.6, 0.6, 0.9]  # 900 / 1500, 1500 / 2500, 3150 / 3500
+    assert ls["x_probe_ns"] == [81_000, 105_000, 157_500]  # 900 · 90, 1500 · 70, 3150 · 50
+    assert ls["cycles_per_s"]["median"] == 1500.0
+    assert ls["one_process_ticks_per_s"] == [1000.0, 2000.0, 3000.0, 4000.0]

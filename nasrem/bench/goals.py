@@ -65,9 +65,10 @@ class BenchPlan:
 
     @classmethod
     def quick(cls) -> BenchPlan:
-        # Lockstep: 2 runs of 6 s simulated (~2 s of wall time each): one 2 s run measured the rate over
-        # half a second of wall time, and two quick runs gave 0.58 and 0.95 for the process split's ratio.
-        return cls(1, 20, 50, 1500, 200, 6.0, 4.0, 15, 10, 3.0, 1, 3, 2)
+        # Lockstep: 3 runs of 6 s simulated (~2 s of wall time each), each between two in-process
+        # references: one 2 s run measured the rate over half a second of wall time, and single runs
+        # against references a run apart gave 0.58-0.95 for the process split's ratio.
+        return cls(1, 20, 50, 1500, 200, 6.0, 4.0, 15, 10, 3.0, 1, 3, 3)
 
     @classmethod
     def full(cls, repeats: int = 3) -> BenchPlan:

@@ -104,10 +104,11 @@ def format_report(r: dict[str, Any]) -> str:
     probe = r["machine"].get("interpreter_probe_ns")
     if probe and "lockstep_vs_inprocess" in r.get("ratios", {}):
         lines.append(
-            f"  {r['ratios']['lockstep_vs_inprocess']:.2f} of the same nodes stepped in one process "
-            f"({ls['one_process_ticks_per_s']['before']:.0f} / {ls['one_process_ticks_per_s']['after']:.0f} ticks/s, "
-            f"before / after); cycles/s × the interpreter probe ({probe['before_lockstep']:g} / "
-            f"{probe['after_lockstep']:g} ns per x += 1, before / after): "
+            f"  {r['ratios']['lockstep_vs_inprocess']:.2f} of the same nodes stepped in one process, median of "
+            f"each run's against the means of the references before and after it "
+            f"({' / '.join(f'{x:.0f}' for x in ls['one_process_ticks_per_s'])} ticks/s; runs "
+            f"{' / '.join(f'{x:.2f}' for x in ls['vs_inprocess'])}); cycles/s × the interpreter probe "
+            f"({' / '.join(f'{x:g}' for x in ls['interpreter_probe_ns'])} ns per x += 1): "
             f"{r['ratios']['lockstep_cycles_x_probe_ns']:.0f}"
         )
     rt_ = r["realtime"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import statistics
 import time
 from collections.abc import Callable
 from typing import Any
@@ -13,16 +14,43 @@ from nasrem.bench.goals import SERVO_CHAIN, BenchPlan, evaluate_goals
 from nasrem.bench.handoff import bench_gds
 from nasrem.bench.kinematics import bench_inverses, bench_kinematics
 from nasrem.bench.lockstep import bench_lockstep
-from nasrem.bench.machine import interpreter_probe_ns, machine_description
-from nasrem.bench.node_cycles import bench_node_cycles
+from nasrem.bench.machine import _spread, interpreter_probe_ns, machine_description
+from nasrem.bench.node_cycles import _step_node_set, bench_node_cycles
 from nasrem.bench.realtime import bench_realtime
 from nasrem.bench.viewer import bench_viewer
 
 
 # -- the whole bench -------------------------------------------------------------------------------
 def _one_process_ticks_per_s(cfg: dict[str, Any], ticks: int) -> float:
-    """The run's nodes stepped in this process (:func:`bench_node_cycles`): ticks per second."""
-    return float(bench_node_cycles(cfg, max(200, ticks // 2))["one_process_ticks_per_s"])
+    """The run's nodes stepped in this process, back to back (:func:`bench_node_cycles`' stepping):
+    ticks per second."""
+    ticks = max(200, ticks // 2)
+    _, wall_ns = _step_node_set(cfg, ticks, 300, paced=False)
+    return round(ticks / (wall_ns / 1e9), 1)
+
+
+def _bracketed_lockstep(cfg: dict[str, Any], plan: BenchPlan) -> dict[str, Any]:
+    """``plan.lockstep_runs`` lockstep runs, each between two references taken just before and just
+    after it (the interpreter probe and the same nodes stepped in one process; the host's speed moves):
+    each run's rate is set against the means of its own two references, and the ratios are the
+    medians over the runs."""
+    probes, one_process, runs = [interpreter_probe_ns()], [_one_process_ticks_per_s(cfg, plan.node_ticks)], []
+    for _ in range(plan.lockstep_runs):
+        runs += bench_lockstep(cfg, plan.lockstep_s, 1)["runs"]
+        probes.append(interpreter_probe_ns())
+        one_process.append(_one_process_ticks_per_s(cfg, plan.node_ticks))
+    rates = [r["cycles_per_s"] for r in runs]
+    vs_inprocess = [rate / (0.5 * (a + b)) for rate, a, b in zip(rates, one_process, one_process[1:], strict=False)]
+    x_probe = [rate * 0.5 * (a + b) for rate, a, b in zip(rates, probes, probes[1:], strict=False)]
+    return {
+        "duration_s": plan.lockstep_s,
+        "runs": runs,
+        "cycles_per_s": _spread(rates),
+        "one_process_ticks_per_s": one_process,
+        "interpreter_probe_ns": probes,
+        "vs_inprocess": [round(x, 3) for x in vs_inprocess],
+        "x_probe_ns": [round(x) for x in x_probe],
+    }
 
 
 def run_bench(
@@ -53,14 +81,9 @@ def run_bench(
     report["inverses"] = timed("inverses", lambda: bench_inverses(plan.kin_rounds, 4 * plan.kin_inner))
     report["node_cycles"] = timed("node_cycles", lambda: bench_node_cycles(cfg, plan.node_ticks))
     report["gds"] = timed("gds", lambda: bench_gds(plan.handoff_n, plan.repeats))
-    # The host's speed moves: the interpreter probe and the same nodes stepped in one process are taken
-    # just before and just after the lockstep runs, and the lockstep figures are set against their means.
-    probes, one_process = [interpreter_probe_ns()], [_one_process_ticks_per_s(cfg, plan.node_ticks)]
-    report["lockstep"] = timed("lockstep", lambda: bench_lockstep(cfg, plan.lockstep_s, plan.lockstep_runs))
-    probes.append(interpreter_probe_ns())
-    one_process.append(_one_process_ticks_per_s(cfg, plan.node_ticks))
-    report["machine"]["interpreter_probe_ns"] = {"before_lockstep": probes[0], "after_lockstep": probes[1]}
-    report["lockstep"]["one_process_ticks_per_s"] = {"before": one_process[0], "after": one_process[1]}
+    report["lockstep"] = ls = timed("lockstep", lambda: _bracketed_lockstep(cfg, plan))
+    probes = ls["interpreter_probe_ns"]
+    report["machine"]["interpreter_probe_ns"] = {"before_lockstep": probes[0], "after_lockstep": probes[-1]}
     report["realtime"] = timed("realtime", lambda: bench_realtime(cfg, plan.realtime_s, plan.repeats, with_cyclictest))
     from nasrem.wm.bench import measure_world_model
 
@@ -87,11 +110,11 @@ def run_bench(
     if report["viewer"].get("measured"):
         report["ratios"]["viewer_on_vs_off_s2t_p99"] = report["viewer"]["on_vs_off_s2t_p99"]
         report["ratios"]["viewer_on_vs_off_miss_rate"] = report["viewer"]["on_vs_off_miss_rate"]
-    report["lockstep_cycles_per_s"] = cps = report["lockstep"]["cycles_per_s"]["median"]
-    # The process split's cost: the multi-process lockstep run against the same nodes stepped in one
-    # process (node_cycles, this run); and the lockstep rate against the interpreter's speed.
-    report["ratios"]["lockstep_vs_inprocess"] = round(cps / (0.5 * (one_process[0] + one_process[1])), 3)
-    report["ratios"]["lockstep_cycles_x_probe_ns"] = round(cps * 0.5 * (probes[0] + probes[1]))
+    report["lockstep_cycles_per_s"] = report["lockstep"]["cycles_per_s"]["median"]
+    # The process split's cost: each multi-process lockstep run against the same nodes stepped in one
+    # process around it; and each run's rate against the interpreter's speed (_bracketed_lockstep).
+    report["ratios"]["lockstep_vs_inprocess"] = round(statistics.median(ls["vs_inprocess"]), 3)
+    report["ratios"]["lockstep_cycles_x_probe_ns"] = round(statistics.median(ls["x_probe_ns"]))
     report["latency_us"] = {
         "sensor_to_torque_p50": rt_["sensor_to_torque_p50_us"]["median"],
         "sensor_to_torque_p99": rt_["sensor_to_torque_p99_us"]["median"],
