@@ -68,7 +68,9 @@ class BenchPlan:
         # Lockstep: 3 runs of 6 s simulated (~2 s of wall time each), each between two in-process
         # references: one 2 s run measured the rate over half a second of wall time, and single runs
         # against references a run apart gave 0.58-0.95 for the process split's ratio.
-        return cls(1, 20, 50, 1500, 200, 6.0, 4.0, 15, 10, 3.0, 1, 3, 3)
+        # Viewer: 5 off/on pairs of 3 s: a 3 s run has ~20 executor misses, and the median of 3 pairs'
+        # miss-rate ratios went 0.65-1.61 at unchanged code.
+        return cls(1, 20, 50, 1500, 200, 6.0, 4.0, 15, 10, 3.0, 1, 5, 3)
 
     @classmethod
     def full(cls, repeats: int = 3) -> BenchPlan:
