@@ -281,6 +281,48 @@ def test_lockstep_clock_waits_on_stats_cycles() -> None:
         assert len(beats) >= 5
 
 
+class _CompletionCounter:
+    """A stand-in for a producer's stats reader: each wait on it is logged and completes the tick."""
+
+    def __init__(self, name: str, log: list[str], done: int = -1) -> None:
+        self.name, self.log, self.done = name, log, done
+
+    def cycle(self) -> int:
+        return self.done
+
+    def wait_cycle_until(self, cycle: int, deadline_ns: int, exact: bool = False) -> int:
+        self.log.append(self.name)
+        self.done = cycle
+        return cycle
+
+
+def test_lockstep_clock_waits_first_for_the_dependency_met_last() -> None:
+    """The dependency the clock blocked on last at a tick is the first it waits for at the next, so a
+    node whose inputs arrive in a fixed order sleeps once per tick; the ticks run are unchanged."""
+    plan = LockstepPlan.build(
+        Layout(
+            records=[RecordSpec("a.x", np.dtype([("x", "<f8")]), "a"), RecordSpec("b.x", np.dtype([("x", "<f8")]), "b")]
+        ),
+        {"a": Schedule(MS), "b": Schedule(MS), "me": Schedule(MS, inputs=[Input("a.x", 0), Input("b.x", 0)])},
+        MS,
+    )
+    log: list[str] = []
+    readers = {"a": _CompletionCounter("a", log, done=0), "b": _CompletionCounter("b", log)}
+    deps = [(d, readers[d.node], None) for d in plan.nodes["me"].deps]
+    assert [d.node for d, _, _ in deps] == ["a", "b"]  # the plan's order
+    clock = LockstepClock(plan.nodes["me"], deps, MS, end_tick=3)  # type: ignore[arg-type]
+    clock.start()
+    assert clock.wait() and clock.tick == 0
+    assert log == ["b"]  # a had completed tick 0 already
+    clock.finish(0)
+    assert clock.wait() and clock.tick == 1
+    assert log == ["b", "b", "a"]  # b first now; a, met last, leads at tick 2
+    clock.finish(0)
+    assert clock.wait() and clock.tick == 2
+    assert log == ["b", "b", "a", "a", "b"]
+    assert readers["a"].done == readers["b"].done == 2
+
+
 def test_histogram_bins_and_percentiles() -> None:
     assert histogram_bin(0) == 0 and histogram_bin(999) == 0
     assert histogram_bin(10**9) == HIST_BINS - 1

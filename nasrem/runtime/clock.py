@@ -225,6 +225,13 @@ class LockstepClock:
     (:class:`~nasrem.gds.record.AnyPublish`). While blocked, the clock calls ``heartbeat``
     every ``heartbeat_interval_ns`` so the supervisor can tell waiting from hanging. ``lateness_ns``
     here is the time spent waiting for the dependencies. No deadlines, no misses.
+
+    The dependencies are waited for one after the other, and the one that was met last at a tick is
+    waited for first at the next: the others are then usually met by the time it is, so the node
+    sleeps once per tick. In the plan's order the executor would block on the arm's completion
+    first, be woken by it (a wake-up in the arm's cycle, which SP on the same CPU waits behind), and
+    block again on SP's sample. Only the order of the waits changes: every dependency is met before
+    the tick runs, so the run's values are the same.
     """
 
     kind = "lockstep"
@@ -281,11 +288,14 @@ class LockstepClock:
             return False
         t0 = time.monotonic_ns()
         last_hb = t0
-        for dep, r, early in self._deps:
+        deps = self._deps
+        last_blocked = -1
+        for i, (dep, r, early) in enumerate(deps):
             need = dep.required(k)
             if need < 0:
                 continue
             while r.cycle() < need:
+                last_blocked = i
                 if early is not None:
                     seqs = early[1].snapshot()
                     if early[0].cycle() >= need or r.cycle() >= need:
@@ -302,6 +312,8 @@ class LockstepClock:
                     r.wait_cycle_until(need, last_hb + self._hb_ns, exact=True)
         if self._stop():
             return False
+        if last_blocked > 0:  # the dependency met last this tick is waited for first at the next one
+            deps.insert(0, deps.pop(last_blocked))
         self.lateness_ns = time.monotonic_ns() - t0
         self.tick = k
         self.t_ns = k * self.base_period_ns
