@@ -323,6 +323,33 @@ def test_lockstep_clock_waits_first_for_the_dependency_met_last() -> None:
     assert readers["a"].done == readers["b"].done == 2
 
 
+def test_lockstep_clock_that_never_blocks_still_stops() -> None:
+    """Blocking waits look at the stop flag; a node whose dependencies are always met looks every
+    ``_STOP_CHECK_EVERY`` ticks, so it stops within that many."""
+    from nasrem.runtime import clock as clock_module
+
+    plan = LockstepPlan.build(
+        Layout(records=[RecordSpec("a.x", np.dtype([("x", "<f8")]), "a")]),
+        {"a": Schedule(MS), "me": Schedule(MS, inputs=[Input("a.x", 0)])},
+        MS,
+    )
+    ahead = _CompletionCounter("a", [], done=10**9)
+    stop = [False]
+    deps = [(d, ahead, None) for d in plan.nodes["me"].deps]
+    clock = LockstepClock(plan.nodes["me"], deps, MS, stop=lambda: stop[0])  # type: ignore[arg-type]
+    clock.start()
+    for _ in range(100):
+        assert clock.wait()
+        clock.finish(0)
+    stop[0] = True
+    ran = 0
+    while clock.wait():
+        clock.finish(0)
+        ran += 1
+    assert ran < clock_module._STOP_CHECK_EVERY
+    assert ahead.log == []  # it never blocked
+
+
 def test_histogram_bins_and_percentiles() -> None:
     assert histogram_bin(0) == 0 and histogram_bin(999) == 0
     assert histogram_bin(10**9) == HIST_BINS - 1

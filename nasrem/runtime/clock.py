@@ -214,6 +214,10 @@ class RealTimeClock:
         return self.deadline_ns(self._j) - now_ns
 
 
+#: A lockstep node that never blocks checks for a stop every this many ticks.
+_STOP_CHECK_EVERY = 64
+
+
 class LockstepClock:
     """The simulated arm's tick drives every node: wait for the dependencies of tick k, then run it.
 
@@ -272,6 +276,7 @@ class LockstepClock:
         self.t_ns = 0
         self.lateness_ns = 0
         self.early = False
+        self._unblocked = 0  # waits in a row that found every dependency met
 
     def now_ns(self) -> int:
         """Simulated time of the current tick [ns] (``tick * base period``)."""
@@ -290,34 +295,55 @@ class LockstepClock:
         last_hb = t0
         deps = self._deps
         last_blocked = -1
+        # The fast path, each dependency met already, is inline: the producer's last due tick at or
+        # before k - offset (Dependency.required) against its completed tick (or the released record's).
         for i, (dep, r, early) in enumerate(deps):
-            need = dep.required(k)
-            if need < 0:
+            x = k - dep.offset
+            if x < dep.phase:
                 continue
-            while r.cycle() < need:
-                last_blocked = i
-                if early is not None:
-                    seqs = early[1].snapshot()
-                    if early[0].cycle() >= need or r.cycle() >= need:
-                        break
+            need = x - (x - dep.phase) % dep.period
+            if r.cycle() >= need or (early is not None and early[0].cycle() >= need):
+                continue
+            last_hb = self._block(need, r, early, last_hb)
+            if last_hb < 0:
+                return False
+            last_blocked = i
+        if last_blocked >= 0:
+            if self._stop():
+                return False
+            if last_blocked > 0:  # the dependency met last this tick is waited for first at the next one
+                deps.insert(0, deps.pop(last_blocked))
+        else:  # a node that finds everything ready still answers a stop (only blocking waits look)
+            self._unblocked += 1
+            if self._unblocked >= _STOP_CHECK_EVERY:
+                self._unblocked = 0
                 if self._stop():
                     return False
-                now = time.monotonic_ns()
-                if now - last_hb >= self._hb_ns:
-                    self._heartbeat()
-                    last_hb = now
-                if early is not None:
-                    early[1].wait_until(seqs, last_hb + self._hb_ns)
-                else:
-                    r.wait_cycle_until(need, last_hb + self._hb_ns, exact=True)
-        if self._stop():
-            return False
-        if last_blocked > 0:  # the dependency met last this tick is waited for first at the next one
-            deps.insert(0, deps.pop(last_blocked))
         self.lateness_ns = time.monotonic_ns() - t0
         self.tick = k
         self.t_ns = k * self.base_period_ns
         return True
+
+    def _block(self, need: int, r: RecordReader, early: tuple[RecordReader, AnyPublish] | None, last_hb: int) -> int:
+        """Wait until the producer behind ``r`` has completed tick ``need`` (or, with ``early``, the
+        released record carries it), heartbeating every interval after ``last_hb`` [ns, monotonic];
+        returns the last heartbeat's time, -1 on stop."""
+        while r.cycle() < need:
+            if early is not None:
+                seqs = early[1].snapshot()
+                if early[0].cycle() >= need or r.cycle() >= need:
+                    break
+            if self._stop():
+                return -1
+            now = time.monotonic_ns()
+            if now - last_hb >= self._hb_ns:
+                self._heartbeat()
+                last_hb = now
+            if early is not None:
+                early[1].wait_until(seqs, last_hb + self._hb_ns)
+            else:
+                r.wait_cycle_until(need, last_hb + self._hb_ns, exact=True)
+        return last_hb
 
     def finish(self, end_ns: int) -> int:
         """Close the cycle; lockstep has no deadlines, so no misses."""
