@@ -46,3 +46,19 @@ def test_the_bare_python_futex_hand_off_is_measured_and_cleans_up() -> None:
     # Every sample is a real wake-up: later than the stamp, and the round trip longer than one way.
     assert 0 < rep["python_futex_handoff_ns"]["p50"] < rep["python_futex_rtt_ns"]["p50"]
     assert set(os.listdir("/dev/shm")) == before
+
+
+def test_the_paired_hand_offs_alternate_in_one_process_pair_and_clean_up() -> None:
+    import os
+
+    from nasrem.gds.bench import bench_paired_handoffs
+
+    before = set(os.listdir("/dev/shm"))
+    rep = bench_paired_handoffs(40)
+    assert rep["gds_handoff_ns"]["n"] == rep["python_futex_handoff_ns"]["n"] == 40
+    # Every sample is a real wake-up: later than its stamp, and each round trip longer than one way.
+    for kind in ("gds", "python_futex"):
+        assert 0 < rep[f"{kind}_handoff_ns"]["p50"] < rep[f"{kind}_rtt_ns"]["p50"]
+    assert rep["ratio"] == rep["gds_handoff_ns"]["p50"] / rep["python_futex_handoff_ns"]["p50"]
+    assert rep["pair_ratio_p50"] > 0
+    assert set(os.listdir("/dev/shm")) == before

@@ -64,22 +64,23 @@ def bench_spinning_handoff(n: int) -> dict[str, float]:
 
 
 def _gds_vs_pipe(n: int) -> dict[str, float]:
-    """One repeat: ``n`` GDS hand-offs, ``n`` Pipe round trips of the same payload and ``n`` bare
-    Python futex hand-offs [µs]."""
-    from nasrem.gds.bench import bench_gds_handoff, bench_pipe, bench_python_futex_handoff
+    """One repeat: ``n`` GDS hand-offs alternated with ``n`` bare Python futex ones between the same
+    two processes, then ``n`` Pipe round trips of the same payload [µs]."""
+    from nasrem.gds.bench import bench_paired_handoffs, bench_pipe
 
-    g = bench_gds_handoff(n)
+    pair = bench_paired_handoffs(n)
     p = bench_pipe(n)
-    f = bench_python_futex_handoff(n)
+    g = pair["gds_handoff_ns"]
     return {
-        "python_futex_handoff_us_p50": f["python_futex_handoff_ns"]["p50"] / 1e3,
-        "ratio_vs_python_futex": g["gds_handoff_ns"]["p50"] / f["python_futex_handoff_ns"]["p50"],
-        "gds_handoff_us_p50": g["gds_handoff_ns"]["p50"] / 1e3,
-        "gds_handoff_us_p99": g["gds_handoff_ns"]["p99"] / 1e3,
-        "gds_rtt_us_p50": g["gds_rtt_ns"]["p50"] / 1e3,
+        "python_futex_handoff_us_p50": pair["python_futex_handoff_ns"]["p50"] / 1e3,
+        "ratio_vs_python_futex": pair["ratio"],
+        "pair_ratio_p50": pair["pair_ratio_p50"],
+        "gds_handoff_us_p50": g["p50"] / 1e3,
+        "gds_handoff_us_p99": g["p99"] / 1e3,
+        "gds_rtt_us_p50": pair["gds_rtt_ns"]["p50"] / 1e3,
         "pipe_rtt_us_p50": p["pipe_rtt_ns"]["p50"] / 1e3,
         "pipe_handoff_us_p50": p["pipe_handoff_ns"]["p50"] / 1e3,
-        "ratio": g["gds_handoff_ns"]["p50"] / p["pipe_rtt_ns"]["p50"],
+        "ratio": g["p50"] / p["pipe_rtt_ns"]["p50"],
     }
 
 

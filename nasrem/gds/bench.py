@@ -14,6 +14,8 @@ machines are noisy: compare the columns of one run (the ratios), not numbers acr
 * ``python futex handoff``: the same wake-up with nothing of the GDS around it (a shared word, a
   store, ``FUTEX_WAKE``; on the other side ``FUTEX_WAIT`` and a load, through the same ``ctypes``
   calls): the interpreter's floor for a blocking hand-off, which the GDS's is held against.
+  :func:`bench_paired_handoffs` takes the two alternately between the same two processes, so their
+  ratio does not move with the host between two separate runs.
 
 Each hand-off sample is taken with the receiver idle and blocked (the sender pauses 0.2-0.5 ms
 between samples), which is the situation of a node waiting for its upstream.
@@ -280,6 +282,92 @@ def bench_python_futex_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
             rtt[i - 1] = time.monotonic_ns() - t0
         lat = parent.recv()
     return {"python_futex_handoff_ns": _summary_ns(lat), "python_futex_rtt_ns": _summary_ns(rtt)}
+
+
+def _paired_reader_main(name: str, shm_name: str, n: int, conn: Connection) -> None:
+    """The reader of :func:`bench_paired_handoffs`: a GDS hand-off, then a bare one, ``n`` times."""
+    from nasrem.gds import futex
+
+    gds = GlobalDataSystem.attach(name, bench_layout(), _READER)
+    r = gds.reader("bench.data")
+    ack = gds.writer("bench.ack")
+    out = r.new_value()
+    stamp = ack.value["stamp_ns"]
+    ts = futex.Timespec()
+    lat = np.empty((n, 2), dtype=np.int64)
+    last = 0
+    with _futex_words(shm_name) as (q, base, _):
+        conn.send("ready")
+        seq = r.seq()
+        for i in range(n):
+            seq = r.wait_newer(seq, 5.0)
+            meta = r.read(out)
+            t = time.monotonic_ns()
+            lat[i, 0] = t - meta.t_ns
+            stamp[...] = t
+            ack.publish(meta.cycle, Status.OK, t)
+            seq = meta.seq
+            deadline = time.monotonic_ns() + 5_000_000_000
+            while q[0] == last and time.monotonic_ns() < deadline:
+                futex.wait_until(base, last, deadline, ts)
+            lat[i, 1] = time.monotonic_ns() - q[1]
+            last = q[0]
+            q[2] = last
+            futex.wake_all(base + 16)
+    conn.send(lat)
+    conn.close()
+    gds.close()
+
+
+def bench_paired_handoffs(n: int = 1000) -> dict[str, Any]:
+    """The GDS hand-off and the bare Python futex one, alternated between the same two processes [ns].
+
+    Sample i is a GDS hand-off (publish, the reader blocked in ``wait_newer`` wakes and copies the
+    value, then acks) followed, after its own pause, by a bare one (a store and ``FUTEX_WAKE`` on a
+    word, the reader blocked in ``FUTEX_WAIT`` on it). Taken one after the other, the two see the same
+    host: the ratio of their medians moved by 0.08 over six runs in which the hand-offs themselves
+    went from 20 to 56 us, where run back to back as separate benchmarks it swung 0.64-1.74.
+    ``ratio`` is that ratio of medians, ``pair_ratio_p50`` the median of the samples' own ratios.
+    """
+    from nasrem.gds import futex
+
+    rng = random.Random(5)
+    ts = futex.Timespec()
+    with (
+        GlobalDataSystem.create(bench_layout(), process=_WRITER) as gds,
+        _futex_words(None) as (q, base, shm_name),
+    ):
+        w = gds.writer("bench.data")
+        stamp = w.value["stamp_ns"]
+        ack = gds.reader("bench.ack")
+        rtt = np.empty((n, 2), dtype=np.int64)
+        with reader_process(_paired_reader_main, gds.name, shm_name, n) as parent:
+            for i in range(n):
+                time.sleep(rng.uniform(2e-4, 5e-4))
+                t0 = time.monotonic_ns()
+                stamp[...] = t0
+                w.publish(i, Status.OK, t0)
+                ack.wait_cycle_until(i, t0 + 5_000_000_000)
+                rtt[i, 0] = time.monotonic_ns() - t0
+                time.sleep(rng.uniform(2e-4, 5e-4))
+                t0 = time.monotonic_ns()
+                q[1] = t0
+                q[0] = i + 1
+                futex.wake_all(base)
+                deadline = t0 + 5_000_000_000
+                while q[2] != i + 1 and time.monotonic_ns() < deadline:
+                    futex.wait_until(base + 16, q[2], deadline, ts)
+                rtt[i, 1] = time.monotonic_ns() - t0
+            lat = parent.recv()
+    gds_ns, bare_ns = _summary_ns(lat[:, 0]), _summary_ns(lat[:, 1])
+    return {
+        "gds_handoff_ns": gds_ns,
+        "gds_rtt_ns": _summary_ns(rtt[:, 0]),
+        "python_futex_handoff_ns": bare_ns,
+        "python_futex_rtt_ns": _summary_ns(rtt[:, 1]),
+        "ratio": gds_ns["p50"] / bare_ns["p50"],
+        "pair_ratio_p50": float(np.median(lat[:, 0] / np.maximum(lat[:, 1], 1))),
+    }
 
 
 def bench_pipe(n: int = 1000) -> dict[str, dict[str, float]]:
