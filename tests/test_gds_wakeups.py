@@ -169,3 +169,24 @@ def test_a_gateway_cycle_starts_on_any_one_of_its_records() -> None:
         assert woke == [(1, True)], "the cycle of the coming grid point ran early, on the write"
     with pytest.raises(ConfigError, match="not both"):
         Schedule(MS, wake_on=["a.x"], wake_on_any=["b.x"])
+
+
+def test_a_writer_that_has_seen_a_waiter_wakes_every_later_wait(gds: GlobalDataSystem) -> None:
+    """Once a publish finds a blocking reader counted, every later publish wakes without looking at
+    the count again; a record nobody waits on is published without a wake call."""
+    w = gds.writer("up.x")
+    r = gds.reader("up.x")
+    w.publish(0)
+    assert not w._wakes  # no reader has blocked yet
+    assert r.wait_newer(r.seq(), 0.0) == w.seq  # nothing newer: returns at once, and counts itself
+    w.publish(1)
+    assert w._wakes
+    for cycle in (2, 3):
+        seen: list[int] = []
+        seq = r.seq()
+        t = threading.Thread(target=lambda s=seq, out=seen: out.append(r.wait_newer(s, LIVENESS_S)))
+        t.start()
+        _wait_asleep(t)
+        w.publish(cycle)
+        t.join(LIVENESS_S)
+        assert seen == [w.seq] and r.cycle() == cycle

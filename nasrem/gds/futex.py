@@ -29,6 +29,15 @@ until it is closed, not around each wait: each ``ctypes`` system call costs 1.5-
 them out of every wait takes them off the hand-off latency. A reader killed without closing leaves
 the count too high, which only costs needless wake calls.
 
+Once a writer has seen a waiter, it wakes at every publish and no longer fences or looks at the count
+(:meth:`~nasrem.gds.record.RecordWriter.publish`). That is safe without the fence: the kernel orders
+``FUTEX_WAKE`` against a concurrent ``FUTEX_WAIT`` itself (the waker's full barrier before it looks
+for waiters pairs with the waiter's after it queues itself and before it reads the word), so a waiter
+that read the old ``seq`` is found and woken. It takes the fence and a load of a cache line another
+CPU last wrote off the hand-off: 0.10-0.13 of the bare Python futex hand-off in the paired bench
+(``nasrem.gds.bench.bench_paired_handoffs``). Its cost is the same as a dead reader's: a writer whose
+blocking readers have all closed keeps making the wake call.
+
 Waiting for *any* of several words (:class:`AnyOf`) is one ``futex_waitv`` system call (Linux 5.16 and
 later): the waiter blocks on every word at once and returns when one of them changes, so a wait for
 "this record, or else its producer's end of cycle" needs no polling. Where the call is missing

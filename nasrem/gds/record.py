@@ -169,6 +169,9 @@ class RecordWriter:
         self._q = self._cb.q
         self._u32 = self._cb.u32
         self._seq_addr = self._cb.addr
+        #: Whether a blocking reader has been seen: from then on every publish wakes (see
+        #: :mod:`nasrem.gds.futex`), without the fence and the look at the waiter count.
+        self._wakes = False
         s = int(self._q[_SEQ])
         # A writer that died mid-publish left seq odd: stay odd until our first publish completes.
         self._seq = s - (s & 1)
@@ -203,9 +206,13 @@ class RecordWriter:
         s += 2
         q[_SEQ] = s
         self._seq = s
-        futex.full_fence()
-        if self._u32[0]:
+        if self._wakes:
             futex.wake_all(self._seq_addr, futex.cycle_bits(cycle))
+        else:
+            futex.full_fence()
+            if self._u32[0]:
+                self._wakes = True
+                futex.wake_all(self._seq_addr, futex.cycle_bits(cycle))
         return s
 
     def close(self) -> None:
