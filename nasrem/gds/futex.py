@@ -51,6 +51,7 @@ import errno
 import platform
 import threading
 import time
+from collections.abc import Callable
 
 _SYS_FUTEX = {"x86_64": 202, "amd64": 202, "aarch64": 98, "arm64": 98}.get(platform.machine().lower())
 
@@ -199,6 +200,14 @@ def wake_all(addr: int, bits: int = FUTEX_BITSET_MATCH_ANY) -> int:
     if not FUTEX_AVAILABLE:
         return 0
     return max(0, int(_syscall(_SYS_FUTEX, addr, FUTEX_WAKE_BITSET, _INT_MAX, None, None, bits)))
+
+
+def bitset_wake_call() -> tuple[Callable[..., int], tuple[int | None, int, int]]:
+    """What :func:`wake_all` calls, for a caller on the hand-off's path that makes the call itself
+    (:meth:`~nasrem.gds.record.RecordWriter.publish`, after a waiter has been seen: a Python frame
+    less): the ``syscall`` function and its fixed arguments (``SYS_futex``, ``FUTEX_WAKE_BITSET``,
+    ``INT_MAX``), called as ``fn(nr, addr, op, count, None, None, bits)``."""
+    return _syscall, (_SYS_FUTEX, FUTEX_WAKE_BITSET, _INT_MAX)
 
 
 def atomic_add(scratch_addr: int, addr: int, delta: int) -> bool:

@@ -70,6 +70,8 @@ ORDERING_GUARANTEED = platform.machine().lower() in ("x86_64", "amd64")
 AGE_NEVER_NS = sys.maxsize
 
 _SEQ, _CYCLE, _T_NS, _STATUS, _WRITER_PID = 0, 2, 3, 4, 5
+_syscall, (_NR_FUTEX, _WAKE_BITSET, _ALL) = futex.bitset_wake_call()
+_ANY = futex.FUTEX_BITSET_MATCH_ANY
 _NO_DATA = int(Status.NO_DATA)
 
 
@@ -206,8 +208,10 @@ class RecordWriter:
         s += 2
         q[_SEQ] = s
         self._seq = s
-        if self._wakes:
-            futex.wake_all(self._seq_addr, futex.cycle_bits(cycle))
+        if self._wakes:  # futex.wake_all(addr, futex.cycle_bits(cycle)), made here
+            _syscall(
+                _NR_FUTEX, self._seq_addr, _WAKE_BITSET, _ALL, None, None, 1 << (cycle % 31) if cycle >= 0 else _ANY
+            )
         else:
             futex.full_fence()
             if self._u32[0]:
