@@ -62,6 +62,8 @@ FUTEX_WAKE_OP = 5
 FUTEX_BITSET_MATCH_ANY = 0xFFFFFFFF
 _FUTEX_OP_ADD = 1
 _INT_MAX = 0x7FFFFFFF
+#: The count of a wake of every waiter.
+WAKE_ALL = _INT_MAX
 #: The first 4 bytes of a little-endian 64-bit counter are its low 32 bits: the futex word.
 LOW32 = 0xFFFFFFFF
 
@@ -157,7 +159,7 @@ def full_fence() -> None:
     _fence_lock.release()
 
 
-def _set_deadline(ts: Timespec, deadline_ns: int) -> None:
+def set_deadline(ts: Timespec, deadline_ns: int) -> None:
     """``ts`` = the absolute CLOCK_MONOTONIC deadline [ns] (a past one as 0: return at once)."""
     deadline_ns = max(0, deadline_ns)
     ts.tv_sec = deadline_ns // 1_000_000_000
@@ -186,7 +188,7 @@ def wait_until(addr: int, expected: int, deadline_ns: int, ts: Timespec, bits: i
             return errno.ETIMEDOUT
         time.sleep(min(POLL_INTERVAL_S, remaining * 1e-9))
         return 0
-    _set_deadline(ts, deadline_ns)
+    set_deadline(ts, deadline_ns)
     r = _syscall(_SYS_FUTEX, addr, FUTEX_WAIT_BITSET, expected & LOW32, ctypes.addressof(ts), None, bits)
     if r == 0:
         return 0
@@ -202,12 +204,12 @@ def wake_all(addr: int, bits: int = FUTEX_BITSET_MATCH_ANY) -> int:
     return max(0, int(_syscall(_SYS_FUTEX, addr, FUTEX_WAKE_BITSET, _INT_MAX, None, None, bits)))
 
 
-def bitset_wake_call() -> tuple[Callable[..., int], tuple[int | None, int, int]]:
-    """What :func:`wake_all` calls, for a caller on the hand-off's path that makes the call itself
-    (:meth:`~nasrem.gds.record.RecordWriter.publish`, after a waiter has been seen: a Python frame
-    less): the ``syscall`` function and its fixed arguments (``SYS_futex``, ``FUTEX_WAKE_BITSET``,
-    ``INT_MAX``), called as ``fn(nr, addr, op, count, None, None, bits)``."""
-    return _syscall, (_SYS_FUTEX, FUTEX_WAKE_BITSET, _INT_MAX)
+def raw_futex_call() -> tuple[Callable[..., int], int | None]:
+    """The ``syscall`` function the calls here make and ``SYS_futex``, for a caller on the hand-off's
+    path that makes the call itself, a Python frame less (:meth:`~nasrem.gds.record.RecordWriter.publish`
+    after a waiter has been seen, :func:`~nasrem.gds.record.wait_word`): ``fn(nr, addr, op, val,
+    timeout_addr, None, bits)``, ``-1`` with ``ctypes.get_errno()`` set on failure."""
+    return _syscall, _SYS_FUTEX
 
 
 def atomic_add(scratch_addr: int, addr: int, delta: int) -> bool:
@@ -252,7 +254,7 @@ class AnyOf:
         w = self._w
         for i in range(self._n):
             w[i].val = expected[i] & LOW32
-        _set_deadline(self._ts, deadline_ns)
+        set_deadline(self._ts, deadline_ns)
         r = _waitv(w, self._n, self._ts)
         if r >= 0 or r == -errno.EAGAIN:
             return 0

@@ -50,6 +50,7 @@ the call: buffers, views and the metadata object are built once, in the construc
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import os
 import platform
@@ -70,8 +71,13 @@ ORDERING_GUARANTEED = platform.machine().lower() in ("x86_64", "amd64")
 AGE_NEVER_NS = sys.maxsize
 
 _SEQ, _CYCLE, _T_NS, _STATUS, _WRITER_PID = 0, 2, 3, 4, 5
-_syscall, (_NR_FUTEX, _WAKE_BITSET, _ALL) = futex.bitset_wake_call()
-_ANY = futex.FUTEX_BITSET_MATCH_ANY
+_syscall, _NR_FUTEX = futex.raw_futex_call()
+_WAKE_BITSET, _WAIT_BITSET, _ALL, _ANY = (
+    futex.FUTEX_WAKE_BITSET,
+    futex.FUTEX_WAIT_BITSET,
+    futex.WAKE_ALL,
+    futex.FUTEX_BITSET_MATCH_ANY,
+)
 _NO_DATA = int(Status.NO_DATA)
 
 
@@ -135,17 +141,22 @@ def wait_word(
                 return v
     if not cb.registered:
         cb.register_waiter()
+    # futex.wait_until, made here: the wake-up returns through one Python frame less.
+    addr = cb.addr + 8 * index
+    futex.set_deadline(ts, deadline_ns)
+    ts_addr = ctypes.addressof(ts)
     while True:
         v = q[index]
         if v > threshold and not v & odd_mask:
             return v
-        r = futex.wait_until(cb.addr + 8 * index, v, deadline_ns, ts, bits)
-        if r == errno.ETIMEDOUT or r == errno.EINTR:
-            return q[index]
-        if r:  # an unexpected futex error: degrade to polling rather than spin
-            time.sleep(futex.POLL_INTERVAL_S)
-            if time.monotonic_ns() >= deadline_ns:
+        if _syscall(_NR_FUTEX, addr, _WAIT_BITSET, v & futex.LOW32, ts_addr, None, bits):
+            e = ctypes.get_errno()
+            if e == errno.ETIMEDOUT or e == errno.EINTR:
                 return q[index]
+            if e != errno.EAGAIN:  # an unexpected futex error: degrade to polling rather than spin
+                time.sleep(futex.POLL_INTERVAL_S)
+                if time.monotonic_ns() >= deadline_ns:
+                    return q[index]
 
 
 class RecordWriter:
