@@ -333,7 +333,9 @@ class RecordReader:
         keeps the record busy for all ``max_retries`` tries, ``meta.consistent`` is False and ``out``
         keeps its previous content.
         """
-        dst = self._out_view(out)
+        dst = self._out_mv  # the view of the last ``out``, made once
+        if out is not self._out or dst is None:
+            dst = self._out_view(out)
         m = self.meta if meta is None else meta
         q = self._q
         scratch = self._scratch_mv
@@ -412,7 +414,8 @@ class RecordReader:
         Returns the newest complete sequence number seen: ``> seq`` means new data. Returns early (with
         a value ``<= seq``) when a signal interrupts the wait, so the caller can check its stop flag.
         """
-        return self.wait_newer_until(seq, time.monotonic_ns() + int(timeout_s * 1e9))
+        v = wait_word(self._cb, _SEQ, seq, time.monotonic_ns() + int(timeout_s * 1e9), self._ts, self._can_block, True)
+        return v - (v & 1)
 
     def wait_newer_until(self, seq: int, deadline_ns: int) -> int:
         """Like :meth:`wait_newer` with an absolute CLOCK_MONOTONIC deadline [ns]."""
