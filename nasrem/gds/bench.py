@@ -328,6 +328,10 @@ def bench_paired_handoffs(n: int = 1000) -> dict[str, Any]:
     host: the ratio of their medians moved by 0.08 over six runs in which the hand-offs themselves
     went from 20 to 56 us, where run back to back as separate benchmarks it swung 0.64-1.74.
     ``ratio`` is that ratio of medians, ``pair_ratio_p50`` the median of the samples' own ratios.
+
+    Each hand-off starts with the value ready and ends when the reader has it: the GDS's at
+    ``publish`` (its write time stamped into the record's metadata, the payload filled before), the
+    bare one at the store of its stamp, which is all its value is.
     """
     from nasrem.gds import futex
 
@@ -344,8 +348,8 @@ def bench_paired_handoffs(n: int = 1000) -> dict[str, Any]:
         with reader_process(_paired_reader_main, gds.name, shm_name, n) as parent:
             for i in range(n):
                 time.sleep(rng.uniform(2e-4, 5e-4))
+                stamp[...] = i  # the value is ready when the hand-off starts, as a node's is
                 t0 = time.monotonic_ns()
-                stamp[...] = t0
                 w.publish(i, Status.OK, t0)
                 ack.wait_cycle_until(i, t0 + 5_000_000_000)
                 rtt[i, 0] = time.monotonic_ns() - t0
