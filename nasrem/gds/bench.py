@@ -158,23 +158,36 @@ def reader_process(target: Callable[..., None], *args: Any) -> Iterator[Connecti
             p.kill()
 
 
-def _gds_reader_main(name: str, n: int, conn: Connection) -> None:
+def _gds_receiver(name: str) -> tuple[GlobalDataSystem, Callable[[], int]]:
+    """The reader's side of a GDS hand-off, attached to segment ``name``: the segment, and a function
+    that blocks for the next publish, copies it, acknowledges it and returns its latency from the
+    record's write time to the copy done [ns]."""
     gds = GlobalDataSystem.attach(name, bench_layout(), _READER)
     r = gds.reader("bench.data")
     ack = gds.writer("bench.ack")
     out = r.new_value()
     stamp = ack.value["stamp_ns"]
-    lat = np.empty(n, dtype=np.int64)
-    conn.send("ready")
     seq = r.seq()
-    for i in range(n):
+
+    def receive() -> int:
+        nonlocal seq
         seq = r.wait_newer(seq, 5.0)
         meta = r.read(out)
         t = time.monotonic_ns()
-        lat[i] = t - meta.t_ns
         stamp[...] = t
         ack.publish(meta.cycle, Status.OK, t)
         seq = meta.seq
+        return t - meta.t_ns
+
+    return gds, receive
+
+
+def _gds_reader_main(name: str, n: int, conn: Connection) -> None:
+    gds, receive = _gds_receiver(name)
+    lat = np.empty(n, dtype=np.int64)
+    conn.send("ready")
+    for i in range(n):
+        lat[i] = receive()
     conn.send(lat)
     conn.close()
     gds.close()
@@ -288,25 +301,14 @@ def _paired_reader_main(name: str, shm_name: str, n: int, conn: Connection) -> N
     """The reader of :func:`bench_paired_handoffs`: a GDS hand-off, then a bare one, ``n`` times."""
     from nasrem.gds import futex
 
-    gds = GlobalDataSystem.attach(name, bench_layout(), _READER)
-    r = gds.reader("bench.data")
-    ack = gds.writer("bench.ack")
-    out = r.new_value()
-    stamp = ack.value["stamp_ns"]
+    gds, receive = _gds_receiver(name)
     ts = futex.Timespec()
     lat = np.empty((n, 2), dtype=np.int64)
     last = 0
     with _futex_words(shm_name) as (q, base, _):
         conn.send("ready")
-        seq = r.seq()
         for i in range(n):
-            seq = r.wait_newer(seq, 5.0)
-            meta = r.read(out)
-            t = time.monotonic_ns()
-            lat[i, 0] = t - meta.t_ns
-            stamp[...] = t
-            ack.publish(meta.cycle, Status.OK, t)
-            seq = meta.seq
+            lat[i, 0] = receive()
             deadline = time.monotonic_ns() + 5_000_000_000
             while q[0] == last and time.monotonic_ns() < deadline:
                 futex.wait_until(base, last, deadline, ts)
