@@ -96,8 +96,8 @@ def bench_gds(n: int, repeats: int) -> dict[str, Any]:
         held = latency.held
         for _ in range(repeats):
             runs.append(_gds_vs_pipe(n))
+        spin = bench_spinning_handoff(n)  # under the same request as the round trip it is set against
     wr = bench_write_read(5000)
-    spin = bench_spinning_handoff(n)
     return {
         "gds_handoff_spinning_reader_us": spin,
         "ratio_spinning_reader": round(spin["p50_us"] / statistics.median([r["pipe_rtt_us_p50"] for r in runs]), 4),
