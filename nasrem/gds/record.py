@@ -219,15 +219,13 @@ class RecordWriter:
         s += 2
         q[_SEQ] = s
         self._seq = s
+        if not self._wakes:  # until a blocking reader is counted: fence, then look at the count
+            futex.full_fence()
+            self._wakes = bool(self._u32[0])
         if self._wakes:  # futex.wake_all(addr, futex.cycle_bits(cycle)), made here
             _syscall(
                 _NR_FUTEX, self._seq_addr, _WAKE_BITSET, _ALL, None, None, 1 << (cycle % 31) if cycle >= 0 else _ANY
             )
-        else:
-            futex.full_fence()
-            if self._u32[0]:
-                self._wakes = True
-                futex.wake_all(self._seq_addr, futex.cycle_bits(cycle))
         return s
 
     def close(self) -> None:
