@@ -250,22 +250,56 @@ def _futex_words(name: str | None) -> Iterator[tuple[memoryview, int, str]]:
             shm.unlink()
 
 
-def _python_futex_reader_main(shm_name: str, n: int, conn: Connection) -> None:
+def _bare_receiver(q: memoryview, base: int) -> Callable[[], int]:
+    """The reader's side of a bare futex hand-off on the words of :func:`_futex_words`: a function
+    that blocks until the counter moves, answers on word 2 and returns the latency from the writer's
+    stamp [ns]."""
     from nasrem.gds import futex
 
     ts = futex.Timespec()
-    lat = np.empty(n, dtype=np.int64)
     last = 0
+
+    def receive() -> int:
+        nonlocal last
+        deadline = time.monotonic_ns() + 5_000_000_000
+        while q[0] == last and time.monotonic_ns() < deadline:
+            futex.wait_until(base, last, deadline, ts)
+        lat = time.monotonic_ns() - q[1]
+        last = q[0]
+        q[2] = last
+        futex.wake_all(base + 16)
+        return lat
+
+    return receive
+
+
+def _bare_sender(q: memoryview, base: int) -> Callable[[int], int]:
+    """The writer's side of :func:`_bare_receiver`: ``send(i)`` stores the stamp and counter ``i``
+    (> the last), wakes the reader and waits for its answer; returns the round trip [ns]."""
+    from nasrem.gds import futex
+
+    ts = futex.Timespec()
+
+    def send(i: int) -> int:
+        t0 = time.monotonic_ns()
+        q[1] = t0
+        q[0] = i
+        futex.wake_all(base)
+        deadline = t0 + 5_000_000_000
+        while q[2] != i and time.monotonic_ns() < deadline:
+            futex.wait_until(base + 16, q[2], deadline, ts)
+        return time.monotonic_ns() - t0
+
+    return send
+
+
+def _python_futex_reader_main(shm_name: str, n: int, conn: Connection) -> None:
+    lat = np.empty(n, dtype=np.int64)
     with _futex_words(shm_name) as (q, base, _):
+        receive = _bare_receiver(q, base)
         conn.send("ready")
         for i in range(n):
-            deadline = time.monotonic_ns() + 5_000_000_000
-            while q[0] == last and time.monotonic_ns() < deadline:
-                futex.wait_until(base, last, deadline, ts)
-            lat[i] = time.monotonic_ns() - q[1]
-            last = q[0]
-            q[2] = last
-            futex.wake_all(base + 16)
+            lat[i] = receive()
     conn.send(lat)
     conn.close()
 
@@ -274,48 +308,30 @@ def bench_python_futex_handoff(n: int = 1000) -> dict[str, dict[str, float]]:
     """A bare Python futex hand-off to another process [ns]: a counter word and a stamp in shared
     memory, the writer storing both and waking, the reader blocked in ``FUTEX_WAIT`` on the counter;
     the reader answers on a second word, so the writer paces each sample as the GDS bench does."""
-    from nasrem.gds import futex
-
     rng = random.Random(3)
-    ts = futex.Timespec()
     with (
         _futex_words(None) as (q, base, shm_name),
         reader_process(_python_futex_reader_main, shm_name, n) as parent,
     ):
+        send = _bare_sender(q, base)
         rtt = np.empty(n, dtype=np.int64)
         for i in range(1, n + 1):
             time.sleep(rng.uniform(2e-4, 5e-4))
-            t0 = time.monotonic_ns()
-            q[1] = t0
-            q[0] = i
-            futex.wake_all(base)
-            deadline = t0 + 5_000_000_000
-            while q[2] != i and time.monotonic_ns() < deadline:
-                futex.wait_until(base + 16, q[2], deadline, ts)
-            rtt[i - 1] = time.monotonic_ns() - t0
+            rtt[i - 1] = send(i)
         lat = parent.recv()
     return {"python_futex_handoff_ns": _summary_ns(lat), "python_futex_rtt_ns": _summary_ns(rtt)}
 
 
 def _paired_reader_main(name: str, shm_name: str, n: int, conn: Connection) -> None:
     """The reader of :func:`bench_paired_handoffs`: a GDS hand-off, then a bare one, ``n`` times."""
-    from nasrem.gds import futex
-
     gds, receive = _gds_receiver(name)
-    ts = futex.Timespec()
     lat = np.empty((n, 2), dtype=np.int64)
-    last = 0
     with _futex_words(shm_name) as (q, base, _):
+        receive_bare = _bare_receiver(q, base)
         conn.send("ready")
         for i in range(n):
             lat[i, 0] = receive()
-            deadline = time.monotonic_ns() + 5_000_000_000
-            while q[0] == last and time.monotonic_ns() < deadline:
-                futex.wait_until(base, last, deadline, ts)
-            lat[i, 1] = time.monotonic_ns() - q[1]
-            last = q[0]
-            q[2] = last
-            futex.wake_all(base + 16)
+            lat[i, 1] = receive_bare()
     conn.send(lat)
     conn.close()
     gds.close()
@@ -335,14 +351,12 @@ def bench_paired_handoffs(n: int = 1000) -> dict[str, Any]:
     ``publish`` (its write time stamped into the record's metadata, the payload filled before), the
     bare one at the store of its stamp, which is all its value is.
     """
-    from nasrem.gds import futex
-
     rng = random.Random(5)
-    ts = futex.Timespec()
     with (
         GlobalDataSystem.create(bench_layout(), process=_WRITER) as gds,
         _futex_words(None) as (q, base, shm_name),
     ):
+        send_bare = _bare_sender(q, base)
         w = gds.writer("bench.data")
         stamp = w.value["stamp_ns"]
         ack = gds.reader("bench.ack")
@@ -356,14 +370,7 @@ def bench_paired_handoffs(n: int = 1000) -> dict[str, Any]:
                 ack.wait_cycle_until(i, t0 + 5_000_000_000)
                 rtt[i, 0] = time.monotonic_ns() - t0
                 time.sleep(rng.uniform(2e-4, 5e-4))
-                t0 = time.monotonic_ns()
-                q[1] = t0
-                q[0] = i + 1
-                futex.wake_all(base)
-                deadline = t0 + 5_000_000_000
-                while q[2] != i + 1 and time.monotonic_ns() < deadline:
-                    futex.wait_until(base + 16, q[2], deadline, ts)
-                rtt[i, 1] = time.monotonic_ns() - t0
+                rtt[i, 1] = send_bare(i + 1)
             lat = parent.recv()
     gds_ns, bare_ns = _summary_ns(lat[:, 0]), _summary_ns(lat[:, 1])
     return {
